@@ -1,0 +1,62 @@
+# femdem: header-only FEMxDEM library. See README.md.
+CC       ?= cc
+CFLAGS   ?= -O2
+CFLAGS   += -std=c11 -Wall -Wextra -ffp-contract=off -fopenmp
+SANFLAGS  = -O1 -g -fno-omit-frame-pointer -fsanitize=address,undefined -fno-sanitize-recover=undefined
+LDLIBS    = -llapacke -lm
+HEADERS   = rve.h up_fem.h femdem.h
+
+EXAMPLES = $(patsubst examples/%.c,build/%,$(wildcard examples/*.c))
+BENCHES  = $(patsubst bench/%.c,build/bench_%,$(wildcard bench/*.c))
+TESTSRC  = tests/run.c $(wildcard tests/test_*.c) tests/check.h
+
+.PHONY: all deps examples test test-fast test-san bench run clean
+
+all: examples
+
+deps:
+	@bash tools/deps.sh
+
+examples: deps $(EXAMPLES)
+
+build/%: examples/%.c examples/example_util.h $(HEADERS) | build
+	$(CC) $(CFLAGS) -I. $< -o $@ $(LDLIBS)
+
+build/bench_%: bench/%.c $(HEADERS) | build
+	$(CC) $(CFLAGS) -I. $< -o $@ $(LDLIBS)
+
+build/run_tests: $(TESTSRC) $(HEADERS) | build
+	$(CC) $(CFLAGS) -Werror -I. tests/run.c -o $@ $(LDLIBS)
+
+build/run_tests_san: $(TESTSRC) $(HEADERS) | build
+	$(CC) $(filter-out -O%,$(CFLAGS)) $(SANFLAGS) -I. tests/run.c -o $@ $(LDLIBS)
+
+build/link_test: tests/link_impl.c tests/link_user.c $(HEADERS) | build
+	$(CC) $(CFLAGS) -Werror -I. tests/link_impl.c tests/link_user.c -o $@ $(LDLIBS)
+
+build/static_build: tests/static_build.c $(HEADERS) | build
+	$(CC) $(CFLAGS) -Werror -Wno-unused-function -I. $< -o $@ $(LDLIBS)
+
+build:
+	@mkdir -p build
+
+# The whole suite: optimised build, then again under AddressSanitizer and UBSan.
+test: deps build/run_tests build/run_tests_san build/link_test build/static_build
+	./build/link_test
+	./build/static_build
+	./build/run_tests
+	ASAN_OPTIONS=detect_leaks=1 ./build/run_tests_san
+
+test-fast: deps build/run_tests
+	./build/run_tests $(T)
+
+bench: deps $(BENCHES)
+	@for b in $(BENCHES); do echo "== $$b"; ./$$b || exit 1; done
+
+# The README's main job: a default scene that finishes in minutes and leaves plots in out/.
+run: deps examples
+	./build/terzaghi --out out/terzaghi
+	./build/mandel --out out/mandel
+
+clean:
+	rm -rf build

@@ -1,0 +1,137 @@
+/* Helpers shared by the example programs: a table-driven flag parser that refuses
+   malformed or out-of-range values, folder creation, and optional gnuplot pictures.
+   Everything is static; include it in one program file. */
+#ifndef FEMDEM_EXAMPLE_UTIL_H
+#define FEMDEM_EXAMPLE_UTIL_H
+
+#include <errno.h>
+#include <limits.h>
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <sys/stat.h>
+#include <sys/types.h>
+
+typedef enum ex_kind { EX_DOUBLE, EX_INT, EX_STRING, EX_FLAG } ex_kind;
+
+typedef struct ex_option {
+    const char *name;  /* "--nz" */
+    ex_kind kind;
+    void *value;       /* double*, int*, const char**, int* (flag set to 1) */
+    const char *help;  /* meaning and unit */
+    double lo, hi;     /* accepted range for numbers (inclusive) */
+} ex_option;
+
+static int ex_parse_double(const char *s, double lo, double hi, double *out)
+{
+    if (!s || !*s) return -1;
+    char *end = NULL;
+    errno = 0;
+    double v = strtod(s, &end);
+    if (errno || !end || *end || !isfinite(v) || v < lo || v > hi) return -1;
+    *out = v;
+    return 0;
+}
+
+static int ex_parse_int(const char *s, double lo, double hi, int *out)
+{
+    if (!s || !*s) return -1;
+    char *end = NULL;
+    errno = 0;
+    long v = strtol(s, &end, 10);
+    if (errno || !end || *end || v < INT_MIN || v > INT_MAX || (double)v < lo || (double)v > hi) return -1;
+    *out = (int)v;
+    return 0;
+}
+
+static void ex_usage(FILE *f, const char *usage, const ex_option *opts, int n)
+{
+    fprintf(f, "%s\noptions:\n", usage);
+    for (int i = 0; i < n; i++) {
+        const ex_option *o = &opts[i];
+        switch (o->kind) {
+        case EX_DOUBLE: fprintf(f, "  %-18s %s (default %g)\n", o->name, o->help, *(const double *)o->value); break;
+        case EX_INT: fprintf(f, "  %-18s %s (default %d)\n", o->name, o->help, *(const int *)o->value); break;
+        case EX_STRING: {
+            const char *v = *(const char *const *)o->value;
+            fprintf(f, "  %-18s %s (default %s)\n", o->name, o->help, v ? v : "none");
+            break;
+        }
+        case EX_FLAG: fprintf(f, "  %-18s %s\n", o->name, o->help); break;
+        }
+    }
+    fprintf(f, "  %-18s %s\n", "--help", "this list");
+}
+
+/* Returns 0 to go on, 1 when --help was shown, -1 on a bad flag (message on stderr). */
+static int ex_parse(int argc, char **argv, const ex_option *opts, int n, const char *usage)
+{
+    for (int a = 1; a < argc; a++) {
+        const char *arg = argv[a];
+        if (strcmp(arg, "--help") == 0 || strcmp(arg, "-h") == 0) {
+            ex_usage(stdout, usage, opts, n);
+            return 1;
+        }
+        const ex_option *o = NULL;
+        for (int i = 0; i < n; i++)
+            if (strcmp(arg, opts[i].name) == 0) o = &opts[i];
+        if (!o) {
+            fprintf(stderr, "unknown option '%s' (try --help)\n", arg);
+            return -1;
+        }
+        if (o->kind == EX_FLAG) {
+            *(int *)o->value = 1;
+            continue;
+        }
+        if (a + 1 >= argc) {
+            fprintf(stderr, "option %s needs a value\n", o->name);
+            return -1;
+        }
+        const char *v = argv[++a];
+        int bad = 0;
+        if (o->kind == EX_DOUBLE) bad = ex_parse_double(v, o->lo, o->hi, (double *)o->value);
+        else if (o->kind == EX_INT) bad = ex_parse_int(v, o->lo, o->hi, (int *)o->value);
+        else if (!*v) bad = -1;
+        else *(const char **)o->value = v;
+        if (bad) {
+            if (o->kind == EX_STRING) fprintf(stderr, "option %s: empty value\n", o->name);
+            else fprintf(stderr, "option %s: '%s' is not a number in [%g, %g]\n", o->name, v, o->lo, o->hi);
+            return -1;
+        }
+    }
+    return 0;
+}
+
+/* mkdir -p; returns 0 on success. */
+static int ex_mkdir_p(const char *dir)
+{
+    char buf[4096];
+    size_t len = strlen(dir);
+    if (len == 0 || len >= sizeof buf) return -1;
+    memcpy(buf, dir, len + 1);
+    for (size_t i = 1; i <= len; i++) {
+        if (buf[i] == '/' || buf[i] == 0) {
+            char c = buf[i];
+            buf[i] = 0;
+            if (mkdir(buf, 0777) != 0 && errno != EEXIST) return -1;
+            buf[i] = c;
+        }
+    }
+    return 0;
+}
+
+static int ex_have_gnuplot(void)
+{
+    return system("command -v gnuplot >/dev/null 2>&1") == 0;
+}
+
+/* Runs gnuplot on a script file; returns 0 when it succeeded. */
+static int ex_gnuplot(const char *script)
+{
+    char cmd[4300];
+    if (snprintf(cmd, sizeof cmd, "gnuplot '%s'", script) >= (int)sizeof cmd) return -1;
+    return system(cmd) == 0 ? 0 : -1;
+}
+
+#endif

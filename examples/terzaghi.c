@@ -1,0 +1,117 @@
+/* terzaghi: 1D consolidation of a column drained at the top under a sudden surface load q,
+   solved with up_fem.h and compared with Terzaghi's closed-form series.
+
+   Build:  cc -O2 -std=c11 -ffp-contract=off -fopenmp -I. examples/terzaghi.c -llapacke -lm -o build/terzaghi
+   Run:    build/terzaghi [--csv FILE] [--out DIR] [--nz N] [--dt S] [--steps N] [--k M2] [--Kf PA]
+   Time:   about a second with the defaults.
+   Writes: --csv FILE: a line "# E=.. nu=.. k=.. mu=.. Kf=.. n=.. H=.. q=.." then columns t,z,p
+           (z = depth below the drained face, m; p in Pa) for every pressure node on the axis
+           at about 60 times; --out DIR: DIR/terzaghi.csv and, where gnuplot is installed,
+           DIR/terzaghi.png (isochrones against the closed form).
+   Prints: p0, cv, the largest error |p - exact| / p0 over 0.05 <= cv t / H^2 <= 1. */
+#define UP_FEM_IMPLEMENTATION
+#include "up_fem.h"
+#include "examples/example_util.h"
+
+int main(int argc, char **argv)
+{
+    upfem_poro_case pc;
+    upfem_terzaghi_default(&pc);
+    int nz = pc.ny, steps = 850, dense = 0, quiet = 0;
+    double dt = 1e-3, k = pc.permeability, Kf = pc.fluid_bulk_modulus;
+    const char *csv = NULL, *out = NULL;
+    ex_option opts[] = {
+        { "--nz", EX_INT, &nz, "elements over the height", 1, 4000 },
+        { "--dt", EX_DOUBLE, &dt, "time step (s)", 0, 1e12 },
+        { "--steps", EX_INT, &steps, "time steps after the load step", 1, 10000000 },
+        { "--k", EX_DOUBLE, &k, "permeability (m^2)", 0, 1 },
+        { "--Kf", EX_DOUBLE, &Kf, "fluid bulk modulus (Pa)", 1e-3, 1e30 },
+        { "--csv", EX_STRING, &csv, "write t,z,p to this file", 0, 0 },
+        { "--out", EX_STRING, &out, "folder for terzaghi.csv and terzaghi.png", 0, 0 },
+        { "--dense", EX_FLAG, &dense, "use the dense LAPACKE solver instead of the banded one", 0, 0 },
+        { "--quiet", EX_FLAG, &quiet, "print only the error line", 0, 0 },
+    };
+    int r = ex_parse(argc, argv, opts, (int)(sizeof opts / sizeof opts[0]),
+                     "usage: terzaghi [options]  (1D consolidation against the closed form)");
+    if (r) return r > 0 ? 0 : 2;
+    pc.ny = nz;
+    pc.permeability = k;
+    pc.fluid_bulk_modulus = Kf;
+    pc.solver = dense ? UPFEM_SOLVER_DENSE : UPFEM_SOLVER_BANDED;
+
+    upfem_poro_problem pb;
+    upfem_error err;
+    if (upfem_terzaghi_init(&pb, &pc, &err)) {
+        fprintf(stderr, "terzaghi: %s\n", err.message);
+        return 1;
+    }
+    char csv_path[4096] = "";
+    if (out) {
+        if (ex_mkdir_p(out)) { fprintf(stderr, "terzaghi: cannot create folder '%s'\n", out); return 1; }
+        snprintf(csv_path, sizeof csv_path, "%s/terzaghi.csv", out);
+        if (!csv) csv = csv_path;
+    }
+    FILE *f = NULL;
+    if (csv) {
+        f = fopen(csv, "w");
+        if (!f) { fprintf(stderr, "terzaghi: cannot write '%s'\n", csv); return 1; }
+        fprintf(f, "# E=%g nu=%g k=%g mu=%g Kf=%g n=%g H=%g q=%g\nt,z,p\n", pc.young, pc.poisson, pc.permeability,
+                pc.fluid_viscosity, pc.fluid_bulk_modulus, pc.porosity, pc.height, pc.load);
+    }
+    const double H = pc.height;
+    int stride = steps / 60 > 1 ? steps / 60 : 1;
+    double worst = 0, worst_T = 0;
+    for (int s = 0; s <= steps; s++) {
+        /* step 0 applies the load instantly (dt = 0: undrained); then consolidation */
+        if (upfem_model_step(&pb.model, s == 0 ? 0.0 : dt, &err)) {
+            fprintf(stderr, "terzaghi: %s\n", err.message);
+            return 1;
+        }
+        double t = pb.model.time, T = pb.cv * t / (H * H);
+        for (int i = 0; i < pb.mesh.n_nodes; i++) {
+            if (fabs(pb.mesh.xy[2 * i]) > 1e-12 || !pb.model.has_dof[3 * i + 2]) continue;
+            double z = H - pb.mesh.xy[2 * i + 1];
+            if (T >= 0.05 - 1e-12 && T <= 1 + 1e-12) {
+                double e = fabs(pb.model.p[i] - upfem_terzaghi_pressure(z, t, H, pb.cv, pb.p0, 200)) / pb.p0;
+                if (e > worst) { worst = e; worst_T = T; }
+            }
+            if (f && (s % stride == 0 || s == steps)) fprintf(f, "%.10g,%.10g,%.10g\n", t, z, pb.model.p[i]);
+        }
+    }
+    if (f && fclose(f)) { fprintf(stderr, "terzaghi: error writing '%s'\n", csv); return 1; }
+    if (!quiet) {
+        printf("terzaghi: H = %g m, %d elements, dt = %g s, %d steps, bandwidth %d of %d equations\n", H, nz, dt, steps,
+               pb.model.bandwidth, pb.model.n_eq);
+        printf("terzaghi: p0 = %.6g Pa, cv = %.6g m^2/s, final T = cv t/H^2 = %.4g\n", pb.p0, pb.cv,
+               pb.cv * pb.model.time / (H * H));
+    }
+    printf("terzaghi: max |p - exact| / p0 over 0.05 <= T <= 1: %.4f %% (at T = %.4f)\n", 100 * worst, worst_T);
+    if (csv && !quiet) printf("terzaghi: wrote %s\n", csv);
+    if (out && ex_have_gnuplot()) {
+        char gp[4200], png[4200];
+        snprintf(gp, sizeof gp, "%s/terzaghi.gp", out);
+        snprintf(png, sizeof png, "%s/terzaghi.png", out);
+        FILE *g = fopen(gp, "w");
+        if (g) {
+            const double Ts[5] = { 0.05, 0.1, 0.2, 0.5, 1.0 };
+            fprintf(g, "set terminal pngcairo size 800,600\nset output '%s'\nset datafile separator ','\n", png);
+            fprintf(g, "set xlabel 'p / p_0'\nset ylabel 'depth z / H'\nset yrange [1:0]\nset key bottom left\n");
+            fprintf(g, "set title 'Terzaghi consolidation: up\\_fem (points) and closed form (lines)'\n");
+            fprintf(g, "H=%.17g; cv=%.17g; p0=%.17g\n", H, pb.cv, pb.p0);
+            fprintf(g, "u(z,T)=sum [k=0:100] 4/((2*k+1)*pi)*sin((2*k+1)*pi*z/2)*exp(-((2*k+1)*pi/2)**2*T)\n");
+            fprintf(g, "set parametric\nset trange [0:1]\nplot ");
+            for (int j = 0; j < 5; j++) {
+                /* the stored time nearest to each isochrone */
+                double want = Ts[j] * H * H / pb.cv, tj = (double)stride * dt * floor(want / (stride * dt) + 0.5);
+                fprintf(g, "'%s' using ($1>%.12g*0.999999 && $1<%.12g*1.000001 ? $3/p0 : 1/0):($2/H) "
+                           "with points pt 7 ps 0.6 lc %d title sprintf('T = %%.3f', %.12g*cv/H**2), "
+                           "u(t,%.12g*cv/H**2), t with lines lc %d notitle%s",
+                        csv, tj, tj, j + 1, tj, tj, j + 1, j < 4 ? ", " : "\n");
+            }
+            fclose(g);
+            if (ex_gnuplot(gp) == 0 && !quiet) printf("terzaghi: wrote %s\n", png);
+        }
+    }
+    upfem_poro_problem_free(&pb);
+    return 0;
+}

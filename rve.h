@@ -1,0 +1,1744 @@
+/* rve.h - bonded periodic 2D DEM cell of high-porosity sandstone, v0.2.0. MIT license (end of file).
+
+   A periodic cell of bonded discs (the micro scale of a hierarchical FEMxDEM model,
+   paper Section 2.2, Tables 1-2) that a caller deforms through its displacement
+   gradient and reads back as stress, tangent, porosity and damage measures.
+
+   Usage
+     In exactly one C file:   #define RVE_IMPLEMENTATION
+                              #include "rve.h"
+     Everywhere else include "rve.h" without the define. Link with -lm.
+     Build with -std=c11 -ffp-contract=off and never -ffast-math: gcc's and clang's
+     default gnu modes may fuse multiply-adds, which changes the last bits of every
+     result and breaks the bitwise reproducibility promised below.
+
+   Conventions
+     SI units (m, kg, s, Pa, N, N/m); angles in radians. 2D, x-y plane; indices 0-based.
+     2x2 tensors are row-major: a[0]=a11, a[1]=a12, a[2]=a21, a[3]=a22.
+     Stress is TENSION-POSITIVE (continuum mechanics). The Love-Weber stress is
+        sigma_ab = -(1/V) sum_contacts f_a l_b,   then symmetrised,
+     with l the branch vector from disc i to disc j (periodic image included), f the
+     force that i exerts on j, and V = A t the cell area times the out-of-plane
+     thickness t. A compressive contact therefore contributes negative sigma.
+     Displacement gradient H_ij = d u_i / d X_j relative to the cell's reference
+     configuration (the cell matrix h_ref when the cell was prepared, imported or
+     re-referenced): h = (I + H) h_ref, F = I + H. The tangent is
+        D[4*(2i+j) + (2k+l)] = d sigma_ij / d H_kl   (16 doubles, sigma symmetrised).
+     Thickness t: discs are cylinders of length t. Mass m = rho pi r^2 t, rotational
+     inertia m r^2 / 2, and the stress divides the summed contact moments by A t.
+     The contact law itself (Table 1) is per contact, independent of t; so the cell's
+     stiffness and strength in Pa scale as 1/t (E t and UCS t, in N/m, are invariant).
+
+   Contact law (paper Table 1)
+     k_n = E_c 2 r1 r2 / (r1 + r2), k_t = nu_c k_n. Normal force from the overlap,
+     F_n = k_n (r1 + r2 - d) (compression positive internally). Incremental shear force
+     F_t kept as a scalar along t = perp(n), so it turns with the contact frame.
+     Bond (until broken): tension allowed; breaks when -F_n > c min(r)^2 or
+     |F_t| > c min(r)^2 + F_n tan(phi). Broken or never-bonded contacts are Coulomb,
+     |F_t| <= F_n tan(phi), no tension, removed when the discs part.
+
+   Errors
+     Every call that can fail returns rve_status (RVE_OK = 0) and fills the optional
+     last argument rve_error *err with the code and a message naming the bad value.
+     Results are written only on success. Argument and file errors leave the cell and
+     the caller's buffers untouched. RVE_ERR_DIVERGED raised while stepping leaves the
+     cell at the failing step: restore it from a saved image.
+
+   Memory
+     rve_cell is a plain struct the caller owns. rve_cell_prepare / _init_discs /
+     _import / _copy / _restore allocate its arrays (RVE_MALLOC) once; stepping
+     allocates nothing, except that the contact array grows between two steps when a
+     neighbour-list rebuild needs more room (high-water mark in rve_info). rve_cell_free
+     releases everything and is harmless on a zeroed struct. Zero the struct
+     (rve_cell c = {0};) before its first use.
+
+   Threads
+     No global state. One cell is used by one thread at a time; different cells may be
+     stepped concurrently and give the same bytes as a serial run.
+
+   Options (define before including, in the implementation file)
+     RVE_STATIC          make every function static (define wherever rve.h is included)
+     RVE_MALLOC(size) / RVE_FREE(ptr)   allocator, define both or neither (default
+                         malloc/free)
+     RVE_ASSERT(x)       internal invariant check (default assert; off under NDEBUG)
+
+   Example
+     rve_params p; rve_params_default(&p);
+     rve_cell c = {0}; rve_error e;
+     if (rve_cell_prepare(&c, &p, &e)) { fprintf(stderr, "%s\n", e.message); return 1; }
+     double dH[4] = {0, 0, 0, -1e-4};                // 0.01 % axial compression
+     rve_cell_deform(&c, dH, rve_steps_for_increment(dH), &e);
+     rve_info in; rve_cell_info(&c, &in);             // in.stress[3] < 0: compression
+     rve_cell_free(&c);
+*/
+#ifndef RVE_H_INCLUDED
+#define RVE_H_INCLUDED
+
+#define RVE_VERSION_MAJOR 0
+#define RVE_VERSION_MINOR 2
+#define RVE_VERSION_PATCH 0
+#define RVE_VERSION_STRING "0.2.0"
+
+#include <stddef.h>
+#include <stdint.h>
+
+#ifdef RVE_STATIC
+#define RVE_API static
+#else
+#define RVE_API extern
+#endif
+
+#ifdef __cplusplus
+extern "C" {
+#endif
+
+/* Status codes: one list, giving both the enum and rve_status_name(). */
+#define RVE_STATUS_LIST(X)                                                        \
+    X(RVE_OK, "ok")                                                               \
+    X(RVE_ERR_BAD_ARG, "bad argument")                                            \
+    X(RVE_ERR_NO_MEMORY, "out of memory")                                         \
+    X(RVE_ERR_IO, "file input/output failed")                                     \
+    X(RVE_ERR_BAD_FILE, "not a valid rve file or image")                          \
+    X(RVE_ERR_DIVERGED, "cell blew up (non-finite value or excessive overlap)")   \
+    X(RVE_ERR_NOT_CONVERGED, "equilibrium not reached within the step budget")
+
+typedef enum rve_status {
+#define RVE__ENUM(name, text) name,
+    RVE_STATUS_LIST(RVE__ENUM)
+#undef RVE__ENUM
+    RVE_STATUS_COUNT
+} rve_status;
+
+/* Code and a short message naming the bad value; filled on error when not NULL. */
+typedef struct rve_error {
+    rve_status code;
+    char message[256];
+} rve_error;
+
+/* Optional progress output of long calls (preparation); default NULL = silence. */
+typedef void (*rve_log_fn)(void *user, const char *message);
+
+/* Micro parameters (Table 1), cell control and the packing recipe.
+   rve_params_default() fills the paper's values and the recipe's defaults. */
+typedef struct rve_params {
+    /* contact law, Table 1 */
+    double radius_min;        /* m, smallest disc radius (0.2e-3), > 0 */
+    double radius_max;        /* m, largest disc radius (0.3e-3), >= radius_min */
+    double density;           /* kg/m^3, grain density rho (2650), > 0 */
+    double friction;          /* rad, interparticle friction angle phi (35 deg), [0, pi/2) */
+    double contact_modulus;   /* Pa, E_c (950e9): k_n = E_c 2 r1 r2 / (r1 + r2), > 0 */
+    double stiffness_ratio;   /* nu_c = k_t / k_n (1.0), >= 0 */
+    double cohesion;          /* Pa, c (6.8e9): bond limits c min(r)^2, >= 0 (0 = no bonds) */
+    double cohesion_factor;   /* multiplies c for a weak cell (1; paper's weak points 0.8), >= 0 */
+    double thickness;         /* m, out-of-plane length t of the discs (see Conventions), > 0 */
+    /* dynamics */
+    double damping;           /* local non-viscous damping coefficient, [0, 1) (0 = none) */
+    double dt_safety;         /* dt = dt_safety sqrt(m_min / k_n,max), (0, 1] */
+    double density_scaling;   /* factor >= 1 on all masses and inertias (1 = real inertia) */
+    double skin;              /* m, neighbour-list skin (0 = 0.1 radius_max), >= 0 */
+    double overlap_limit;     /* overlap / (r1 + r2) above which the cell counts as blown up */
+    /* packing recipe (rve_cell_prepare) */
+    uint64_t seed;            /* random seed: same seed, same bytes */
+    int n_particles;          /* standard discs inserted before rattler removal, >= 2 */
+    int n_large;              /* pre-inserted large discs, removed after bonding, >= 0 */
+    double large_factor;      /* large radius / mean standard radius, >= 1 */
+    double packing_friction;  /* rad, friction while compacting (0: frictionless) */
+    double packing_pressure;  /* Pa, isotropic pressure of the frictionless compaction, > 0 */
+    double confinement;       /* Pa, final isotropic pressure (compression positive), >= 0 */
+    double gas_porosity;      /* porosity of the random initial gas, (0.45, 0.95) */
+    int max_steps;            /* step budget of each preparation stage, > 0 */
+    rve_log_fn log;           /* progress messages, may be NULL (borrowed) */
+    void *log_user;           /* passed to log (borrowed) */
+} rve_params;
+
+/* One neighbour pair; a contact when state != 0. Read-only for the caller. */
+typedef struct rve_pair {
+    int i, j;                 /* disc indices, i < j */
+    int kx, ky;               /* periodic image of j: x_j + h (kx, ky) */
+    int state;                /* 0 = apart, 1 = frictional contact, 2 = intact bond */
+    double kn, kt;            /* N/m, contact stiffnesses */
+    double fmax;              /* N, bond strength c min(r)^2 (tension and shear adhesion) */
+    double fs;                /* N, shear force on j along t = perp(n) */
+    double fn;                /* N, normal force, compression positive */
+} rve_pair;
+
+/* Everything scalar that defines the state; no pointers, copied verbatim into images. */
+typedef struct rve_core {
+    rve_params params;        /* log and log_user are not part of an image */
+    int n;                    /* discs */
+    int n_pairs;              /* entries of pair[] in use */
+    int pair_high;            /* high-water mark of n_pairs */
+    int n_initial_contacts;   /* contacts at the reference state (N^l denominator) */
+    int n_broken;             /* bonds broken since the reference state */
+    int n_rebuilds;           /* neighbour-list rebuilds so far */
+    double h[4];              /* m, cell matrix, columns are the cell vectors */
+    double h_ref[4];          /* m, cell matrix of the reference configuration */
+    double H[4];              /* displacement gradient, h = (I + H) h_ref */
+    double h_nb[4];           /* m, cell matrix at the last neighbour rebuild */
+    double disp_bound;        /* m, bound on disc fluctuation travel since the rebuild */
+    double vmax;              /* m/s, largest fluctuation speed of the last step */
+    double dt;                /* s, time step */
+    double tanphi;            /* friction coefficient in force */
+    double sigma_raw[4];      /* Pa, unsymmetrised Love-Weber stress of the last step */
+    double solid_area;        /* m^2, sum of pi r^2 */
+    double rmax;              /* m, largest radius present */
+    double max_overlap;       /* largest overlap / (r1 + r2) of the last step */
+    double kn_max;            /* N/m, stiffest possible contact (time step) */
+    double time;              /* s, simulated time since the reference state */
+    long long steps;          /* DEM steps since the reference state */
+    uint64_t rng[4];          /* generator state (xoshiro256**) */
+} rve_core;
+
+typedef struct rve_cell {
+    rve_core s;
+    /* disc arrays, n each: hot */
+    double *x, *y, *th;       /* m, m, rad: position (may leave the cell until a rebuild), rotation */
+    double *vx, *vy, *om;     /* m/s, rad/s: fluctuation velocity (total = L x + v) */
+    double *fx, *fy, *tq;     /* N, N m: contact resultants of the last step */
+    /* cold */
+    double *r, *minv, *iinv;  /* m, 1/kg, 1/(kg m^2) */
+    rve_pair *pair;           /* n_pairs used, pair_cap allocated, sorted by (i, j) */
+    rve_pair *pair_tmp;       /* rebuild scratch, pair_cap */
+    int pair_cap;
+    int *bin_head, *bin_next; /* cell-list scratch */
+    int bin_cap;
+    double *block;            /* owner of the disc arrays */
+    rve_log_fn log;
+    void *log_user;
+} rve_cell;
+
+/* Mixed control for element tests: each H component is either strain-controlled
+   (its increment dH over the call) or servo-controlled to hold a stress component.
+   Component a (0..3) of H drives stress component a; 1 and 2 (shear) act together on
+   the symmetric part and hold sigma12. */
+typedef struct rve_control {
+    double dH[4];             /* increment of H over the call for strain-controlled components */
+    int servo[4];             /* 1 = servo-controlled component */
+    double stress[4];         /* Pa, tension positive: target for servo components */
+    double max_rate;          /* largest |dH| per step of a servo component (0 = 1e-5) */
+    double gain;              /* fraction of the stress error corrected per step (0 = 0.2) */
+} rve_control;
+
+/* Summary of the cell for the caller (all SI, tension-positive stress). */
+typedef struct rve_info {
+    double stress[4];         /* Pa, symmetrised Love-Weber stress */
+    double F[4];              /* deformation gradient I + H */
+    double porosity;          /* areal porosity 1 - sum(pi r^2) / A */
+    double coordination;      /* 2 contacts / discs */
+    double mean_rotation;     /* rad, mean disc rotation since the reference state */
+    double mean_abs_rotation; /* rad, mean |rotation| */
+    double unbalanced;        /* mean |resultant on a disc| / mean |contact force| */
+    double kinetic_energy;    /* J, fluctuation kinetic energy (translation + rotation) */
+    double dt;                /* s, time step */
+    double max_overlap;       /* largest overlap / (r1 + r2) */
+    double area;              /* m^2, cell area */
+    int n_discs, n_contacts, n_bonds, n_broken, n_initial_contacts;
+    int n_pairs, pair_high, n_rebuilds;
+    long long steps;
+} rve_info;
+
+/* Segment of the force network, for plotting (positions of both centres; j's
+   unwrapped image). */
+typedef struct rve_chain {
+    double x0, y0, x1, y1;    /* m */
+    double fn;                /* N, normal force, tension positive */
+    int bonded;               /* 1 = intact bond */
+} rve_chain;
+
+/* ---- helpers ---------------------------------------------------------------------- */
+RVE_API const char *rve_status_name(rve_status code);
+/* Paper's Table 1 and the recipe's defaults (see the field comments). */
+RVE_API void rve_params_default(rve_params *p);
+/* Validate every field; RVE_ERR_BAD_ARG names the first bad one. */
+RVE_API rve_status rve_params_check(const rve_params *p, rve_error *err);
+/* DEM steps for one increment: max(2, round(max|dH_ij| / 1e-5)). */
+RVE_API int rve_steps_for_increment(const double dH[4]);
+
+/* ---- create / destroy -------------------------------------------------------------- */
+/* Prepare the paper's packing from p (seed deterministic): random gas, frictionless
+   compaction at p->packing_pressure with the large discs, bonds on all contacts,
+   removal of the large discs and of rattlers (0 contacts), isotropic confinement at
+   p->confinement, then the reference state is set (H = 0, broken = 0). */
+RVE_API rve_status rve_cell_prepare(rve_cell *cell, const rve_params *p, rve_error *err);
+/* Cell from given discs: cell matrix h (columns = cell vectors), n discs (x, y, r
+   copied), and n_contacts listed pairs (ci, cj, bonded; may be NULL when 0) that
+   start as contacts, bonded where bonded[k] != 0. Other touching pairs become
+   frictional contacts. The current configuration becomes the reference. */
+RVE_API rve_status rve_cell_init_discs(rve_cell *cell, const rve_params *p, const double h[4],
+                                       int n, const double *x, const double *y,
+                                       const double *r, int n_contacts, const int *ci,
+                                       const int *cj, const int *bonded, rve_error *err);
+/* Read a cell in the plain exchange format ("cell a11 a12 a21 a22", "thickness t",
+   "discs N" + N lines "x y r", "contacts M" + M lines "i j bonded", '#' comments).
+   thickness > 0 overrides the file's thickness. */
+RVE_API rve_status rve_cell_import(rve_cell *cell, const rve_params *p, const char *path,
+                                   double thickness, rve_error *err);
+/* Deep copy of src into dst (dst freed first when it held a cell). */
+RVE_API rve_status rve_cell_copy(rve_cell *dst, const rve_cell *src, rve_error *err);
+RVE_API void rve_cell_free(rve_cell *cell);
+
+/* ---- run --------------------------------------------------------------------------- */
+/* Apply the displacement-gradient increment dH (full 2x2, rotation included) linearly
+   over n_steps DEM steps; the discs follow the homogeneous field plus their own
+   dynamics. Returns RVE_OK, RVE_ERR_BAD_ARG (cell unchanged) or RVE_ERR_DIVERGED. */
+RVE_API rve_status rve_cell_deform(rve_cell *cell, const double dH[4], int n_steps,
+                                   rve_error *err);
+/* Same with servo components (element tests): see rve_control. */
+RVE_API rve_status rve_cell_deform_mixed(rve_cell *cell, const rve_control *ctl, int n_steps,
+                                         rve_error *err);
+/* Zero all fluctuation velocities (a cell at rest; used before affine probes). */
+RVE_API void rve_cell_set_at_rest(rve_cell *cell);
+/* Make the current configuration the reference: H = 0, rotations, broken count and
+   step count zeroed, initial contacts = current contacts. */
+RVE_API void rve_cell_set_reference(rve_cell *cell);
+/* Change the damping coefficient, [0, 1). */
+RVE_API rve_status rve_cell_set_damping(rve_cell *cell, double damping, rve_error *err);
+
+/* ---- query ------------------------------------------------------------------------- */
+RVE_API void rve_cell_info(const rve_cell *cell, rve_info *out);
+RVE_API void rve_cell_stress(const rve_cell *cell, double sigma[4]);
+/* Affine contact tangent D = d sigma / d H (16 doubles, see Conventions): normal and
+   tangential springs of every contact (bonded, frictional and sliding alike; the
+   tangential direction is perp(n)), plus the geometric terms of the present forces
+   (turning of the contact frame, stretch of the branch vector, change of volume). */
+RVE_API void rve_cell_tangent(const rve_cell *cell, double D[16]);
+RVE_API double rve_cell_porosity(const rve_cell *cell);
+/* Up to cap segments of the contact network into out; returns the number of
+   contacts (may exceed cap). */
+RVE_API int rve_cell_force_chains(const rve_cell *cell, rve_chain *out, int cap);
+/* Consistency check: finite values, indices in range, pair keys sorted and unique. */
+RVE_API rve_status rve_cell_validate(const rve_cell *cell, rve_error *err);
+
+/* ---- save / restore ---------------------------------------------------------------- */
+/* Bytes of the state image of cell. */
+RVE_API size_t rve_cell_state_size(const rve_cell *cell);
+/* Write the image (magic, version, sizes, checksum, full state) into buf of cap
+   bytes; buf == NULL only reports the size in *size. */
+RVE_API rve_status rve_cell_save(const rve_cell *cell, void *buf, size_t cap, size_t *size,
+                                 rve_error *err);
+/* Restore a cell from an image, exact to the bit; allocates when cell is empty or
+   its arrays are too small. On error the cell is untouched. */
+RVE_API rve_status rve_cell_restore(rve_cell *cell, const void *buf, size_t size,
+                                    rve_error *err);
+RVE_API rve_status rve_cell_save_file(const rve_cell *cell, const char *path, rve_error *err);
+RVE_API rve_status rve_cell_load_file(rve_cell *cell, const char *path, rve_error *err);
+
+#ifdef __cplusplus
+}
+#endif
+#endif /* RVE_H_INCLUDED */
+
+/* ===================================================================================== */
+#ifdef RVE_IMPLEMENTATION
+#ifndef RVE_IMPLEMENTATION_DONE
+#define RVE_IMPLEMENTATION_DONE
+
+#include <math.h>
+#include <stdarg.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#if defined(RVE_MALLOC) && !defined(RVE_FREE) || !defined(RVE_MALLOC) && defined(RVE_FREE)
+#error "rve.h: define both RVE_MALLOC and RVE_FREE, or neither"
+#endif
+#ifndef RVE_MALLOC
+#define RVE_MALLOC(size) malloc(size)
+#define RVE_FREE(ptr) free(ptr)
+#endif
+#ifndef RVE_ASSERT
+#include <assert.h>
+#define RVE_ASSERT(x) assert(x)
+#endif
+
+#define RVE__PI 3.14159265358979323846
+#define RVE__MAGIC 0x3145565244454d46ull /* "FMDERVE1" little-endian */
+#define RVE__IMAGE_VERSION 1u
+
+static const char *const rve__status_names[] = {
+#define RVE__NAME(name, text) #name ": " text,
+    RVE_STATUS_LIST(RVE__NAME)
+#undef RVE__NAME
+};
+
+RVE_API const char *rve_status_name(rve_status code)
+{
+    if ((int)code < 0 || code >= RVE_STATUS_COUNT) return "RVE_?: unknown status";
+    return rve__status_names[code];
+}
+
+static rve_status rve__fail(rve_error *err, rve_status code, const char *fmt, ...)
+{
+    if (err) {
+        va_list ap;
+        va_start(ap, fmt);
+        err->code = code;
+        vsnprintf(err->message, sizeof err->message, fmt, ap);
+        va_end(ap);
+    }
+    return code;
+}
+
+static void rve__log(const rve_cell *c, const char *fmt, ...)
+{
+    char buf[256];
+    va_list ap;
+    if (!c->log) return;
+    va_start(ap, fmt);
+    vsnprintf(buf, sizeof buf, fmt, ap);
+    va_end(ap);
+    c->log(c->log_user, buf);
+}
+
+/* ---- random numbers: splitmix64 seeding, xoshiro256** ------------------------------ */
+static uint64_t rve__splitmix(uint64_t *s)
+{
+    uint64_t z = (*s += 0x9e3779b97f4a7c15ull);
+    z = (z ^ (z >> 30)) * 0xbf58476d1ce4e5b9ull;
+    z = (z ^ (z >> 27)) * 0x94d049bb133111ebull;
+    return z ^ (z >> 31);
+}
+static uint64_t rve__rotl(uint64_t x, int k) { return (x << k) | (x >> (64 - k)); }
+static uint64_t rve__rng_next(uint64_t s[4])
+{
+    uint64_t result = rve__rotl(s[1] * 5, 7) * 9, t = s[1] << 17;
+    s[2] ^= s[0]; s[3] ^= s[1]; s[1] ^= s[2]; s[0] ^= s[3];
+    s[2] ^= t; s[3] = rve__rotl(s[3], 45);
+    return result;
+}
+static double rve__rng_uniform(uint64_t s[4])
+{
+    return (double)(rve__rng_next(s) >> 11) * (1.0 / 9007199254740992.0);
+}
+
+/* ---- small 2x2 algebra ------------------------------------------------------------ */
+static double rve__det2(const double a[4]) { return a[0] * a[3] - a[1] * a[2]; }
+static void rve__inv2(const double a[4], double b[4])
+{
+    double d = rve__det2(a);
+    b[0] = a[3] / d; b[1] = -a[1] / d; b[2] = -a[2] / d; b[3] = a[0] / d;
+}
+static void rve__mul2(const double a[4], const double b[4], double c[4])
+{
+    double c0 = a[0] * b[0] + a[1] * b[2], c1 = a[0] * b[1] + a[1] * b[3];
+    double c2 = a[2] * b[0] + a[3] * b[2], c3 = a[2] * b[1] + a[3] * b[3];
+    c[0] = c0; c[1] = c1; c[2] = c2; c[3] = c3;
+}
+
+/* ---- params ------------------------------------------------------------------------ */
+RVE_API void rve_params_default(rve_params *p)
+{
+    memset(p, 0, sizeof *p);
+    p->radius_min = 0.2e-3;
+    p->radius_max = 0.3e-3;
+    p->density = 2650.0;
+    p->friction = 35.0 * RVE__PI / 180.0;
+    p->contact_modulus = 950e9;
+    p->stiffness_ratio = 1.0;
+    p->cohesion = 6.8e9;
+    p->cohesion_factor = 1.0;
+    p->thickness = 8.0e-3;
+    p->damping = 0.2;
+    p->dt_safety = 0.3;
+    p->density_scaling = 1.0;
+    p->skin = 0.0;
+    p->overlap_limit = 0.1;
+    p->seed = 1;
+    p->n_particles = 788;
+    p->n_large = 16;
+    p->large_factor = 3.0;
+    p->packing_friction = 0.0;
+    p->packing_pressure = 1e6;
+    p->confinement = 40e6;
+    p->gas_porosity = 0.6;
+    p->max_steps = 400000;
+}
+
+#define RVE__REQ(cond, ...) do { if (!(cond)) return rve__fail(err, RVE_ERR_BAD_ARG, __VA_ARGS__); } while (0)
+
+RVE_API rve_status rve_params_check(const rve_params *p, rve_error *err)
+{
+    RVE__REQ(p, "params: NULL pointer");
+    RVE__REQ(isfinite(p->radius_min) && p->radius_min > 0, "params.radius_min = %g m: must be finite and > 0", p->radius_min);
+    RVE__REQ(isfinite(p->radius_max) && p->radius_max >= p->radius_min, "params.radius_max = %g m: must be finite and >= radius_min = %g m", p->radius_max, p->radius_min);
+    RVE__REQ(isfinite(p->density) && p->density > 0, "params.density = %g kg/m^3: must be finite and > 0", p->density);
+    RVE__REQ(isfinite(p->friction) && p->friction >= 0 && p->friction < 0.5 * RVE__PI, "params.friction = %g rad: must be in [0, pi/2)", p->friction);
+    RVE__REQ(isfinite(p->contact_modulus) && p->contact_modulus > 0, "params.contact_modulus = %g Pa: must be finite and > 0", p->contact_modulus);
+    RVE__REQ(isfinite(p->stiffness_ratio) && p->stiffness_ratio >= 0, "params.stiffness_ratio = %g: must be finite and >= 0", p->stiffness_ratio);
+    RVE__REQ(isfinite(p->cohesion) && p->cohesion >= 0, "params.cohesion = %g Pa: must be finite and >= 0", p->cohesion);
+    RVE__REQ(isfinite(p->cohesion_factor) && p->cohesion_factor >= 0, "params.cohesion_factor = %g: must be finite and >= 0", p->cohesion_factor);
+    RVE__REQ(isfinite(p->thickness) && p->thickness > 0, "params.thickness = %g m: must be finite and > 0", p->thickness);
+    RVE__REQ(isfinite(p->damping) && p->damping >= 0 && p->damping < 1, "params.damping = %g: must be in [0, 1)", p->damping);
+    RVE__REQ(isfinite(p->dt_safety) && p->dt_safety > 0 && p->dt_safety <= 1, "params.dt_safety = %g: must be in (0, 1]", p->dt_safety);
+    RVE__REQ(isfinite(p->density_scaling) && p->density_scaling >= 1, "params.density_scaling = %g: must be finite and >= 1", p->density_scaling);
+    RVE__REQ(isfinite(p->skin) && p->skin >= 0, "params.skin = %g m: must be finite and >= 0", p->skin);
+    RVE__REQ(isfinite(p->overlap_limit) && p->overlap_limit > 0 && p->overlap_limit < 1, "params.overlap_limit = %g: must be in (0, 1)", p->overlap_limit);
+    RVE__REQ(p->n_particles >= 2 && p->n_particles <= 10000000, "params.n_particles = %d: must be in [2, 1e7]", p->n_particles);
+    RVE__REQ(p->n_large >= 0 && p->n_large <= 10000000, "params.n_large = %d: must be in [0, 1e7]", p->n_large);
+    RVE__REQ(isfinite(p->large_factor) && p->large_factor >= 1 && p->large_factor <= 100, "params.large_factor = %g: must be in [1, 100]", p->large_factor);
+    RVE__REQ(isfinite(p->packing_friction) && p->packing_friction >= 0 && p->packing_friction < 0.5 * RVE__PI, "params.packing_friction = %g rad: must be in [0, pi/2)", p->packing_friction);
+    RVE__REQ(isfinite(p->packing_pressure) && p->packing_pressure > 0, "params.packing_pressure = %g Pa: must be finite and > 0", p->packing_pressure);
+    RVE__REQ(isfinite(p->confinement) && p->confinement >= 0, "params.confinement = %g Pa: must be finite and >= 0", p->confinement);
+    RVE__REQ(isfinite(p->gas_porosity) && p->gas_porosity > 0.45 && p->gas_porosity < 0.95, "params.gas_porosity = %g: must be in (0.45, 0.95)", p->gas_porosity);
+    RVE__REQ(p->max_steps > 0, "params.max_steps = %d: must be > 0", p->max_steps);
+    return RVE_OK;
+}
+
+RVE_API int rve_steps_for_increment(const double dH[4])
+{
+    double m = 0;
+    for (int k = 0; k < 4; k++) {
+        double a = fabs(dH[k]);
+        if (a > m) m = a; /* NaN never wins, so it falls back to the minimum */
+    }
+    double s = floor(m / 1e-5 + 0.5);
+    if (!(s < 1e9)) s = 1e9;
+    return s < 2 ? 2 : (int)s;
+}
+
+/* ---- allocation -------------------------------------------------------------------- */
+#define RVE__DISC_ARRAYS 12
+
+static void rve__set_disc_pointers(rve_cell *c, double *block, int n)
+{
+    double **arr[RVE__DISC_ARRAYS] = { &c->x, &c->y, &c->th, &c->vx, &c->vy, &c->om,
+                                       &c->fx, &c->fy, &c->tq, &c->r, &c->minv, &c->iinv };
+    for (int k = 0; k < RVE__DISC_ARRAYS; k++) *arr[k] = block + (size_t)k * (size_t)n;
+    c->block = block;
+}
+
+RVE_API void rve_cell_free(rve_cell *cell)
+{
+    if (!cell) return;
+    if (cell->block) RVE_FREE(cell->block);
+    if (cell->pair) RVE_FREE(cell->pair);
+    if (cell->pair_tmp) RVE_FREE(cell->pair_tmp);
+    if (cell->bin_head) RVE_FREE(cell->bin_head);
+    memset(cell, 0, sizeof *cell);
+}
+
+/* Allocate a cell's arrays into tmp (zeroed before), so failures leave nothing behind. */
+static rve_status rve__alloc(rve_cell *t, int n, int pair_cap, rve_error *err)
+{
+    size_t nd = (size_t)n;
+    if (n <= 0 || n > 100000000 || pair_cap <= 0 || pair_cap > 1000000000)
+        return rve__fail(err, RVE_ERR_BAD_ARG, "cell size n = %d discs, %d pairs: out of range", n, pair_cap);
+    int bin_cap = 4 * n + 64;
+    double *block = (double *)RVE_MALLOC(sizeof(double) * RVE__DISC_ARRAYS * nd);
+    rve_pair *p1 = (rve_pair *)RVE_MALLOC(sizeof(rve_pair) * (size_t)pair_cap);
+    rve_pair *p2 = (rve_pair *)RVE_MALLOC(sizeof(rve_pair) * (size_t)pair_cap);
+    int *bins = (int *)RVE_MALLOC(sizeof(int) * ((size_t)bin_cap + nd));
+    if (!block || !p1 || !p2 || !bins) {
+        if (block) RVE_FREE(block);
+        if (p1) RVE_FREE(p1);
+        if (p2) RVE_FREE(p2);
+        if (bins) RVE_FREE(bins);
+        return rve__fail(err, RVE_ERR_NO_MEMORY, "cell of %d discs and %d pairs: allocation failed", n, pair_cap);
+    }
+    memset(block, 0, sizeof(double) * RVE__DISC_ARRAYS * nd);
+    memset(p1, 0, sizeof(rve_pair) * (size_t)pair_cap);
+    rve__set_disc_pointers(t, block, n);
+    t->pair = p1;
+    t->pair_tmp = p2;
+    t->pair_cap = pair_cap;
+    t->bin_head = bins;
+    t->bin_next = bins + bin_cap;
+    t->bin_cap = bin_cap;
+    return RVE_OK;
+}
+
+/* Grow the pair arrays between steps, keeping the used entries. */
+static rve_status rve__grow_pairs(rve_cell *c, int need, rve_error *err)
+{
+    int cap = c->pair_cap;
+    while (cap < need) cap = cap + cap / 2 + 16;
+    rve_pair *p1 = (rve_pair *)RVE_MALLOC(sizeof(rve_pair) * (size_t)cap);
+    rve_pair *p2 = (rve_pair *)RVE_MALLOC(sizeof(rve_pair) * (size_t)cap);
+    if (!p1 || !p2) {
+        if (p1) RVE_FREE(p1);
+        if (p2) RVE_FREE(p2);
+        return rve__fail(err, RVE_ERR_NO_MEMORY, "growing the pair list to %d entries failed", cap);
+    }
+    memcpy(p1, c->pair, sizeof(rve_pair) * (size_t)c->s.n_pairs);
+    RVE_FREE(c->pair);
+    RVE_FREE(c->pair_tmp);
+    c->pair = p1;
+    c->pair_tmp = p2;
+    c->pair_cap = cap;
+    return RVE_OK;
+}
+
+/* ---- per-pair constants ------------------------------------------------------------ */
+static void rve__pair_constants(const rve_cell *c, rve_pair *q)
+{
+    const rve_params *p = &c->s.params;
+    double r1 = c->r[q->i], r2 = c->r[q->j], rm = r1 < r2 ? r1 : r2;
+    q->kn = p->contact_modulus * 2.0 * r1 * r2 / (r1 + r2);
+    q->kt = p->stiffness_ratio * q->kn;
+    q->fmax = p->cohesion * p->cohesion_factor * rm * rm;
+}
+
+static double rve__skin(const rve_cell *c)
+{
+    const rve_params *p = &c->s.params;
+    return p->skin > 0 ? p->skin : 0.1 * p->radius_max;
+}
+
+/* Masses, inertias and the time step from the radii (fixed for the cell's life, so
+   the step does not depend on the momentary contact network). */
+static void rve__masses(rve_cell *c)
+{
+    const rve_params *p = &c->s.params;
+    double mmin = INFINITY, rmax = 0, area = 0;
+    for (int i = 0; i < c->s.n; i++) {
+        double r = c->r[i];
+        double m = p->density * p->density_scaling * RVE__PI * r * r * p->thickness;
+        c->minv[i] = 1.0 / m;
+        c->iinv[i] = 2.0 / (m * r * r);
+        if (m < mmin) mmin = m;
+        if (r > rmax) rmax = r;
+        area += RVE__PI * r * r;
+    }
+    c->s.rmax = rmax;
+    c->s.solid_area = area;
+    /* the stiffest contact is between two of the largest discs: k = E_c r_max */
+    c->s.kn_max = p->contact_modulus * rmax;
+    c->s.dt = p->dt_safety * sqrt(mmin / c->s.kn_max);
+}
+
+/* ---- neighbour list ------------------------------------------------------------------ */
+static int rve__pair_cmp(const void *a, const void *b)
+{
+    const rve_pair *p = (const rve_pair *)a, *q = (const rve_pair *)b;
+    if (p->i != q->i) return p->i < q->i ? -1 : 1;
+    if (p->j != q->j) return p->j < q->j ? -1 : 1;
+    return 0;
+}
+
+/* Widths of the cell across its two directions (area / length of the other vector). */
+static void rve__widths(const double h[4], double *w1, double *w2)
+{
+    double a = fabs(rve__det2(h));
+    double l1 = sqrt(h[0] * h[0] + h[2] * h[2]), l2 = sqrt(h[1] * h[1] + h[3] * h[3]);
+    *w1 = a / l2;
+    *w2 = a / l1;
+}
+
+/* Try to add the minimum-image pair (i, j) to pair_tmp[*m] if closer than cutoff. */
+static int rve__try_pair(rve_cell *c, const double *sx, const double *sy, int i, int j,
+                         double skin, int force, int *m)
+{
+    const double *h = c->s.h;
+    double dsx = sx[j] - sx[i], dsy = sy[j] - sy[i];
+    double kx = -floor(dsx + 0.5), ky = -floor(dsy + 0.5);
+    double ux = dsx + kx, uy = dsy + ky;
+    double lx = h[0] * ux + h[1] * uy, ly = h[2] * ux + h[3] * uy;
+    double cut = c->r[i] + c->r[j] + skin;
+    if (!force && lx * lx + ly * ly >= cut * cut) return 0;
+    if (*m >= c->pair_cap) { (*m)++; return 1; }
+    rve_pair *q = &c->pair_tmp[*m];
+    memset(q, 0, sizeof *q);
+    q->i = i; q->j = j; q->kx = (int)kx; q->ky = (int)ky;
+    rve__pair_constants(c, q);
+    (*m)++;
+    return 1;
+}
+
+/* Rebuild the Verlet list: wrap discs into the cell, find all pairs closer than
+   r_i + r_j + skin with a cell list, keep every live contact (a stretched bond may
+   be farther), carry the contact history over by pair key. */
+static rve_status rve__rebuild(rve_cell *c, rve_error *err)
+{
+    int n = c->s.n;
+    const double *h = c->s.h;
+    double hi[4], skin = rve__skin(c), cut = 2.0 * c->s.rmax + skin;
+    double w1, w2;
+    rve__inv2(h, hi);
+    rve__widths(h, &w1, &w2);
+    if (!(w1 > 2.0 * cut && w2 > 2.0 * cut))
+        return rve__fail(err, RVE_ERR_DIVERGED, "cell widths %.3g m, %.3g m: must exceed twice the contact range %.3g m", w1, w2, cut);
+    /* reduced coordinates stored temporarily in fx, fy (overwritten by the next force pass) */
+    double *sx = c->fx, *sy = c->fy;
+    for (int i = 0; i < n; i++) {
+        double s1 = hi[0] * c->x[i] + hi[1] * c->y[i], s2 = hi[2] * c->x[i] + hi[3] * c->y[i];
+        double k1 = floor(s1), k2 = floor(s2);
+        if (k1 != 0 || k2 != 0) {
+            c->x[i] -= h[0] * k1 + h[1] * k2;
+            c->y[i] -= h[2] * k1 + h[3] * k2;
+            s1 = hi[0] * c->x[i] + hi[1] * c->y[i];
+            s2 = hi[2] * c->x[i] + hi[3] * c->y[i];
+            s1 -= floor(s1);
+            s2 -= floor(s2);
+        }
+        sx[i] = s1; sy[i] = s2;
+    }
+    int m = 0;
+    int nb1 = (int)(w1 / cut), nb2 = (int)(w2 / cut);
+    while ((long)nb1 * nb2 > c->bin_cap) { if (nb1 > nb2) nb1--; else nb2--; }
+    if (nb1 >= 3 && nb2 >= 3) {
+        int nbin = nb1 * nb2;
+        for (int b = 0; b < nbin; b++) c->bin_head[b] = -1;
+        /* insert in reverse so each bin lists its discs in increasing index */
+        for (int i = n - 1; i >= 0; i--) {
+            int b1 = (int)(sx[i] * nb1), b2 = (int)(sy[i] * nb2);
+            if (b1 >= nb1) b1 = nb1 - 1;
+            if (b2 >= nb2) b2 = nb2 - 1;
+            if (b1 < 0) b1 = 0;
+            if (b2 < 0) b2 = 0;
+            int b = b1 * nb2 + b2;
+            c->bin_next[i] = c->bin_head[b];
+            c->bin_head[b] = i;
+        }
+        for (int b1 = 0; b1 < nb1; b1++)
+            for (int b2 = 0; b2 < nb2; b2++)
+                for (int i = c->bin_head[b1 * nb2 + b2]; i >= 0; i = c->bin_next[i])
+                    for (int d1 = -1; d1 <= 1; d1++)
+                        for (int d2 = -1; d2 <= 1; d2++) {
+                            int e1 = (b1 + d1 + nb1) % nb1, e2 = (b2 + d2 + nb2) % nb2;
+                            for (int j = c->bin_head[e1 * nb2 + e2]; j >= 0; j = c->bin_next[j])
+                                if (j > i) rve__try_pair(c, sx, sy, i, j, skin, 0, &m);
+                        }
+    } else {
+        for (int i = 0; i < n; i++)
+            for (int j = i + 1; j < n; j++) rve__try_pair(c, sx, sy, i, j, skin, 0, &m);
+    }
+    if (m > c->pair_cap) {
+        rve_status st = rve__grow_pairs(c, m + m / 4 + 16, err);
+        if (st) return st;
+        return rve__rebuild(c, err);
+    }
+    qsort(c->pair_tmp, (size_t)m, sizeof(rve_pair), rve__pair_cmp);
+    /* carry history over; contacts that fell out of range are appended */
+    int a = 0, extra = 0, m0 = m;
+    for (int k = 0; k < c->s.n_pairs; k++) {
+        const rve_pair *o = &c->pair[k];
+        if (!o->state) continue;
+        while (a < m0 && rve__pair_cmp(&c->pair_tmp[a], o) < 0) a++;
+        if (a < m0 && rve__pair_cmp(&c->pair_tmp[a], o) == 0) {
+            rve_pair *q = &c->pair_tmp[a];
+            q->state = o->state; q->fs = o->fs; q->fn = o->fn;
+            q->kn = o->kn; q->kt = o->kt; q->fmax = o->fmax;
+        } else {
+            int mm = m;
+            rve__try_pair(c, sx, sy, o->i, o->j, skin, 1, &m);
+            if (m > c->pair_cap) {
+                rve_status st = rve__grow_pairs(c, m + m / 4 + 16, err);
+                if (st) return st;
+                return rve__rebuild(c, err);
+            }
+            rve_pair *q = &c->pair_tmp[mm];
+            q->state = o->state; q->fs = o->fs; q->fn = o->fn;
+            q->kn = o->kn; q->kt = o->kt; q->fmax = o->fmax;
+            extra++;
+        }
+    }
+    if (extra) qsort(c->pair_tmp, (size_t)m, sizeof(rve_pair), rve__pair_cmp);
+    rve_pair *t = c->pair; c->pair = c->pair_tmp; c->pair_tmp = t;
+    c->s.n_pairs = m;
+    if (m > c->s.pair_high) c->s.pair_high = m;
+    memcpy(c->s.h_nb, h, sizeof c->s.h_nb);
+    c->s.disp_bound = 0;
+    c->s.n_rebuilds++;
+    /* the scratch use of fx, fy: clear so that resultants are never stale coordinates */
+    memset(c->fx, 0, sizeof(double) * (size_t)n);
+    memset(c->fy, 0, sizeof(double) * (size_t)n);
+    return RVE_OK;
+}
+
+/* Rebuild when a pair that was beyond r_i + r_j + skin could now touch: fluctuation
+   travel of both discs plus the affine change of any branch vector shorter than the
+   list's range. */
+static int rve__need_rebuild(const rve_cell *c)
+{
+    double hi[4], M[4];
+    rve__inv2(c->s.h_nb, hi);
+    rve__mul2(c->s.h, hi, M);
+    M[0] -= 1.0; M[3] -= 1.0;
+    double strain = sqrt(M[0] * M[0] + M[1] * M[1] + M[2] * M[2] + M[3] * M[3]);
+    double skin = rve__skin(c), range = 2.0 * c->s.rmax + skin;
+    return 2.0 * c->s.disp_bound + strain * range > skin;
+}
+
+/* ---- the DEM step -------------------------------------------------------------------- */
+/* Contact forces at the current positions. A is the affine increment of this step
+   (x -> (I + A) x), wa its spin; the tangential displacement increment of a contact
+   is t . (A l + dt (v_j - v_i)) - (a_i dth_i + a_j dth_j) with lever arms a to the
+   middle of the overlap, a_i + a_j = d, so a rigid rotation shears no contact. */
+static void rve__forces(rve_cell *c, const double A[4], double wa)
+{
+    const int n = c->s.n, np = c->s.n_pairs;
+    const double *h = c->s.h, dt = c->s.dt, tanphi = c->s.tanphi;
+    const double *x = c->x, *y = c->y, *r = c->r, *vx = c->vx, *vy = c->vy, *om = c->om;
+    double *fx = c->fx, *fy = c->fy, *tq = c->tq;
+    double s0 = 0, s1 = 0, s2 = 0, s3 = 0, ovmax = 0;
+    int broken = 0;
+    memset(fx, 0, sizeof(double) * (size_t)n);
+    memset(fy, 0, sizeof(double) * (size_t)n);
+    memset(tq, 0, sizeof(double) * (size_t)n);
+    /* pairs are sorted by i: disc i's share is summed in registers and stored once */
+    int icur = np > 0 ? c->pair[0].i : 0;
+    double fxi = 0, fyi = 0, tqi = 0;
+    for (int k = 0; k < np; k++) {
+        rve_pair *q = &c->pair[k];
+        const int i = q->i, j = q->j;
+        if (i != icur) {
+            fx[icur] += fxi; fy[icur] += fyi; tq[icur] += tqi;
+            fxi = fyi = tqi = 0;
+            icur = i;
+        }
+        double lx = x[j] - x[i], ly = y[j] - y[i];
+        if (q->kx | q->ky) {
+            lx += h[0] * q->kx + h[1] * q->ky;
+            ly += h[2] * q->kx + h[3] * q->ky;
+        }
+        const double d2 = lx * lx + ly * ly, R = r[i] + r[j];
+        int st = q->state;
+        if (st == 0 && d2 >= R * R) continue;
+        const double d = sqrt(d2), ov = R - d;
+        if (st == 1 && ov <= 0) { q->state = 0; q->fs = 0; q->fn = 0; continue; }
+        const double inv = 1.0 / d, nx = lx * inv, ny = ly * inv, tx = -ny, ty = nx;
+        const double ai = r[i] - 0.5 * ov, aj = r[j] - 0.5 * ov;
+        const double dlx = A[0] * lx + A[1] * ly + dt * (vx[j] - vx[i]);
+        const double dly = A[2] * lx + A[3] * ly + dt * (vy[j] - vy[i]);
+        const double dut = tx * dlx + ty * dly - (ai * (wa + dt * om[i]) + aj * (wa + dt * om[j]));
+        double fs = (st ? q->fs : 0.0) - q->kt * dut;
+        double fn = q->kn * ov;
+        if (st == 0) st = 1;
+        if (st == 2 && (-fn > q->fmax || fabs(fs) > q->fmax + fn * tanphi)) {
+            st = 1;
+            broken++;
+            if (ov <= 0) { q->state = 0; q->fs = 0; q->fn = 0; continue; }
+        }
+        if (st == 1) {
+            double lim = fn * tanphi;
+            if (fabs(fs) > lim) fs = fs < 0 ? -lim : lim;
+        }
+        q->state = st; q->fs = fs; q->fn = fn;
+        const double fjx = fn * nx + fs * tx, fjy = fn * ny + fs * ty;
+        fxi -= fjx; fyi -= fjy; tqi -= ai * fs;
+        fx[j] += fjx; fy[j] += fjy; tq[j] -= aj * fs;
+        s0 -= fjx * lx; s1 -= fjx * ly; s2 -= fjy * lx; s3 -= fjy * ly;
+        const double ovr = ov / R;
+        if (ovr > ovmax) ovmax = ovr;
+    }
+    if (np > 0) { fx[icur] += fxi; fy[icur] += fyi; tq[icur] += tqi; }
+    const double V = fabs(rve__det2(h)) * c->s.params.thickness;
+    c->s.sigma_raw[0] = s0 / V; c->s.sigma_raw[1] = s1 / V;
+    c->s.sigma_raw[2] = s2 / V; c->s.sigma_raw[3] = s3 / V;
+    c->s.max_overlap = ovmax;
+    c->s.n_broken += broken;
+}
+
+/* Leapfrog update of the fluctuation velocities with local (non-viscous) damping:
+   each force component is reduced by damping * |f| when it drives the motion and
+   increased when it opposes it. Returns the sum of squared speeds (a NaN detector). */
+static double rve__velocities(rve_cell *c)
+{
+    const int n = c->s.n;
+    const double dt = c->s.dt, al = c->s.params.damping, hdt = 0.5 * dt;
+    double *vx = c->vx, *vy = c->vy, *om = c->om;
+    const double *fx = c->fx, *fy = c->fy, *tq = c->tq, *minv = c->minv, *iinv = c->iinv;
+    double vmax2 = 0, sum = 0;
+    for (int i = 0; i < n; i++) {
+        double ax = fx[i] * minv[i], ay = fy[i] * minv[i], aw = tq[i] * iinv[i];
+        if (al > 0) {
+            double sx = ax * (vx[i] + hdt * ax), sy = ay * (vy[i] + hdt * ay), sw = aw * (om[i] + hdt * aw);
+            /* sign() from comparisons, not branches: the signs are random */
+            ax *= 1.0 - al * (double)((sx > 0) - (sx < 0));
+            ay *= 1.0 - al * (double)((sy > 0) - (sy < 0));
+            aw *= 1.0 - al * (double)((sw > 0) - (sw < 0));
+        }
+        vx[i] += dt * ax; vy[i] += dt * ay; om[i] += dt * aw;
+        double v2 = vx[i] * vx[i] + vy[i] * vy[i];
+        if (v2 > vmax2) vmax2 = v2;
+        sum += v2 + om[i] * om[i];
+    }
+    c->s.vmax = sqrt(vmax2);
+    return sum;
+}
+
+/* Servo stiffness estimate d sigma_aa / d H_aa from the contact springs. */
+static void rve__servo_stiffness(const rve_cell *c, double K[4])
+{
+    const double *h = c->s.h;
+    double k0 = 0, k3 = 0, k1 = 0;
+    for (int k = 0; k < c->s.n_pairs; k++) {
+        const rve_pair *q = &c->pair[k];
+        if (!q->state) continue;
+        double ox = h[0] * q->kx + h[1] * q->ky, oy = h[2] * q->kx + h[3] * q->ky;
+        double lx = c->x[q->j] + ox - c->x[q->i], ly = c->y[q->j] + oy - c->y[q->i];
+        double d2 = lx * lx + ly * ly;
+        if (d2 <= 0) continue;
+        double nx2 = lx * lx / d2, ny2 = ly * ly / d2;
+        k0 += lx * lx * (q->kn * nx2 + q->kt * ny2);
+        k3 += ly * ly * (q->kn * ny2 + q->kt * nx2);
+        k1 += (q->kn * nx2 * ny2 + 0.25 * q->kt * (nx2 - ny2) * (nx2 - ny2)) * d2;
+    }
+    double V = fabs(rve__det2(h)) * c->s.params.thickness;
+    K[0] = k0 / V; K[3] = k3 / V; K[1] = K[2] = 2.0 * k1 / V;
+}
+
+typedef struct rve__drive {
+    double dH[4];
+    int servo[4];
+    double target[4];
+    double max_rate, gain;
+} rve__drive;
+
+static rve_status rve__run(rve_cell *c, const rve__drive *dv, int n_steps, rve_error *err)
+{
+    double H0[4], Hs[4], K[4] = { 0, 0, 0, 0 };
+    int any_servo = dv->servo[0] || dv->servo[1] || dv->servo[2] || dv->servo[3];
+    memcpy(H0, c->s.H, sizeof H0);
+    memcpy(Hs, c->s.H, sizeof Hs);
+    for (int k = 0; k < n_steps; k++) {
+        double Hn[4], hn[4], hi[4], A[4];
+        if (any_servo && k % 50 == 0) rve__servo_stiffness(c, K);
+        for (int a = 0; a < 4; a++) {
+            if (!dv->servo[a]) Hn[a] = H0[a] + dv->dH[a] * ((double)(k + 1) / (double)n_steps);
+            else Hn[a] = Hs[a];
+        }
+        if (any_servo) {
+            double sig[4];
+            rve_cell_stress(c, sig);
+            for (int a = 0; a < 4; a += 3) {
+                if (!dv->servo[a]) continue;
+                double rate = K[a] > 0 ? dv->gain * (dv->target[a] - sig[a]) / K[a]
+                                       : (dv->target[a] - sig[a] > 0 ? dv->max_rate : -dv->max_rate);
+                if (rate > dv->max_rate) rate = dv->max_rate;
+                if (rate < -dv->max_rate) rate = -dv->max_rate;
+                Hn[a] = Hs[a] + rate;
+            }
+            if (dv->servo[1] || dv->servo[2]) {
+                double e = dv->target[1] - 0.5 * (sig[1] + sig[2]);
+                double rate = K[1] > 0 ? dv->gain * e / K[1] : (e > 0 ? dv->max_rate : -dv->max_rate);
+                if (rate > dv->max_rate) rate = dv->max_rate;
+                if (rate < -dv->max_rate) rate = -dv->max_rate;
+                Hn[1] = Hs[1] + 0.5 * rate;
+                Hn[2] = Hs[2] + 0.5 * rate;
+            }
+        }
+        memcpy(Hs, Hn, sizeof Hs);
+        double F[4] = { 1 + Hn[0], Hn[1], Hn[2], 1 + Hn[3] };
+        rve__mul2(F, c->s.h_ref, hn);
+        rve__inv2(c->s.h, hi);
+        rve__mul2(hn, hi, A);
+        A[0] -= 1.0; A[3] -= 1.0;
+        const double wa = 0.5 * (A[2] - A[1]), dt = c->s.dt;
+        if (!(rve__det2(hn) > 0))
+            return rve__fail(err, RVE_ERR_DIVERGED, "step %lld: cell matrix det = %g m^2: the cell inverted", c->s.steps, rve__det2(hn));
+        /* positions: affine map plus fluctuation travel */
+        {
+            const int n = c->s.n;
+            double *x = c->x, *y = c->y, *th = c->th;
+            const double *vx = c->vx, *vy = c->vy, *om = c->om;
+            for (int i = 0; i < n; i++) {
+                double xi = x[i], yi = y[i];
+                x[i] = xi + A[0] * xi + A[1] * yi + dt * vx[i];
+                y[i] = yi + A[2] * xi + A[3] * yi + dt * vy[i];
+                th[i] += wa + dt * om[i];
+            }
+        }
+        memcpy(c->s.h, hn, sizeof hn);
+        memcpy(c->s.H, Hn, sizeof Hn);
+        c->s.disp_bound += dt * c->s.vmax;
+        if (rve__need_rebuild(c)) {
+            rve_status st = rve__rebuild(c, err);
+            if (st) return st;
+        }
+        rve__forces(c, A, wa);
+        double vs = rve__velocities(c);
+        c->s.steps++;
+        c->s.time += dt;
+        const double *sg = c->s.sigma_raw;
+        if (!isfinite(vs) || !isfinite(sg[0] + sg[1] + sg[2] + sg[3]))
+            return rve__fail(err, RVE_ERR_DIVERGED, "step %lld: non-finite %s", c->s.steps, isfinite(vs) ? "stress" : "disc velocity");
+        if (c->s.max_overlap > c->s.params.overlap_limit)
+            return rve__fail(err, RVE_ERR_DIVERGED, "step %lld: overlap %.3g of r1 + r2 exceeds params.overlap_limit = %.3g", c->s.steps, c->s.max_overlap, c->s.params.overlap_limit);
+    }
+    return RVE_OK;
+}
+
+static rve_status rve__check_cell(const rve_cell *c, rve_error *err)
+{
+    if (!c || !c->block || c->s.n <= 0) return rve__fail(err, RVE_ERR_BAD_ARG, "cell: not initialised");
+    return RVE_OK;
+}
+
+RVE_API rve_status rve_cell_deform(rve_cell *cell, const double dH[4], int n_steps, rve_error *err)
+{
+    rve_status st = rve__check_cell(cell, err);
+    if (st) return st;
+    RVE__REQ(dH, "dH: NULL pointer");
+    for (int a = 0; a < 4; a++)
+        RVE__REQ(isfinite(dH[a]) && fabs(dH[a]) < 1.0, "dH[%d] = %g: must be finite and |dH| < 1", a, dH[a]);
+    RVE__REQ(n_steps >= 0, "n_steps = %d: must be >= 0", n_steps);
+    rve__drive dv;
+    memset(&dv, 0, sizeof dv);
+    memcpy(dv.dH, dH, sizeof dv.dH);
+    return rve__run(cell, &dv, n_steps, err);
+}
+
+RVE_API rve_status rve_cell_deform_mixed(rve_cell *cell, const rve_control *ctl, int n_steps, rve_error *err)
+{
+    rve_status st = rve__check_cell(cell, err);
+    if (st) return st;
+    RVE__REQ(ctl, "control: NULL pointer");
+    RVE__REQ(n_steps >= 0, "n_steps = %d: must be >= 0", n_steps);
+    rve__drive dv;
+    memset(&dv, 0, sizeof dv);
+    for (int a = 0; a < 4; a++) {
+        RVE__REQ(isfinite(ctl->dH[a]) && fabs(ctl->dH[a]) < 1.0, "control.dH[%d] = %g: must be finite and |dH| < 1", a, ctl->dH[a]);
+        RVE__REQ(isfinite(ctl->stress[a]), "control.stress[%d] = %g: must be finite", a, ctl->stress[a]);
+        dv.dH[a] = ctl->dH[a];
+        dv.servo[a] = ctl->servo[a] != 0;
+        dv.target[a] = ctl->stress[a];
+    }
+    RVE__REQ(dv.servo[1] == dv.servo[2], "control.servo[1] = %d, servo[2] = %d: shear components are servo-controlled together", ctl->servo[1], ctl->servo[2]);
+    RVE__REQ(isfinite(ctl->max_rate) && ctl->max_rate >= 0 && ctl->max_rate < 0.1, "control.max_rate = %g: must be in [0, 0.1)", ctl->max_rate);
+    RVE__REQ(isfinite(ctl->gain) && ctl->gain >= 0 && ctl->gain <= 1, "control.gain = %g: must be in [0, 1]", ctl->gain);
+    dv.max_rate = ctl->max_rate > 0 ? ctl->max_rate : 1e-5;
+    dv.gain = ctl->gain > 0 ? ctl->gain : 0.2;
+    return rve__run(cell, &dv, n_steps, err);
+}
+
+RVE_API void rve_cell_set_at_rest(rve_cell *cell)
+{
+    int n = cell->s.n;
+    memset(cell->vx, 0, sizeof(double) * (size_t)n);
+    memset(cell->vy, 0, sizeof(double) * (size_t)n);
+    memset(cell->om, 0, sizeof(double) * (size_t)n);
+    cell->s.vmax = 0;
+}
+
+static int rve__count_contacts(const rve_cell *c, int *bonds)
+{
+    int nc = 0, nb = 0;
+    for (int k = 0; k < c->s.n_pairs; k++) {
+        if (c->pair[k].state) nc++;
+        if (c->pair[k].state == 2) nb++;
+    }
+    if (bonds) *bonds = nb;
+    return nc;
+}
+
+RVE_API void rve_cell_set_reference(rve_cell *cell)
+{
+    memcpy(cell->s.h_ref, cell->s.h, sizeof cell->s.h);
+    memset(cell->s.H, 0, sizeof cell->s.H);
+    memset(cell->th, 0, sizeof(double) * (size_t)cell->s.n);
+    cell->s.n_broken = 0;
+    cell->s.steps = 0;
+    cell->s.time = 0;
+    cell->s.n_initial_contacts = rve__count_contacts(cell, NULL);
+}
+
+RVE_API rve_status rve_cell_set_damping(rve_cell *cell, double damping, rve_error *err)
+{
+    rve_status st = rve__check_cell(cell, err);
+    if (st) return st;
+    RVE__REQ(isfinite(damping) && damping >= 0 && damping < 1, "damping = %g: must be in [0, 1)", damping);
+    cell->s.params.damping = damping;
+    return RVE_OK;
+}
+
+/* ---- queries ------------------------------------------------------------------------- */
+RVE_API void rve_cell_stress(const rve_cell *cell, double sigma[4])
+{
+    const double *s = cell->s.sigma_raw;
+    double sh = 0.5 * (s[1] + s[2]);
+    sigma[0] = s[0]; sigma[1] = sh; sigma[2] = sh; sigma[3] = s[3];
+}
+
+RVE_API double rve_cell_porosity(const rve_cell *cell)
+{
+    return 1.0 - cell->s.solid_area / fabs(rve__det2(cell->s.h));
+}
+
+RVE_API void rve_cell_info(const rve_cell *cell, rve_info *out)
+{
+    const rve_cell *c = cell;
+    memset(out, 0, sizeof *out);
+    rve_cell_stress(c, out->stress);
+    out->F[0] = 1 + c->s.H[0]; out->F[1] = c->s.H[1]; out->F[2] = c->s.H[2]; out->F[3] = 1 + c->s.H[3];
+    out->area = fabs(rve__det2(c->s.h));
+    out->porosity = rve_cell_porosity(c);
+    out->n_discs = c->s.n;
+    out->n_contacts = rve__count_contacts(c, &out->n_bonds);
+    out->coordination = c->s.n > 0 ? 2.0 * out->n_contacts / c->s.n : 0;
+    double th = 0, ath = 0, ke = 0, fres = 0, fcon = 0;
+    for (int i = 0; i < c->s.n; i++) {
+        th += c->th[i];
+        ath += fabs(c->th[i]);
+        ke += 0.5 * ((c->vx[i] * c->vx[i] + c->vy[i] * c->vy[i]) / c->minv[i] + c->om[i] * c->om[i] / c->iinv[i]);
+        fres += sqrt(c->fx[i] * c->fx[i] + c->fy[i] * c->fy[i]);
+    }
+    for (int k = 0; k < c->s.n_pairs; k++)
+        if (c->pair[k].state) fcon += sqrt(c->pair[k].fn * c->pair[k].fn + c->pair[k].fs * c->pair[k].fs);
+    if (c->s.n > 0) { out->mean_rotation = th / c->s.n; out->mean_abs_rotation = ath / c->s.n; }
+    out->kinetic_energy = ke;
+    out->unbalanced = (fcon > 0 && out->n_contacts > 0) ? (fres / c->s.n) / (fcon / out->n_contacts) : 0;
+    out->dt = c->s.dt;
+    out->max_overlap = c->s.max_overlap;
+    out->n_broken = c->s.n_broken;
+    out->n_initial_contacts = c->s.n_initial_contacts;
+    out->n_pairs = c->s.n_pairs;
+    out->pair_high = c->s.pair_high;
+    out->n_rebuilds = c->s.n_rebuilds;
+    out->steps = c->s.steps;
+}
+
+/* Derivative of the symmetrised Love-Weber stress under an affine motion
+   dl = G l (discs turning with the spin of G) with elastic springs; G = dH F^-1. */
+RVE_API void rve_cell_tangent(const rve_cell *cell, double D[16])
+{
+    const rve_cell *c = cell;
+    const double *h = c->s.h;
+    double DG[16] = { 0 }, sig[4];
+    const double V = fabs(rve__det2(h)) * c->s.params.thickness;
+    for (int k = 0; k < c->s.n_pairs; k++) {
+        const rve_pair *q = &c->pair[k];
+        if (!q->state) continue;
+        double ox = h[0] * q->kx + h[1] * q->ky, oy = h[2] * q->kx + h[3] * q->ky;
+        double l[2] = { c->x[q->j] + ox - c->x[q->i], c->y[q->j] + oy - c->y[q->i] };
+        double d = sqrt(l[0] * l[0] + l[1] * l[1]);
+        if (!(d > 0)) continue;
+        double n[2] = { l[0] / d, l[1] / d }, t[2] = { -n[1], n[0] };
+        double f[2] = { q->fn * n[0] + q->fs * t[0], q->fn * n[1] + q->fs * t[1] };
+        for (int kk = 0; kk < 2; kk++)
+            for (int ll = 0; ll < 2; ll++) {
+                double w = (kk == 1 && ll == 0) ? 0.5 : ((kk == 0 && ll == 1) ? -0.5 : 0.0);
+                double dFn = -q->kn * d * n[kk] * n[ll];
+                double tGn = t[kk] * n[ll];
+                double dfs = -q->kt * d * (tGn - w);
+                for (int a = 0; a < 2; a++) {
+                    double dfa = dFn * n[a] + q->fn * t[a] * tGn + dfs * t[a] - q->fs * n[a] * tGn;
+                    for (int b = 0; b < 2; b++) {
+                        double v = dfa * l[b] + (b == kk ? f[a] * l[ll] : 0.0);
+                        DG[4 * (2 * a + b) + 2 * kk + ll] -= v / V;
+                    }
+                }
+            }
+    }
+    /* change of volume: d(1/V) = -(1/V) tr G */
+    for (int ab = 0; ab < 4; ab++) {
+        DG[4 * ab + 0] -= c->s.sigma_raw[ab];
+        DG[4 * ab + 3] -= c->s.sigma_raw[ab];
+    }
+    (void)sig;
+    /* symmetrise in (a, b) and chain G = dH F^-1: d/dH_km = sum_l d/dG_kl Finv_ml */
+    double F[4] = { 1 + c->s.H[0], c->s.H[1], c->s.H[2], 1 + c->s.H[3] }, Fi[4];
+    rve__inv2(F, Fi);
+    for (int kl = 0; kl < 4; kl++) {
+        double s12 = 0.5 * (DG[4 * 1 + kl] + DG[4 * 2 + kl]);
+        DG[4 * 1 + kl] = s12;
+        DG[4 * 2 + kl] = s12;
+    }
+    for (int ab = 0; ab < 4; ab++)
+        for (int kk = 0; kk < 2; kk++)
+            for (int m = 0; m < 2; m++) {
+                double s = 0;
+                for (int ll = 0; ll < 2; ll++) s += DG[4 * ab + 2 * kk + ll] * Fi[2 * m + ll];
+                D[4 * ab + 2 * kk + m] = s;
+            }
+}
+
+RVE_API int rve_cell_force_chains(const rve_cell *cell, rve_chain *out, int cap)
+{
+    const rve_cell *c = cell;
+    const double *h = c->s.h;
+    int m = 0;
+    for (int k = 0; k < c->s.n_pairs; k++) {
+        const rve_pair *q = &c->pair[k];
+        if (!q->state) continue;
+        if (out && m < cap) {
+            double ox = h[0] * q->kx + h[1] * q->ky, oy = h[2] * q->kx + h[3] * q->ky;
+            out[m].x0 = c->x[q->i]; out[m].y0 = c->y[q->i];
+            out[m].x1 = c->x[q->j] + ox; out[m].y1 = c->y[q->j] + oy;
+            out[m].fn = -q->fn;
+            out[m].bonded = q->state == 2;
+        }
+        m++;
+    }
+    return m;
+}
+
+RVE_API rve_status rve_cell_validate(const rve_cell *cell, rve_error *err)
+{
+    rve_status st = rve__check_cell(cell, err);
+    if (st) return st;
+    const rve_cell *c = cell;
+    for (int a = 0; a < 4; a++)
+        if (!isfinite(c->s.h[a]) || !isfinite(c->s.H[a]) || !isfinite(c->s.sigma_raw[a]))
+            return rve__fail(err, RVE_ERR_DIVERGED, "cell matrix, H or stress component %d is not finite", a);
+    for (int i = 0; i < c->s.n; i++) {
+        double v[9] = { c->x[i], c->y[i], c->th[i], c->vx[i], c->vy[i], c->om[i], c->r[i], c->minv[i], c->iinv[i] };
+        for (int a = 0; a < 9; a++)
+            if (!isfinite(v[a])) return rve__fail(err, RVE_ERR_DIVERGED, "disc %d: field %d = %g is not finite", i, a, v[a]);
+        if (!(c->r[i] > 0)) return rve__fail(err, RVE_ERR_BAD_ARG, "disc %d: radius %g m", i, c->r[i]);
+    }
+    for (int k = 0; k < c->s.n_pairs; k++) {
+        const rve_pair *q = &c->pair[k];
+        if (q->i < 0 || q->j >= c->s.n || q->i >= q->j)
+            return rve__fail(err, RVE_ERR_BAD_ARG, "pair %d: indices (%d, %d) out of range or unordered", k, q->i, q->j);
+        if (k > 0 && rve__pair_cmp(&c->pair[k - 1], q) >= 0)
+            return rve__fail(err, RVE_ERR_BAD_ARG, "pair %d: key (%d, %d) not after (%d, %d)", k, q->i, q->j, c->pair[k - 1].i, c->pair[k - 1].j);
+        if (q->state < 0 || q->state > 2 || !isfinite(q->fs) || !isfinite(q->fn) || !isfinite(q->kn))
+            return rve__fail(err, RVE_ERR_DIVERGED, "pair %d (%d, %d): bad state %d or non-finite force", k, q->i, q->j, q->state);
+    }
+    return RVE_OK;
+}
+
+/* ---- construction -------------------------------------------------------------------- */
+static void rve__commit(rve_cell *cell, rve_cell *tmp)
+{
+    rve_log_fn lg = tmp->log;
+    void *lu = tmp->log_user;
+    rve_cell_free(cell);
+    *cell = *tmp;
+    cell->log = lg;
+    cell->log_user = lu;
+    memset(tmp, 0, sizeof *tmp);
+}
+
+/* Forces at the present positions without motion (history unchanged for pairs at rest). */
+static void rve__refresh(rve_cell *c)
+{
+    const double A0[4] = { 0, 0, 0, 0 };
+    rve__forces(c, A0, 0.0);
+}
+
+/* Fill a freshly allocated cell t (arrays for n discs) from discs and listed contacts. */
+static rve_status rve__setup(rve_cell *t, const rve_params *p, const double h[4], int n,
+                             const double *x, const double *y, const double *r,
+                             int n_contacts, const int *ci, const int *cj, const int *bonded,
+                             double tanphi, rve_error *err)
+{
+    t->s.params = *p;
+    t->s.params.log = NULL;
+    t->s.params.log_user = NULL;
+    t->log = p->log;
+    t->log_user = p->log_user;
+    t->s.n = n;
+    memcpy(t->s.h, h, sizeof t->s.h);
+    memcpy(t->s.h_ref, h, sizeof t->s.h);
+    memcpy(t->s.h_nb, h, sizeof t->s.h);
+    t->s.tanphi = tanphi;
+    memcpy(t->x, x, sizeof(double) * (size_t)n);
+    memcpy(t->y, y, sizeof(double) * (size_t)n);
+    memcpy(t->r, r, sizeof(double) * (size_t)n);
+    rve__masses(t);
+    /* listed contacts enter as the "old" list so that the rebuild keeps them */
+    int m = 0;
+    for (int k = 0; k < n_contacts; k++) {
+        rve_pair *q = &t->pair[m++];
+        memset(q, 0, sizeof *q);
+        q->i = ci[k] < cj[k] ? ci[k] : cj[k];
+        q->j = ci[k] < cj[k] ? cj[k] : ci[k];
+        q->state = (bonded && bonded[k]) ? 2 : 1;
+        rve__pair_constants(t, q);
+    }
+    qsort(t->pair, (size_t)m, sizeof(rve_pair), rve__pair_cmp);
+    int u = 0;
+    for (int k = 0; k < m; k++) {
+        if (u > 0 && rve__pair_cmp(&t->pair[u - 1], &t->pair[k]) == 0) {
+            if (t->pair[k].state > t->pair[u - 1].state) t->pair[u - 1].state = t->pair[k].state;
+            continue;
+        }
+        t->pair[u++] = t->pair[k];
+    }
+    t->s.n_pairs = u;
+    rve_status st = rve__rebuild(t, err);
+    if (st) return st == RVE_ERR_DIVERGED ? rve__fail(err, RVE_ERR_BAD_ARG, "%s", err ? err->message : "cell too small") : st;
+    rve__refresh(t);
+    rve_cell_set_reference(t);
+    return RVE_OK;
+}
+
+static rve_status rve__check_h(const double h[4], rve_error *err)
+{
+    RVE__REQ(h, "h: NULL pointer");
+    for (int a = 0; a < 4; a++) RVE__REQ(isfinite(h[a]), "h[%d] = %g m: must be finite", a, h[a]);
+    RVE__REQ(rve__det2(h) > 0, "cell matrix det = %g m^2: must be > 0 (columns are the cell vectors, right-handed)", rve__det2(h));
+    return RVE_OK;
+}
+
+RVE_API rve_status rve_cell_init_discs(rve_cell *cell, const rve_params *p, const double h[4],
+                                       int n, const double *x, const double *y,
+                                       const double *r, int n_contacts, const int *ci,
+                                       const int *cj, const int *bonded, rve_error *err)
+{
+    rve_status st;
+    RVE__REQ(cell, "cell: NULL pointer");
+    if ((st = rve_params_check(p, err))) return st;
+    if ((st = rve__check_h(h, err))) return st;
+    RVE__REQ(n > 0 && n <= 10000000, "n = %d discs: must be in [1, 1e7]", n);
+    RVE__REQ(x && y && r, "x, y, r: NULL pointer");
+    for (int i = 0; i < n; i++) {
+        RVE__REQ(isfinite(x[i]) && isfinite(y[i]), "disc %d: position (%g, %g) m is not finite", i, x[i], y[i]);
+        RVE__REQ(isfinite(r[i]) && r[i] > 0, "disc %d: radius %g m: must be finite and > 0", i, r[i]);
+    }
+    RVE__REQ(n_contacts >= 0 && n_contacts <= 100000000, "n_contacts = %d: must be >= 0", n_contacts);
+    RVE__REQ(n_contacts == 0 || (ci && cj), "contacts: NULL index arrays");
+    for (int k = 0; k < n_contacts; k++)
+        RVE__REQ(ci[k] >= 0 && ci[k] < n && cj[k] >= 0 && cj[k] < n && ci[k] != cj[k], "contact %d: discs (%d, %d) must be distinct and in [0, %d)", k, ci[k], cj[k], n);
+    rve_cell t;
+    memset(&t, 0, sizeof t);
+    if ((st = rve__alloc(&t, n, 8 * n + 64 + n_contacts, err))) return st;
+    st = rve__setup(&t, p, h, n, x, y, r, n_contacts, ci, cj, bonded, tan(p->friction), err);
+    if (st) { rve_cell_free(&t); return st; }
+    rve__commit(cell, &t);
+    return RVE_OK;
+}
+
+RVE_API rve_status rve_cell_copy(rve_cell *dst, const rve_cell *src, rve_error *err)
+{
+    rve_status st;
+    RVE__REQ(dst && src, "copy: NULL pointer");
+    if (dst == src) return RVE_OK;
+    if ((st = rve__check_cell(src, err))) return st;
+    rve_cell t;
+    memset(&t, 0, sizeof t);
+    if ((st = rve__alloc(&t, src->s.n, src->pair_cap, err))) return st;
+    t.s = src->s;
+    memcpy(t.block, src->block, sizeof(double) * RVE__DISC_ARRAYS * (size_t)src->s.n);
+    memcpy(t.pair, src->pair, sizeof(rve_pair) * (size_t)src->s.n_pairs);
+    t.log = src->log;
+    t.log_user = src->log_user;
+    rve__commit(dst, &t);
+    return RVE_OK;
+}
+
+/* ---- images ---------------------------------------------------------------------------- */
+typedef struct rve__header {
+    uint64_t magic;
+    uint32_t version, header_bytes, core_bytes, pair_bytes;
+    int32_t n, n_pairs;
+    uint64_t total;
+    uint64_t checksum;
+} rve__header;
+
+/* 64-bit checksum over bytes, word at a time (fast enough for every Newton restore). */
+static uint64_t rve__checksum(const unsigned char *p, size_t len)
+{
+    uint64_t h = 0x84222325cbf29ce4ull;
+    size_t k = 0;
+    for (; k + 8 <= len; k += 8) {
+        uint64_t w;
+        memcpy(&w, p + k, 8);
+        h = (h ^ w) * 0x100000001b3ull;
+        h ^= h >> 29;
+    }
+    for (; k < len; k++) h = (h ^ p[k]) * 0x100000001b3ull;
+    return h ^ (h >> 32);
+}
+
+RVE_API size_t rve_cell_state_size(const rve_cell *cell)
+{
+    if (!cell || !cell->block) return 0;
+    return sizeof(rve__header) + sizeof(rve_core) + sizeof(double) * RVE__DISC_ARRAYS * (size_t)cell->s.n +
+           sizeof(rve_pair) * (size_t)cell->s.n_pairs;
+}
+
+RVE_API rve_status rve_cell_save(const rve_cell *cell, void *buf, size_t cap, size_t *size, rve_error *err)
+{
+    rve_status st = rve__check_cell(cell, err);
+    if (st) return st;
+    size_t need = rve_cell_state_size(cell);
+    if (!buf) {
+        RVE__REQ(size, "save: buf and size both NULL");
+        *size = need;
+        return RVE_OK;
+    }
+    RVE__REQ(cap >= need, "save: buffer of %zu bytes, the image needs %zu", cap, need);
+    unsigned char *b = (unsigned char *)buf;
+    rve__header hd;
+    memset(&hd, 0, sizeof hd);
+    hd.magic = RVE__MAGIC;
+    hd.version = RVE__IMAGE_VERSION;
+    hd.header_bytes = (uint32_t)sizeof(rve__header);
+    hd.core_bytes = (uint32_t)sizeof(rve_core);
+    hd.pair_bytes = (uint32_t)sizeof(rve_pair);
+    hd.n = cell->s.n;
+    hd.n_pairs = cell->s.n_pairs;
+    hd.total = need;
+    rve_core core = cell->s;
+    core.params.log = NULL;
+    core.params.log_user = NULL;
+    size_t off = sizeof hd;
+    memcpy(b + off, &core, sizeof core);
+    off += sizeof core;
+    memcpy(b + off, cell->block, sizeof(double) * RVE__DISC_ARRAYS * (size_t)cell->s.n);
+    off += sizeof(double) * RVE__DISC_ARRAYS * (size_t)cell->s.n;
+    memcpy(b + off, cell->pair, sizeof(rve_pair) * (size_t)cell->s.n_pairs);
+    hd.checksum = rve__checksum(b + sizeof hd, need - sizeof hd);
+    memcpy(b, &hd, sizeof hd);
+    if (size) *size = need;
+    return RVE_OK;
+}
+
+RVE_API rve_status rve_cell_restore(rve_cell *cell, const void *buf, size_t size, rve_error *err)
+{
+    RVE__REQ(cell && buf, "restore: NULL pointer");
+    rve__header hd;
+    if (size < sizeof hd) return rve__fail(err, RVE_ERR_BAD_FILE, "image of %zu bytes: shorter than the %zu-byte header", size, sizeof hd);
+    memcpy(&hd, buf, sizeof hd);
+    if (hd.magic != RVE__MAGIC) return rve__fail(err, RVE_ERR_BAD_FILE, "image: magic word 0x%016llx is not an rve cell's", (unsigned long long)hd.magic);
+    if (hd.version != RVE__IMAGE_VERSION) return rve__fail(err, RVE_ERR_BAD_FILE, "image: version %u, this build reads version %u", hd.version, RVE__IMAGE_VERSION);
+    if (hd.header_bytes != sizeof hd || hd.core_bytes != sizeof(rve_core) || hd.pair_bytes != sizeof(rve_pair))
+        return rve__fail(err, RVE_ERR_BAD_FILE, "image: record sizes %u/%u/%u differ from this build's %zu/%zu/%zu", hd.header_bytes, hd.core_bytes, hd.pair_bytes, sizeof hd, sizeof(rve_core), sizeof(rve_pair));
+    if (hd.n <= 0 || hd.n > 100000000 || hd.n_pairs < 0 || hd.n_pairs > 1000000000)
+        return rve__fail(err, RVE_ERR_BAD_FILE, "image: %d discs and %d pairs out of range", hd.n, hd.n_pairs);
+    size_t need = sizeof hd + sizeof(rve_core) + sizeof(double) * RVE__DISC_ARRAYS * (size_t)hd.n + sizeof(rve_pair) * (size_t)hd.n_pairs;
+    if (hd.total != need || size < need) return rve__fail(err, RVE_ERR_BAD_FILE, "image: %zu bytes given, header says %llu, sizes need %zu (truncated or damaged)", size, (unsigned long long)hd.total, need);
+    const unsigned char *b = (const unsigned char *)buf;
+    if (rve__checksum(b + sizeof hd, need - sizeof hd) != hd.checksum) return rve__fail(err, RVE_ERR_BAD_FILE, "image: checksum mismatch (damaged)");
+    rve_core core;
+    memcpy(&core, b + sizeof hd, sizeof core);
+    if (core.n != hd.n || core.n_pairs != hd.n_pairs) return rve__fail(err, RVE_ERR_BAD_FILE, "image: core sizes disagree with the header");
+    rve_status st;
+    if ((st = rve_params_check(&core.params, err))) return rve__fail(err, RVE_ERR_BAD_FILE, "image: stored parameters invalid (%s)", err ? err->message : "");
+    const unsigned char *disc = b + sizeof hd + sizeof core;
+    const unsigned char *pairs = disc + sizeof(double) * RVE__DISC_ARRAYS * (size_t)hd.n;
+    if (cell->block && cell->s.n == hd.n && cell->pair_cap >= hd.n_pairs) {
+        rve_log_fn lg = cell->log;
+        void *lu = cell->log_user;
+        cell->s = core;
+        memcpy(cell->block, disc, sizeof(double) * RVE__DISC_ARRAYS * (size_t)hd.n);
+        memcpy(cell->pair, pairs, sizeof(rve_pair) * (size_t)hd.n_pairs);
+        cell->log = lg;
+        cell->log_user = lu;
+        return RVE_OK;
+    }
+    rve_cell t;
+    memset(&t, 0, sizeof t);
+    int cap = hd.n_pairs + hd.n_pairs / 4 + 64;
+    if ((st = rve__alloc(&t, hd.n, cap, err))) return st;
+    t.s = core;
+    memcpy(t.block, disc, sizeof(double) * RVE__DISC_ARRAYS * (size_t)hd.n);
+    memcpy(t.pair, pairs, sizeof(rve_pair) * (size_t)hd.n_pairs);
+    t.log = cell->block ? cell->log : NULL;
+    t.log_user = cell->block ? cell->log_user : NULL;
+    rve__commit(cell, &t);
+    return RVE_OK;
+}
+
+RVE_API rve_status rve_cell_save_file(const rve_cell *cell, const char *path, rve_error *err)
+{
+    rve_status st = rve__check_cell(cell, err);
+    if (st) return st;
+    RVE__REQ(path, "path: NULL pointer");
+    size_t size = rve_cell_state_size(cell);
+    void *buf = RVE_MALLOC(size);
+    if (!buf) return rve__fail(err, RVE_ERR_NO_MEMORY, "save %s: %zu bytes", path, size);
+    st = rve_cell_save(cell, buf, size, &size, err);
+    if (!st) {
+        FILE *f = fopen(path, "wb");
+        if (!f) st = rve__fail(err, RVE_ERR_IO, "save: cannot open %s for writing", path);
+        else {
+            size_t w = fwrite(buf, 1, size, f);
+            if (fclose(f) != 0 || w != size) st = rve__fail(err, RVE_ERR_IO, "save: writing %s failed", path);
+        }
+    }
+    RVE_FREE(buf);
+    return st;
+}
+
+RVE_API rve_status rve_cell_load_file(rve_cell *cell, const char *path, rve_error *err)
+{
+    RVE__REQ(cell && path, "load: NULL pointer");
+    FILE *f = fopen(path, "rb");
+    if (!f) return rve__fail(err, RVE_ERR_IO, "load: cannot open %s", path);
+    long len = -1;
+    if (fseek(f, 0, SEEK_END) == 0) len = ftell(f);
+    if (len < 0 || fseek(f, 0, SEEK_SET) != 0) { fclose(f); return rve__fail(err, RVE_ERR_IO, "load: cannot size %s", path); }
+    if ((size_t)len < sizeof(rve__header) || len > (1L << 30)) {
+        fclose(f);
+        return rve__fail(err, RVE_ERR_BAD_FILE, "load %s: %ld bytes, not an rve cell image", path, len);
+    }
+    void *buf = RVE_MALLOC((size_t)len);
+    if (!buf) { fclose(f); return rve__fail(err, RVE_ERR_NO_MEMORY, "load %s: %ld bytes", path, len); }
+    size_t got = fread(buf, 1, (size_t)len, f);
+    fclose(f);
+    rve_status st;
+    if (got != (size_t)len) st = rve__fail(err, RVE_ERR_IO, "load: reading %s failed", path);
+    else {
+        st = rve_cell_restore(cell, buf, (size_t)len, err);
+        if (st && err) {
+            char m[256];
+            memcpy(m, err->message, sizeof m);
+            snprintf(err->message, sizeof err->message, "%.80s: %.170s", path, m);
+        }
+    }
+    RVE_FREE(buf);
+    return st;
+}
+
+/* ---- exchange-format import ------------------------------------------------------------ */
+RVE_API rve_status rve_cell_import(rve_cell *cell, const rve_params *p, const char *path,
+                                   double thickness, rve_error *err)
+{
+    rve_status st;
+    RVE__REQ(cell && path, "import: NULL pointer");
+    if ((st = rve_params_check(p, err))) return st;
+    RVE__REQ(isfinite(thickness), "import: thickness = %g m: must be finite (<= 0 keeps the file's)", thickness);
+    FILE *f = fopen(path, "r");
+    if (!f) return rve__fail(err, RVE_ERR_IO, "import: cannot open %s", path);
+    char line[1024];
+    double h[4] = { 0, 0, 0, 0 }, tfile = 0;
+    int have_cell = 0, n = -1, m = 0, lineno = 0;
+    double *x = NULL, *y = NULL, *r = NULL;
+    int *ci = NULL, *cj = NULL, *cb = NULL;
+    st = RVE_OK;
+    while (!st && fgets(line, sizeof line, f)) {
+        lineno++;
+        char *s = line;
+        while (*s == ' ' || *s == '\t') s++;
+        if (*s == '#' || *s == '\n' || *s == '\r' || *s == 0) continue;
+        if (!strncmp(s, "cell", 4)) {
+            if (sscanf(s + 4, "%lf %lf %lf %lf", &h[0], &h[1], &h[2], &h[3]) != 4)
+                st = rve__fail(err, RVE_ERR_BAD_FILE, "%s:%d: expected 'cell a11 a12 a21 a22'", path, lineno);
+            have_cell = 1;
+        } else if (!strncmp(s, "thickness", 9)) {
+            if (sscanf(s + 9, "%lf", &tfile) != 1 || !(tfile > 0) || !isfinite(tfile))
+                st = rve__fail(err, RVE_ERR_BAD_FILE, "%s:%d: expected 'thickness t' with t > 0", path, lineno);
+        } else if (!strncmp(s, "discs", 5)) {
+            if (sscanf(s + 5, "%d", &n) != 1 || n <= 0 || n > 10000000 || x) {
+                st = rve__fail(err, RVE_ERR_BAD_FILE, "%s:%d: expected one 'discs N' with N in [1, 1e7]", path, lineno);
+                break;
+            }
+            x = (double *)RVE_MALLOC(sizeof(double) * 3 * (size_t)n);
+            if (!x) { st = rve__fail(err, RVE_ERR_NO_MEMORY, "import: %d discs", n); break; }
+            y = x + n; r = y + n;
+            for (int i = 0; i < n && !st; i++) {
+                lineno++;
+                if (!fgets(line, sizeof line, f) || sscanf(line, "%lf %lf %lf", &x[i], &y[i], &r[i]) != 3 ||
+                    !isfinite(x[i]) || !isfinite(y[i]) || !isfinite(r[i]) || !(r[i] > 0))
+                    st = rve__fail(err, RVE_ERR_BAD_FILE, "%s:%d: disc %d: expected finite 'x y r' with r > 0", path, lineno, i);
+            }
+        } else if (!strncmp(s, "contacts", 8)) {
+            if (sscanf(s + 8, "%d", &m) != 1 || m < 0 || m > 100000000 || ci || n < 0) {
+                st = rve__fail(err, RVE_ERR_BAD_FILE, "%s:%d: expected one 'contacts M' after the discs", path, lineno);
+                break;
+            }
+            ci = (int *)RVE_MALLOC(sizeof(int) * 3 * (size_t)(m > 0 ? m : 1));
+            if (!ci) { st = rve__fail(err, RVE_ERR_NO_MEMORY, "import: %d contacts", m); break; }
+            cj = ci + m; cb = cj + m;
+            for (int k = 0; k < m && !st; k++) {
+                lineno++;
+                if (!fgets(line, sizeof line, f) || sscanf(line, "%d %d %d", &ci[k], &cj[k], &cb[k]) != 3 ||
+                    ci[k] < 0 || ci[k] >= n || cj[k] < 0 || cj[k] >= n || ci[k] == cj[k])
+                    st = rve__fail(err, RVE_ERR_BAD_FILE, "%s:%d: contact %d: expected 'i j bonded' with distinct i, j in [0, %d)", path, lineno, k, n);
+            }
+        } else {
+            st = rve__fail(err, RVE_ERR_BAD_FILE, "%s:%d: unknown keyword (not the plain exchange format)", path, lineno);
+        }
+    }
+    fclose(f);
+    if (!st && (!have_cell || n <= 0))
+        st = rve__fail(err, RVE_ERR_BAD_FILE, "%s: missing 'cell' or 'discs' section", path);
+    if (!st && !(thickness > 0) && !(tfile > 0))
+        st = rve__fail(err, RVE_ERR_BAD_FILE, "%s: no 'thickness' line and no thickness given", path);
+    if (!st) {
+        rve_params q = *p;
+        q.thickness = thickness > 0 ? thickness : tfile;
+        /* the file's radii define the cell; widen the nominal range to contain them */
+        double rmin = INFINITY, rmax = 0;
+        for (int i = 0; i < n; i++) { if (r[i] < rmin) rmin = r[i]; if (r[i] > rmax) rmax = r[i]; }
+        q.radius_min = rmin;
+        q.radius_max = rmax;
+        st = rve_cell_init_discs(cell, &q, h, n, x, y, r, m, ci, cj, cb, err);
+    }
+    if (x) RVE_FREE(x);
+    if (ci) RVE_FREE(ci);
+    return st;
+}
+
+/* ---- packing preparation --------------------------------------------------------------- */
+/* Keep the discs with keep[i] != 0: a new cell with exact-sized arrays, pairs remapped
+   (the index map is monotonic, so the pair order stays sorted). */
+static rve_status rve__keep(rve_cell *c, const unsigned char *keep, rve_error *err)
+{
+    int n = c->s.n, m = 0;
+    int *map = (int *)RVE_MALLOC(sizeof(int) * (size_t)n);
+    if (!map) return rve__fail(err, RVE_ERR_NO_MEMORY, "remove discs: %d indices", n);
+    for (int i = 0; i < n; i++) map[i] = keep[i] ? m++ : -1;
+    if (m < 1) { RVE_FREE(map); return rve__fail(err, RVE_ERR_NOT_CONVERGED, "remove discs: no disc left"); }
+    rve_cell t;
+    memset(&t, 0, sizeof t);
+    rve_status st = rve__alloc(&t, m, c->pair_cap, err);
+    if (st) { RVE_FREE(map); return st; }
+    t.s = c->s;
+    t.s.n = m;
+    t.log = c->log;
+    t.log_user = c->log_user;
+    double *src[RVE__DISC_ARRAYS] = { c->x, c->y, c->th, c->vx, c->vy, c->om, c->fx, c->fy, c->tq, c->r, c->minv, c->iinv };
+    double *dst[RVE__DISC_ARRAYS] = { t.x, t.y, t.th, t.vx, t.vy, t.om, t.fx, t.fy, t.tq, t.r, t.minv, t.iinv };
+    for (int a = 0; a < RVE__DISC_ARRAYS; a++)
+        for (int i = 0; i < n; i++)
+            if (map[i] >= 0) dst[a][map[i]] = src[a][i];
+    int np = 0;
+    for (int k = 0; k < c->s.n_pairs; k++) {
+        rve_pair q = c->pair[k];
+        if (map[q.i] < 0 || map[q.j] < 0) continue;
+        q.i = map[q.i];
+        q.j = map[q.j];
+        t.pair[np++] = q;
+    }
+    t.s.n_pairs = np;
+    RVE_FREE(map);
+    rve__masses(&t);
+    rve__commit(c, &t);
+    return RVE_OK;
+}
+
+/* Servo both normal stresses to -pressure (shear strain held) until the stress is
+   within tol * pressure and the unbalanced-force ratio below ub; steps in chunks. */
+static rve_status rve__iso_servo(rve_cell *c, double pressure, double max_rate, double tol,
+                                 double ub, int max_steps, const char *stage, rve_error *err)
+{
+    rve_control ctl;
+    memset(&ctl, 0, sizeof ctl);
+    ctl.servo[0] = ctl.servo[3] = 1;
+    ctl.stress[0] = ctl.stress[3] = -pressure;
+    ctl.max_rate = max_rate;
+    ctl.gain = 0.2;
+    const int chunk = 500;
+    for (int done = 0; done < max_steps; done += chunk) {
+        rve_status st = rve_cell_deform_mixed(c, &ctl, chunk, err);
+        if (st) return st;
+        rve_info in;
+        rve_cell_info(c, &in);
+        double e0 = fabs(in.stress[0] + pressure), e3 = fabs(in.stress[3] + pressure);
+        if ((done / chunk) % 20 == 0)
+            rve__log(c, "%s: step %d, stress %.4g %.4g MPa, porosity %.4f, unbalanced %.3g, z %.3f",
+                     stage, done + chunk, in.stress[0] * 1e-6, in.stress[3] * 1e-6, in.porosity, in.unbalanced, in.coordination);
+        if (e0 < tol * pressure && e3 < tol * pressure && in.unbalanced < ub && in.n_contacts > 0) {
+            rve__log(c, "%s: converged after %d steps, stress %.4g %.4g MPa, porosity %.4f, unbalanced %.3g, z %.3f",
+                     stage, done + chunk, in.stress[0] * 1e-6, in.stress[3] * 1e-6, in.porosity, in.unbalanced, in.coordination);
+            return RVE_OK;
+        }
+    }
+    return rve__fail(err, RVE_ERR_NOT_CONVERGED, "%s: no equilibrium at %g Pa within params.max_steps = %d steps", stage, pressure, max_steps);
+}
+
+RVE_API rve_status rve_cell_prepare(rve_cell *cell, const rve_params *p, rve_error *err)
+{
+    rve_status st;
+    RVE__REQ(cell, "cell: NULL pointer");
+    if ((st = rve_params_check(p, err))) return st;
+    const int ns = p->n_particles, nl = p->n_large, n = ns + nl;
+    double *buf = (double *)RVE_MALLOC(sizeof(double) * 3 * (size_t)n);
+    if (!buf) return rve__fail(err, RVE_ERR_NO_MEMORY, "prepare: %d discs", n);
+    double *x = buf, *y = buf + n, *r = buf + 2 * n;
+    uint64_t seed = p->seed, rng[4];
+    for (int k = 0; k < 4; k++) rng[k] = rve__splitmix(&seed);
+    /* radii: large discs first (placed first, into the emptiest gas), then standard */
+    double rl = p->large_factor * 0.5 * (p->radius_min + p->radius_max), area = 0;
+    for (int i = 0; i < n; i++) {
+        r[i] = i < nl ? rl : p->radius_min + (p->radius_max - p->radius_min) * rve__rng_uniform(rng);
+        area += RVE__PI * r[i] * r[i];
+    }
+    double L = sqrt(area / (1.0 - p->gas_porosity));
+    double h[4] = { L, 0, 0, L };
+    for (int i = 0; i < n; i++) {
+        int tries = 0, ok = 0;
+        while (!ok && tries < 100000) {
+            tries++;
+            x[i] = L * rve__rng_uniform(rng);
+            y[i] = L * rve__rng_uniform(rng);
+            ok = 1;
+            for (int j = 0; j < i && ok; j++) {
+                double dx = x[j] - x[i], dy = y[j] - y[i];
+                dx -= L * floor(dx / L + 0.5);
+                dy -= L * floor(dy / L + 0.5);
+                double rr = r[i] + r[j];
+                if (dx * dx + dy * dy < rr * rr) ok = 0;
+            }
+        }
+        if (!ok) {
+            RVE_FREE(buf);
+            return rve__fail(err, RVE_ERR_NOT_CONVERGED, "prepare: no room for disc %d in the gas (params.gas_porosity = %g too low)", i, p->gas_porosity);
+        }
+    }
+    rve_cell t;
+    memset(&t, 0, sizeof t);
+    st = rve__alloc(&t, n, 10 * n + 64, err);
+    if (st) { RVE_FREE(buf); return st; }
+    rve_params q = *p;
+    q.radius_max = rl > p->radius_max ? rl : p->radius_max;
+    q.damping = p->damping > 0.5 ? p->damping : 0.5; /* faster settling while preparing */
+    st = rve__setup(&t, &q, h, n, x, y, r, 0, NULL, NULL, NULL, tan(p->packing_friction), err);
+    RVE_FREE(buf);
+    if (st) { rve_cell_free(&t); return st; }
+    memcpy(t.s.rng, rng, sizeof rng);
+    rve__log(&t, "prepare: gas of %d discs (%d large, r = %.3g m), cell %.4g m, dt %.3g s", n, nl, rl, L, t.s.dt);
+    /* 1. frictionless (packing_friction) compaction of the gas */
+    st = rve__iso_servo(&t, p->packing_pressure, 2e-4, 0.02, 0.05, p->max_steps, "compaction", err);
+    if (st) { rve_cell_free(&t); return st; }
+    /* 2. bonds on every contact, interparticle friction on */
+    for (int k = 0; k < t.s.n_pairs; k++)
+        if (t.pair[k].state) t.pair[k].state = p->cohesion > 0 ? 2 : 1;
+    t.s.tanphi = tan(p->friction);
+    /* 3. remove the large discs, then the rattlers (no contact) */
+    unsigned char *keep = (unsigned char *)RVE_MALLOC((size_t)n);
+    int *cnt = (int *)RVE_MALLOC(sizeof(int) * (size_t)n);
+    if (!keep || !cnt) {
+        if (keep) RVE_FREE(keep);
+        if (cnt) RVE_FREE(cnt);
+        rve_cell_free(&t);
+        return rve__fail(err, RVE_ERR_NO_MEMORY, "prepare: %d flags", n);
+    }
+    memset(cnt, 0, sizeof(int) * (size_t)n);
+    for (int k = 0; k < t.s.n_pairs; k++) {
+        const rve_pair *e = &t.pair[k];
+        if (!e->state || e->i < nl || e->j < nl) continue;
+        cnt[e->i]++;
+        cnt[e->j]++;
+    }
+    int n_rattlers = 0;
+    for (int i = 0; i < n; i++) {
+        keep[i] = i >= nl && cnt[i] > 0;
+        if (i >= nl && !cnt[i]) n_rattlers++;
+    }
+    st = rve__keep(&t, keep, err);
+    RVE_FREE(keep);
+    RVE_FREE(cnt);
+    if (st) { rve_cell_free(&t); return st; }
+    t.s.params.radius_max = p->radius_max;
+    rve__log(&t, "prepare: removed %d large discs and %d rattlers, %d discs left, porosity %.4f", nl, n_rattlers, t.s.n, rve_cell_porosity(&t));
+    /* 4. isotropic confinement of the bonded skeleton */
+    rve__refresh(&t);
+    if (p->confinement > 0)
+        st = rve__iso_servo(&t, p->confinement, 2e-5, 0.005, 0.01, p->max_steps, "confinement", err);
+    if (st) { rve_cell_free(&t); return st; }
+    t.s.params.damping = p->damping;
+    rve_cell_set_reference(&t);
+    rve__commit(cell, &t);
+    return RVE_OK;
+}
+
+#endif /* RVE_IMPLEMENTATION_DONE */
+#endif /* RVE_IMPLEMENTATION */
+
+/*
+MIT License
+
+Copyright (c) 2026 the femdem authors
+
+Permission is hereby granted, free of charge, to any person obtaining a copy of this
+software and associated documentation files (the "Software"), to deal in the Software
+without restriction, including without limitation the rights to use, copy, modify, merge,
+publish, distribute, sublicense, and/or sell copies of the Software, and to permit persons
+to whom the Software is furnished to do so, subject to the following conditions:
+
+The above copyright notice and this permission notice shall be included in all copies or
+substantial portions of the Software.
+
+THE SOFTWARE IS PROVIDED "AS IS", WITHOUT WARRANTY OF ANY KIND, EXPRESS OR IMPLIED,
+INCLUDING BUT NOT LIMITED TO THE WARRANTIES OF MERCHANTABILITY, FITNESS FOR A PARTICULAR
+PURPOSE AND NONINFRINGEMENT. IN NO EVENT SHALL THE AUTHORS OR COPYRIGHT HOLDERS BE LIABLE
+FOR ANY CLAIM, DAMAGES OR OTHER LIABILITY, WHETHER IN AN ACTION OF CONTRACT, TORT OR
+OTHERWISE, ARISING FROM, OUT OF OR IN CONNECTION WITH THE SOFTWARE OR THE USE OR OTHER
+DEALINGS IN THE SOFTWARE.
+*/

@@ -1,0 +1,831 @@
+/* Tests of rve.h: the contact law against hand values, the cell against closed forms and
+   invariants, the tangent against finite differences, images, threads and error paths.
+   Small cells only (tens of discs); the 749-disc calibration lives in examples/. */
+#include <stdlib.h>
+#include <string.h>
+#ifdef _OPENMP
+#include <omp.h>
+#endif
+
+/* ---- helpers ------------------------------------------------------------------------- */
+
+/* Two discs on a horizontal line in a 10 mm cell: i at (5 mm, 5 mm), j at distance d. */
+static int rvet_two_discs(rve_cell *c, const rve_params *p, double r1, double r2, double d,
+                          int listed, int bonded)
+{
+    double h[4] = { 10e-3, 0, 0, 10e-3 };
+    double x[2] = { 5e-3, 5e-3 + d }, y[2] = { 5e-3, 5e-3 }, r[2] = { r1, r2 };
+    int ci[1] = { 0 }, cj[1] = { 1 }, cb[1] = { bonded };
+    rve_error e;
+    rve_status st = rve_cell_init_discs(c, p, h, 2, x, y, r, listed, ci, cj, cb, &e);
+    if (st) NOTE("init_discs: %s", e.message);
+    return st != RVE_OK;
+}
+
+/* Find the pair (i, j) in the cell's list; NULL when absent. */
+static const rve_pair *rvet_pair(const rve_cell *c, int i, int j)
+{
+    for (int k = 0; k < c->s.n_pairs; k++)
+        if (c->pair[k].i == i && c->pair[k].j == j) return &c->pair[k];
+    return NULL;
+}
+
+/* Triangular lattice of equal touching discs (spacing 2r), nx by ny sites (ny even), every
+   nearest-neighbour pair listed as a bond. */
+static int rvet_lattice(rve_cell *c, const rve_params *p, int nx, int ny, double r)
+{
+    int n = nx * ny;
+    double d = 2.0 * r, h[4] = { nx * d, 0, 0, ny * d * sqrt(3.0) / 2.0 };
+    double *x = malloc(sizeof(double) * 3 * (size_t)n);
+    int *ci = malloc(sizeof(int) * 9 * (size_t)n);
+    if (!x || !ci) { free(x); free(ci); return 1; }
+    double *y = x + n, *rr = y + n;
+    int *cj = ci + 3 * n, *cb = cj + 3 * n, m = 0;
+    for (int b = 0; b < ny; b++)
+        for (int a = 0; a < nx; a++) {
+            int i = b * nx + a;
+            x[i] = (a + 0.5 * (b % 2) + 0.25) * d;
+            y[i] = (b + 0.5) * d * sqrt(3.0) / 2.0;
+            rr[i] = r;
+            int up = (b + 1) % ny, ul = b % 2 ? a : (a + nx - 1) % nx, ur = b % 2 ? (a + 1) % nx : a;
+            int nb[3] = { b * nx + (a + 1) % nx, up * nx + ul, up * nx + ur };
+            for (int k = 0; k < 3; k++) { ci[m] = i; cj[m] = nb[k]; cb[m] = 1; m++; }
+        }
+    rve_error e;
+    rve_status st = rve_cell_init_discs(c, p, h, n, x, y, rr, m, ci, cj, cb, &e);
+    if (st) NOTE("lattice: %s", e.message);
+    free(x);
+    free(ci);
+    return st != RVE_OK;
+}
+
+/* A small prepared packing (the paper's recipe at reduced size). */
+static int rvet_small_cell(rve_cell *c, uint64_t seed, int n_particles, double confinement)
+{
+    rve_params p;
+    rve_params_default(&p);
+    p.seed = seed;
+    p.n_particles = n_particles;
+    p.n_large = 2;
+    p.confinement = confinement;
+    rve_error e;
+    rve_status st = rve_cell_prepare(c, &p, &e);
+    if (st) NOTE("prepare: %s", e.message);
+    return st != RVE_OK;
+}
+
+static unsigned char *rvet_image(const rve_cell *c, size_t *size)
+{
+    size_t n = 0;
+    if (rve_cell_save(c, NULL, 0, &n, NULL)) return NULL;
+    unsigned char *b = malloc(n);
+    if (b && rve_cell_save(c, b, n, &n, NULL)) { free(b); return NULL; }
+    *size = n;
+    return b;
+}
+
+/* 1 when the two cells' images are byte-identical. */
+static int rvet_same(const rve_cell *a, const rve_cell *b)
+{
+    size_t na = 0, nb = 0;
+    unsigned char *ia = rvet_image(a, &na), *ib = rvet_image(b, &nb);
+    int same = ia && ib && na == nb && memcmp(ia, ib, na) == 0;
+    free(ia);
+    free(ib);
+    return same;
+}
+
+/* ---- contact law --------------------------------------------------------------------- */
+
+static int test_rve_two_disc_normal(void)
+{
+    rve_params p;
+    rve_params_default(&p);
+    rve_cell c = { 0 };
+    double r1 = 0.2e-3, r2 = 0.3e-3, ov = 1e-6, d = r1 + r2 - ov;
+    CHECK(!rvet_two_discs(&c, &p, r1, r2, d, 0, 0));
+    double kn = p.contact_modulus * 2 * r1 * r2 / (r1 + r2); /* Table 1 */
+    const rve_pair *q = rvet_pair(&c, 0, 1);
+    CHECK(q && q->state == 1);
+    CHECK_REL(q->kn, kn, 1e-15);
+    CHECK_REL(q->kt, p.stiffness_ratio * kn, 1e-15);
+    CHECK_REL(q->fn, kn * ov, 1e-9);
+    CHECK_REL(c.fx[1], kn * ov, 1e-9); /* j pushed away along +x */
+    CHECK_REL(c.fx[0], -kn * ov, 1e-9);
+    CHECK_NEAR(c.fy[0], 0, 1e-12);
+    /* Love-Weber, tension positive: sigma11 = -(1/V) f_x l_x with f on j */
+    double V = 10e-3 * 10e-3 * p.thickness, s[4];
+    rve_cell_stress(&c, s);
+    CHECK_REL(s[0], -kn * ov * d / V, 1e-9);
+    CHECK_NEAR(s[3], 0, 1e-9 * fabs(s[0]));
+    NOTE("k_n = %.6g N/m, F_n = %.6g N, sigma11 = %.6g Pa", kn, q->fn, s[0]);
+    /* discs apart: no contact, no force */
+    CHECK(!rvet_two_discs(&c, &p, r1, r2, r1 + r2 + 1e-7, 0, 0));
+    q = rvet_pair(&c, 0, 1);
+    CHECK(!q || q->state == 0);
+    CHECK_NEAR(c.fx[1], 0, 0);
+    rve_cell_free(&c);
+    return 0;
+}
+
+/* Pure shear dH = [[0, g/2], [g/2, 0]] over one step on the pair along x moves j by g d / 2
+   along t = (0, 1) without spin: F_t = -k_t g d / 2; lever arms to the overlap's middle. */
+static int test_rve_two_disc_tangential(void)
+{
+    rve_params p;
+    rve_params_default(&p);
+    p.damping = 0;
+    rve_cell c = { 0 };
+    double r1 = 0.2e-3, r2 = 0.3e-3, ov = 2e-6, d = r1 + r2 - ov, g = 2e-6;
+    CHECK(!rvet_two_discs(&c, &p, r1, r2, d, 1, 1));
+    double dH[4] = { 0, 0.5 * g, 0.5 * g, 0 };
+    CHECK(rve_cell_deform(&c, dH, 1, NULL) == RVE_OK);
+    const rve_pair *q = rvet_pair(&c, 0, 1);
+    CHECK(q && q->state == 2);
+    double want = -q->kt * g * d / 2;
+    CHECK_REL(q->fs, want, 1e-6);
+    CHECK_REL(c.tq[0], -(r1 - ov / 2) * q->fs, 1e-6);
+    CHECK_REL(c.tq[1], -(r2 - ov / 2) * q->fs, 1e-6);
+    double lx = d, ly = 0.5 * g * d, ll = sqrt(lx * lx + ly * ly);
+    CHECK_REL(c.fy[1], q->fn * ly / ll + q->fs * lx / ll, 1e-9); /* F_n n + F_t t on j */
+    CHECK_REL(q->fn, q->kn * ov, 1e-5);
+    NOTE("F_t = %.6g N (hand %.6g N)", q->fs, want);
+    /* rigid rotation of the pair (discs spin with the cell): no shear at all */
+    CHECK(!rvet_two_discs(&c, &p, r1, r2, d, 1, 1));
+    double w = 1e-3, dR[4] = { cos(w) - 1, -sin(w), sin(w), cos(w) - 1 };
+    CHECK(rve_cell_deform(&c, dR, 1, NULL) == RVE_OK);
+    q = rvet_pair(&c, 0, 1);
+    CHECK(q);
+    CHECK_NEAR(q->fs, 0, 1e-9 * q->fn);
+    CHECK_REL(q->fn, q->kn * ov, 1e-7);
+    NOTE("after a 1 mrad rigid rotation F_t = %.3g N, F_n = %.6g N", q->fs, q->fn);
+    rve_cell_free(&c);
+    return 0;
+}
+
+static int test_rve_bond_break_tension(void)
+{
+    rve_params p;
+    rve_params_default(&p);
+    rve_cell c = { 0 }, c2 = { 0 };
+    double r1 = 0.25e-3, r2 = 0.2e-3, R = r1 + r2;
+    double fmax = p.cohesion * r2 * r2; /* c min(r)^2 */
+    for (int side = -1; side <= 1; side += 2) {
+        CHECK(!rvet_two_discs(&c, &p, r1, r2, R, 1, 1));
+        const rve_pair *q = rvet_pair(&c, 0, 1);
+        CHECK(q && q->state == 2);
+        CHECK_REL(q->fmax, fmax, 1e-15);
+        /* stretch the pair to a tension of fmax (1 +- 1e-6): d = R + fmax (1+-e) / k_n */
+        double dwant = R + fmax * (1 + side * 1e-6) / q->kn, stretch = dwant / R - 1;
+        double dH[4] = { stretch, 0, 0, 0 };
+        CHECK(rve_cell_deform(&c, dH, 1, NULL) == RVE_OK);
+        q = rvet_pair(&c, 0, 1);
+        rve_info in;
+        rve_cell_info(&c, &in);
+        if (side < 0) {
+            CHECK(q && q->state == 2);
+            CHECK_REL(-q->fn, fmax * (1 - 1e-6), 1e-7);
+            CHECK(in.n_broken == 0);
+            NOTE("tension %.9g N < %.9g N: bond holds", -q->fn, fmax);
+        } else {
+            CHECK(!q || q->state == 0);
+            CHECK(in.n_broken == 1);
+            CHECK(in.n_contacts == 0);
+            NOTE("tension 1e-6 above c min(r)^2: bond broken, contact removed");
+        }
+    }
+    /* a weak cell: the threshold scales with the cohesion factor */
+    p.cohesion_factor = 0.8;
+    CHECK(!rvet_two_discs(&c2, &p, r1, r2, R, 1, 1));
+    CHECK_REL(rvet_pair(&c2, 0, 1)->fmax, 0.8 * fmax, 1e-15);
+    rve_cell_free(&c);
+    rve_cell_free(&c2);
+    return 0;
+}
+
+/* Hand model of the pure-shear step of a pair along x (see two_disc_tangential), exact
+   in the geometry: returns |F_t| - (F_max + F_n tan(phi)) for shear g. */
+static double rvet_shear_excess(double g, double d0, double R, double kn, double kt, double fmax,
+                                double tanphi, double *fn_out)
+{
+    double lx = d0, ly = 0.5 * g * d0, d = sqrt(lx * lx + ly * ly);
+    double alx = 0.5 * g * ly, aly = 0.5 * g * lx, tx = -ly / d, ty = lx / d;
+    double fs = -kt * (tx * alx + ty * aly), fn = kn * (R - d);
+    *fn_out = fn;
+    return fabs(fs) - (fmax + fn * tanphi);
+}
+
+static int test_rve_bond_break_shear(void)
+{
+    rve_params p;
+    rve_params_default(&p);
+    rve_cell c = { 0 };
+    double r1 = 0.3e-3, r2 = 0.22e-3, R = r1 + r2, ov = 1e-6, d0 = R - ov;
+    CHECK(!rvet_two_discs(&c, &p, r1, r2, d0, 1, 1));
+    const rve_pair *q = rvet_pair(&c, 0, 1);
+    double kn = q->kn, kt = q->kt, fmax = q->fmax, tanphi = tan(p.friction), fn;
+    for (int side = -1; side <= 1; side += 2) {
+        /* bisection on the hand model for |F_t| = (F_max + F_n tan phi)(1 +- 1e-6) */
+        double lo = 0, hi = 0.1;
+        for (int it = 0; it < 200; it++) {
+            double g = 0.5 * (lo + hi), ex = rvet_shear_excess(g, d0, R, kn, kt, fmax, tanphi, &fn);
+            if (ex - side * 1e-6 * (fmax + fn * tanphi) > 0) hi = g; else lo = g;
+        }
+        double g = 0.5 * (lo + hi);
+        rvet_shear_excess(g, d0, R, kn, kt, fmax, tanphi, &fn);
+        CHECK(!rvet_two_discs(&c, &p, r1, r2, d0, 1, 1));
+        double dH[4] = { 0, 0.5 * g, 0.5 * g, 0 };
+        CHECK(rve_cell_deform(&c, dH, 1, NULL) == RVE_OK);
+        q = rvet_pair(&c, 0, 1);
+        CHECK(q);
+        if (side < 0) {
+            CHECK(q->state == 2);
+            CHECK_REL(fabs(q->fs), (fmax + fn * tanphi) * (1 - 1e-6), 1e-7);
+            NOTE("shear %.9g N below F_max + F_n tan(phi) = %.9g N: bond holds", fabs(q->fs), fmax + fn * tanphi);
+        } else {
+            CHECK(q->state == 1);
+            CHECK(c.s.n_broken == 1);
+            /* broken: what is left is a Coulomb contact at its cap */
+            CHECK_REL(fabs(q->fs), q->fn * tanphi, 1e-12);
+            NOTE("shear 1e-6 above the limit: bond broken, F_t capped at F_n tan(phi) = %.6g N", q->fn * tanphi);
+        }
+    }
+    rve_cell_free(&c);
+    return 0;
+}
+
+static int test_rve_friction_cap(void)
+{
+    rve_params p;
+    rve_params_default(&p);
+    rve_cell c = { 0 };
+    double r = 0.25e-3, ov = 1e-6, d0 = 2 * r - ov, tanphi = tan(p.friction);
+    CHECK(!rvet_two_discs(&c, &p, r, r, d0, 1, 0));
+    const rve_pair *q = rvet_pair(&c, 0, 1);
+    CHECK(q && q->state == 1);
+    /* small shear: elastic */
+    double g = 1e-7, dH[4] = { 0, 0.5 * g, 0.5 * g, 0 };
+    CHECK(rve_cell_deform(&c, dH, 1, NULL) == RVE_OK);
+    q = rvet_pair(&c, 0, 1);
+    CHECK_REL(q->fs, -q->kt * g * d0 / 2, 1e-6);
+    CHECK(fabs(q->fs) < q->fn * tanphi);
+    /* large shear: capped at F_n tan(phi) with the sign opposing the motion */
+    rve_cell_set_at_rest(&c);
+    double dH2[4] = { 0, 5e-3, 5e-3, 0 };
+    CHECK(rve_cell_deform(&c, dH2, 1, NULL) == RVE_OK);
+    q = rvet_pair(&c, 0, 1);
+    CHECK(q && q->state == 1);
+    CHECK(q->fs < 0);
+    CHECK_REL(fabs(q->fs), q->fn * tanphi, 1e-12);
+    NOTE("Coulomb cap |F_t| = %.6g N = F_n tan(phi) = %.6g N", fabs(q->fs), q->fn * tanphi);
+    /* pulled apart: the unbonded contact carries no tension and disappears */
+    rve_cell_set_at_rest(&c);
+    double dH3[4] = { 1e-2, 0, 0, 0 };
+    CHECK(rve_cell_deform(&c, dH3, 1, NULL) == RVE_OK);
+    q = rvet_pair(&c, 0, 1);
+    CHECK(!q || q->state == 0);
+    CHECK_NEAR(c.fx[1], 0, 0);
+    rve_cell_free(&c);
+    return 0;
+}
+
+/* ---- dynamics -------------------------------------------------------------------------- */
+
+/* Kinetic energy at the integer time of the positions, from the mean of the half-step
+   velocities before (v0) and after the step, plus the spring energy of every contact. */
+static double rvet_energy(const rve_cell *c, const double *v0)
+{
+    int n = c->s.n;
+    double e = 0;
+    for (int i = 0; i < n; i++) {
+        double vx = 0.5 * (v0[i] + c->vx[i]), vy = 0.5 * (v0[n + i] + c->vy[i]), w = 0.5 * (v0[2 * n + i] + c->om[i]);
+        e += 0.5 * ((vx * vx + vy * vy) / c->minv[i] + w * w / c->iinv[i]);
+    }
+    for (int k = 0; k < c->s.n_pairs; k++) {
+        const rve_pair *q = &c->pair[k];
+        if (!q->state) continue;
+        e += 0.5 * q->fn * q->fn / q->kn + (q->kt > 0 ? 0.5 * q->fs * q->fs / q->kt : 0);
+    }
+    return e;
+}
+
+static int rvet_energy_step(rve_cell *c, double *v0, double *e)
+{
+    int n = c->s.n;
+    double zero[4] = { 0, 0, 0, 0 };
+    memcpy(v0, c->vx, sizeof(double) * (size_t)n);
+    memcpy(v0 + n, c->vy, sizeof(double) * (size_t)n);
+    memcpy(v0 + 2 * n, c->om, sizeof(double) * (size_t)n);
+    if (rve_cell_deform(c, zero, 1, NULL) != RVE_OK) return 1;
+    *e = rvet_energy(c, v0);
+    return 0;
+}
+
+/* Undamped bonded lattice with random initial velocities: total energy (kinetic + springs)
+   oscillates with the leapfrog's O(dt^2) error but must not drift over 1e4 steps. */
+static int test_rve_energy_conservation(void)
+{
+    rve_params p;
+    rve_params_default(&p);
+    p.damping = 0;
+    rve_cell c = { 0 };
+    CHECK(!rvet_lattice(&c, &p, 8, 8, 0.25e-3));
+    uint64_t s = 12345;
+    for (int i = 0; i < c.s.n; i++) {
+        double u[3];
+        for (int k = 0; k < 3; k++) {
+            s = s * 6364136223846793005ull + 1442695040888963407ull;
+            u[k] = (double)(s >> 11) / 9007199254740992.0 - 0.5;
+        }
+        c.vx[i] = 0.02 * u[0];
+        c.vy[i] = 0.02 * u[1];
+        c.om[i] = 40.0 * u[2];
+    }
+    double e0 = 0, e1 = 0, e, emax = 0, emin = INFINITY, v0[3 * 64];
+    for (int k = 0; k < 1000; k++) {
+        CHECK(!rvet_energy_step(&c, v0, &e));
+        e0 += e / 1000;
+    }
+    for (int k = 0; k < 8000; k++) {
+        CHECK(!rvet_energy_step(&c, v0, &e));
+        if (e > emax) emax = e;
+        if (e < emin) emin = e;
+    }
+    for (int k = 0; k < 1000; k++) {
+        CHECK(!rvet_energy_step(&c, v0, &e));
+        e1 += e / 1000;
+    }
+    rve_info in;
+    rve_cell_info(&c, &in);
+    NOTE("energy mean over steps 1-1000: %.9g J, 9001-10000: %.9g J, drift %.2e, band %.2e, broken %d",
+         e0, e1, (e1 - e0) / e0, (emax - emin) / e0, in.n_broken);
+    CHECK(in.n_broken == 0);
+    CHECK(e0 > 0);
+    CHECK(fabs(e1 - e0) < 1e-4 * e0);
+    CHECK((emax - emin) < 0.2 * e0); /* the leapfrog's bounded O(dt^2) oscillation */
+    rve_cell_free(&c);
+    return 0;
+}
+
+/* Regular triangular lattice under an affine strain: isotropic with
+   lambda = sqrt(3)/4 (k_n - k_s)/t, mu = sqrt(3)/4 (k_n + k_s)/t,
+   so that Poisson's ratio is (k_n - k_s)/(3 k_n + k_s). */
+static int test_rve_lattice_stress(void)
+{
+    rve_params p;
+    rve_params_default(&p);
+    p.stiffness_ratio = 0.4;
+    double r = 0.25e-3;
+    rve_cell c = { 0 };
+    double eps[4] = { 3e-7, 1e-7, 1e-7, -2e-7 };
+    CHECK(!rvet_lattice(&c, &p, 8, 8, r));
+    CHECK(rve_cell_deform(&c, eps, 1, NULL) == RVE_OK);
+    double kn = p.contact_modulus * r, ks = p.stiffness_ratio * kn, t = p.thickness;
+    double lam = sqrt(3.0) / 4 * (kn - ks) / t, mu = sqrt(3.0) / 4 * (kn + ks) / t;
+    double tr = eps[0] + eps[3], s[4];
+    rve_cell_stress(&c, s);
+    double want[4] = { lam * tr + 2 * mu * eps[0], 2 * mu * eps[1], 2 * mu * eps[2], lam * tr + 2 * mu * eps[3] };
+    for (int a = 0; a < 4; a++) CHECK_NEAR(s[a], want[a], 1e-5 * fabs(want[0]));
+    double nu = lam / (lam + 2 * mu);
+    NOTE("sigma = %.6g %.6g %.6g Pa, closed form %.6g %.6g %.6g Pa; nu = %.4f = (kn-ks)/(3kn+ks) = %.4f",
+         s[0], s[1], s[3], want[0], want[1], want[3], nu, (kn - ks) / (3 * kn + ks));
+    /* the lattice is in equilibrium under the affine strain: no resultant on any disc */
+    double fres = 0;
+    for (int i = 0; i < c.s.n; i++) fres = fmax(fres, fabs(c.fx[i]) + fabs(c.fy[i]) + fabs(c.tq[i]) / r);
+    CHECK(fres < 1e-6 * fabs(s[0]) * c.s.params.thickness * r);
+    /* the returned tangent is the same isotropic tensor */
+    double D[16];
+    rve_cell_tangent(&c, D);
+    CHECK_REL(D[0], lam + 2 * mu, 1e-4);
+    CHECK_REL(D[3], lam, 1e-4);
+    CHECK_REL(D[4 * 1 + 1], mu, 1e-4);
+    CHECK_REL(D[4 * 1 + 2], mu, 1e-4);
+    rve_cell_free(&c);
+    return 0;
+}
+
+/* Disc pairs straddling the periodic boundary give the same forces as inside, and a pair
+   carried across the boundary keeps its bond and force. */
+static int test_rve_periodic_boundary(void)
+{
+    rve_params p;
+    rve_params_default(&p);
+    p.damping = 0;
+    double L = 10e-3, h[4] = { L, 0.2 * L, 0, L }; /* a sheared cell */
+    double r = 0.25e-3, ov = 1e-6, d = 2 * r - ov;
+    double x[2] = { 0.1e-3, 0.1e-3 - d + L }, y[2] = { 5e-3, 5e-3 }, rr[2] = { r, r };
+    int ci[1] = { 0 }, cj[1] = { 1 }, cb[1] = { 1 };
+    rve_cell c = { 0 };
+    CHECK(rve_cell_init_discs(&c, &p, h, 2, x, y, rr, 1, ci, cj, cb, NULL) == RVE_OK);
+    const rve_pair *q = rvet_pair(&c, 0, 1);
+    CHECK(q && q->state == 2);
+    CHECK_REL(q->fn, q->kn * ov, 1e-9);
+    CHECK_REL(c.fx[0], q->kn * ov, 1e-9); /* disc 0 is pushed to +x by its image neighbour */
+    /* the image along the slanted vector a2 = (0.2 L, L) */
+    double x2[2] = { 5e-3, 5e-3 + 0.2 * L }, y2[2] = { 0.1e-3, 0.1e-3 - d + L };
+    CHECK(rve_cell_init_discs(&c, &p, h, 2, x2, y2, rr, 1, ci, cj, cb, NULL) == RVE_OK);
+    q = rvet_pair(&c, 0, 1);
+    CHECK(q && q->state == 2);
+    CHECK_REL(q->fn, q->kn * ov, 1e-9);
+    CHECK_REL(c.fy[0], q->kn * ov, 1e-9);
+    /* the same oscillating pair moved across the boundary (A) and inside the cell (B):
+       same forces, same relative motion */
+    rve_cell b = { 0 };
+    double xb[2] = { 5e-3, 5e-3 - d }, yb[2] = { 5e-3, 5e-3 };
+    CHECK(rve_cell_init_discs(&c, &p, h, 2, x, y, rr, 1, ci, cj, cb, NULL) == RVE_OK);
+    CHECK(rve_cell_init_discs(&b, &p, h, 2, xb, yb, rr, 1, ci, cj, cb, NULL) == RVE_OK);
+    rve_cell *cells[2] = { &c, &b };
+    for (int k = 0; k < 2; k++) {
+        cells[k]->vx[0] = 1.0; cells[k]->vx[1] = 1.2;
+        cells[k]->vy[0] = 0.3; cells[k]->vy[1] = 0.1;
+    }
+    double zero[4] = { 0, 0, 0, 0 };
+    int steps = (int)(0.3 * L / c.s.dt);
+    CHECK(rve_cell_deform(&c, zero, steps, NULL) == RVE_OK);
+    CHECK(rve_cell_deform(&b, zero, steps, NULL) == RVE_OK);
+    const rve_pair *qa = rvet_pair(&c, 0, 1), *qb = rvet_pair(&b, 0, 1);
+    CHECK(qa && qb && qa->state == 2 && qb->state == 2);
+    CHECK_REL(qa->fn, qb->fn, 1e-6);
+    CHECK_NEAR(qa->fs, qb->fs, 1e-6 * fabs(qb->fn));
+    CHECK_NEAR(c.vx[1] - c.vx[0], b.vx[1] - b.vx[0], 1e-6);
+    rve_info in;
+    rve_cell_info(&c, &in);
+    CHECK(in.n_rebuilds > 1);
+    NOTE("pair moved across the boundary in %d steps (%d rebuilds): F_n %.9g N, inside the cell %.9g N",
+         steps, in.n_rebuilds, qa->fn, qb->fn);
+    rve_cell_free(&c);
+    rve_cell_free(&b);
+    return 0;
+}
+
+/* ---- the prepared cell ------------------------------------------------------------------ */
+
+static int test_rve_prepare_small(void)
+{
+    rve_cell a = { 0 }, b = { 0 }, c = { 0 };
+    CHECK(!rvet_small_cell(&a, 7, 60, 20e6));
+    CHECK(!rvet_small_cell(&b, 7, 60, 20e6));
+    CHECK(!rvet_small_cell(&c, 8, 60, 20e6));
+    CHECK(rvet_same(&a, &b));   /* same seed, same bytes */
+    CHECK(!rvet_same(&a, &c));
+    CHECK(rve_cell_validate(&a, NULL) == RVE_OK);
+    rve_info in;
+    rve_cell_info(&a, &in);
+    NOTE("%d discs, porosity %.4f, coordination %.3f, %d bonds of %d contacts, stress %.4g %.4g MPa",
+         in.n_discs, in.porosity, in.coordination, in.n_bonds, in.n_contacts, in.stress[0] * 1e-6, in.stress[3] * 1e-6);
+    CHECK(in.n_discs > 40 && in.n_discs <= 60);
+    CHECK_REL(in.stress[0], -20e6, 0.01);
+    CHECK_REL(in.stress[3], -20e6, 0.01);
+    CHECK(in.n_initial_contacts == in.n_contacts && in.n_broken == 0);
+    for (int i = 0; i < a.s.n; i++) CHECK(a.r[i] >= 0.2e-3 && a.r[i] <= 0.3e-3);
+    rve_cell_free(&a);
+    rve_cell_free(&b);
+    rve_cell_free(&c);
+    return 0;
+}
+
+/* The returned tangent against central differences of the stress, discs held at their
+   affinely mapped positions (one step from rest); then the relaxed slope for comparison. */
+static int test_rve_tangent_fd(void)
+{
+    rve_cell c = { 0 }, w = { 0 };
+    /* no confinement stage: every contact is an intact bond, none slides (a sliding
+       contact's finite difference follows F_n tan(phi), the tangent keeps k_t) */
+    CHECK(!rvet_small_cell(&c, 3, 60, 0));
+    /* a loaded, sheared state with a non-trivial F */
+    double pre[4] = { 2e-5, 1e-5, -3e-5, -6e-5 };
+    CHECK(rve_cell_deform(&c, pre, 200, NULL) == RVE_OK);
+    rve_cell_set_at_rest(&c);
+    double D[16], Dfd[16], hstep = 1e-8, dmax = 0, emax = 0;
+    rve_cell_tangent(&c, D);
+    int sliding = 0;
+    for (int k = 0; k < c.s.n_pairs; k++) {
+        const rve_pair *q = &c.pair[k];
+        if (q->state == 1 && fabs(q->fs) >= q->fn * c.s.tanphi * (1 - 1e-9)) sliding++;
+    }
+    for (int kl = 0; kl < 4; kl++) {
+        double sp[4], sm[4], dH[4] = { 0, 0, 0, 0 };
+        dH[kl] = hstep;
+        CHECK(rve_cell_copy(&w, &c, NULL) == RVE_OK);
+        CHECK(rve_cell_deform(&w, dH, 1, NULL) == RVE_OK);
+        rve_cell_stress(&w, sp);
+        dH[kl] = -hstep;
+        CHECK(rve_cell_copy(&w, &c, NULL) == RVE_OK);
+        CHECK(rve_cell_deform(&w, dH, 1, NULL) == RVE_OK);
+        rve_cell_stress(&w, sm);
+        for (int ab = 0; ab < 4; ab++) Dfd[4 * ab + kl] = (sp[ab] - sm[ab]) / (2 * hstep);
+    }
+    for (int a = 0; a < 16; a++) dmax = fmax(dmax, fabs(D[a]));
+    for (int a = 0; a < 16; a++) emax = fmax(emax, fabs(D[a] - Dfd[a]));
+    NOTE("D11 %.5g D12 %.5g D22 %.5g D33 %.5g GPa; max |D - D_fd| / max|D| = %.2e (%d sliding contacts)",
+         D[0] * 1e-9, D[3] * 1e-9, D[15] * 1e-9, D[5] * 1e-9, emax / dmax, sliding);
+    CHECK(sliding == 0);
+    CHECK(emax < 1e-5 * dmax);
+    /* minor symmetry of the symmetrised stress, and rotation-free response */
+    for (int kl = 0; kl < 4; kl++) CHECK_NEAR(D[4 + kl], D[8 + kl], 1e-12 * dmax);
+    /* relaxed slope: the same small strain applied slowly, then relaxed */
+    double s0[4], s1[4], de = -2e-5, dH[4] = { 0, 0, 0, de }, zero[4] = { 0, 0, 0, 0 };
+    CHECK(rve_cell_copy(&w, &c, NULL) == RVE_OK);
+    rve_cell_stress(&w, s0);
+    CHECK(rve_cell_deform(&w, dH, 2000, NULL) == RVE_OK);
+    CHECK(rve_cell_deform(&w, zero, 4000, NULL) == RVE_OK);
+    rve_cell_stress(&w, s1);
+    double relaxed = (s1[3] - s0[3]) / de;
+    NOTE("d sigma22 / d H22: affine tangent %.5g GPa, relaxed slope %.5g GPa, ratio %.3f",
+         D[15] * 1e-9, relaxed * 1e-9, D[15] / relaxed);
+    CHECK(relaxed > 0 && D[15] >= relaxed);
+    rve_cell_free(&c);
+    rve_cell_free(&w);
+    return 0;
+}
+
+/* Rotate a loaded cell rigidly by 90 degrees in small exact rotations: the invariants
+   (p, q) stay, and the stress turns with the cell. */
+static int test_rve_rigid_rotation(void)
+{
+    rve_cell c = { 0 };
+    CHECK(!rvet_small_cell(&c, 5, 60, 10e6));
+    double pre[4] = { 0, 0, 0, -5e-4 };
+    CHECK(rve_cell_deform(&c, pre, 300, NULL) == RVE_OK);
+    rve_cell_set_at_rest(&c);
+    double s0[4], s1[4], F0[4];
+    rve_info in;
+    rve_cell_info(&c, &in);
+    memcpy(s0, in.stress, sizeof s0);
+    memcpy(F0, in.F, sizeof F0);
+    int n = 200;
+    double theta = 0.5 * 3.14159265358979323846;
+    for (int k = 0; k < n; k++) {
+        double a0 = theta * k / n, a1 = theta * (k + 1) / n;
+        double R0[4] = { cos(a0), -sin(a0), sin(a0), cos(a0) }, R1[4] = { cos(a1), -sin(a1), sin(a1), cos(a1) };
+        double Fo[4], Fn[4], dH[4];
+        for (int a = 0; a < 2; a++)
+            for (int b = 0; b < 2; b++) {
+                Fo[2 * a + b] = R0[2 * a] * F0[b] + R0[2 * a + 1] * F0[2 + b];
+                Fn[2 * a + b] = R1[2 * a] * F0[b] + R1[2 * a + 1] * F0[2 + b];
+            }
+        for (int a = 0; a < 4; a++) dH[a] = Fn[a] - Fo[a];
+        CHECK(rve_cell_deform(&c, dH, 1, NULL) == RVE_OK);
+        rve_cell_set_at_rest(&c);
+    }
+    rve_cell_stress(&c, s1);
+    double p0 = 0.5 * (s0[0] + s0[3]), p1 = 0.5 * (s1[0] + s1[3]);
+    double q0 = sqrt((s0[0] - s0[3]) * (s0[0] - s0[3]) + 4 * s0[1] * s0[1]);
+    double q1 = sqrt((s1[0] - s1[3]) * (s1[0] - s1[3]) + 4 * s1[1] * s1[1]);
+    NOTE("before: p %.6g q %.6g Pa; after 90 deg: p %.6g q %.6g Pa; s11 %.4g -> s22 %.4g",
+         p0, q0, p1, q1, s0[0], s1[3]);
+    CHECK_REL(p1, p0, 1e-6);
+    CHECK_REL(q1, q0, 1e-5);
+    CHECK_REL(s1[3], s0[0], 1e-5);  /* a quarter turn swaps the normal components */
+    CHECK_REL(s1[0], s0[3], 1e-5);
+    rve_cell_free(&c);
+    return 0;
+}
+
+/* Mixed control: sigma11 held by the servo while H22 is strain-controlled. */
+static int test_rve_servo(void)
+{
+    rve_cell c = { 0 };
+    CHECK(!rvet_small_cell(&c, 11, 60, 10e6));
+    rve_control ctl;
+    memset(&ctl, 0, sizeof ctl);
+    ctl.servo[0] = 1;
+    ctl.stress[0] = -10e6;
+    ctl.dH[3] = -1e-3;
+    ctl.max_rate = 1e-5;
+    CHECK(rve_cell_deform_mixed(&c, &ctl, 5000, NULL) == RVE_OK);
+    rve_info in;
+    rve_cell_info(&c, &in);
+    NOTE("after 0.1 %% axial strain: sigma11 %.5g MPa (held at -10), sigma22 %.5g MPa, H11 %.3g",
+         in.stress[0] * 1e-6, in.stress[3] * 1e-6, in.F[0] - 1);
+    CHECK_REL(in.stress[0], -10e6, 0.02);
+    CHECK(in.stress[3] < -10.5e6);
+    CHECK_NEAR(in.F[3] - 1, -1e-3, 1e-15);
+    CHECK(in.F[1] == 0 && in.F[2] == 0);
+    rve_cell_free(&c);
+    return 0;
+}
+
+/* ---- images, copies and threads --------------------------------------------------------- */
+
+static int test_rve_save_restore(void)
+{
+    rve_cell c = { 0 }, d = { 0 };
+    CHECK(!rvet_small_cell(&c, 2, 60, 10e6));
+    double dH[4] = { 1e-4, 2e-5, 0, -3e-4 };
+    CHECK(rve_cell_deform(&c, dH, 100, NULL) == RVE_OK);
+    size_t n = 0, n2 = 0;
+    unsigned char *img = rvet_image(&c, &n);
+    CHECK(img && n == rve_cell_state_size(&c));
+    CHECK(rve_cell_deform(&c, dH, 300, NULL) == RVE_OK);
+    unsigned char *after = rvet_image(&c, &n2);
+    /* restore into the same cell and into an empty one, then redo the same steps */
+    CHECK(rve_cell_restore(&c, img, n, NULL) == RVE_OK);
+    CHECK(rve_cell_restore(&d, img, n, NULL) == RVE_OK);
+    size_t n3 = 0;
+    unsigned char *back = rvet_image(&d, &n3);
+    CHECK(back && n3 == n && memcmp(back, img, n) == 0);
+    CHECK(rve_cell_deform(&c, dH, 300, NULL) == RVE_OK);
+    CHECK(rve_cell_deform(&d, dH, 300, NULL) == RVE_OK);
+    unsigned char *again = rvet_image(&c, &n3);
+    CHECK(again && n3 == n2 && memcmp(again, after, n2) == 0);
+    CHECK(rvet_same(&c, &d));
+    free(again);
+    /* and through a file */
+    const char *path = "build/test_rve_cell.bin";
+    rve_error e;
+    CHECK(rve_cell_save_file(&c, path, &e) == RVE_OK);
+    rve_cell f = { 0 };
+    CHECK(rve_cell_load_file(&f, path, &e) == RVE_OK);
+    CHECK(rvet_same(&c, &f));
+    remove(path);
+    NOTE("image of %zu bytes; restore + 300 steps reproduces the run bit for bit", n);
+    free(img);
+    free(after);
+    free(back);
+    rve_cell_free(&c);
+    rve_cell_free(&d);
+    rve_cell_free(&f);
+    return 0;
+}
+
+/* Several cells stepped on 1 and 2 threads give identical bytes. */
+static int test_rve_threads(void)
+{
+    enum { NC = 4 };
+    rve_cell base = { 0 }, a[NC], b[NC];
+    memset(a, 0, sizeof a);
+    memset(b, 0, sizeof b);
+    CHECK(!rvet_small_cell(&base, 9, 60, 10e6));
+    for (int k = 0; k < NC; k++) {
+        CHECK(rve_cell_copy(&a[k], &base, NULL) == RVE_OK);
+        CHECK(rve_cell_copy(&b[k], &base, NULL) == RVE_OK);
+    }
+    int bad = 0;
+    for (int k = 0; k < NC; k++) {
+        double dH[4] = { 1e-4 * k, 5e-5, -5e-5, -2e-4 };
+        bad |= rve_cell_deform(&a[k], dH, 500, NULL) != RVE_OK;
+    }
+    int threads = 1;
+#ifdef _OPENMP
+#pragma omp parallel for schedule(dynamic) num_threads(2)
+#endif
+    for (int k = 0; k < NC; k++) {
+        double dH[4] = { 1e-4 * k, 5e-5, -5e-5, -2e-4 };
+        if (rve_cell_deform(&b[k], dH, 500, NULL) != RVE_OK) {
+#ifdef _OPENMP
+#pragma omp atomic write
+#endif
+            bad = 1;
+        }
+#ifdef _OPENMP
+        if (omp_get_thread_num() == 1) {
+#pragma omp atomic write
+            threads = 2;
+        }
+#endif
+    }
+    CHECK(!bad);
+    for (int k = 0; k < NC; k++) CHECK(rvet_same(&a[k], &b[k]));
+    NOTE("%d cells: serial and %d-thread runs byte-identical", NC, threads);
+    rve_cell_free(&base);
+    for (int k = 0; k < NC; k++) { rve_cell_free(&a[k]); rve_cell_free(&b[k]); }
+    return 0;
+}
+
+/* ---- errors --------------------------------------------------------------------------- */
+
+static int test_rve_bad_input(void)
+{
+    rve_params p;
+    rve_params_default(&p);
+    rve_cell c = { 0 };
+    rve_error e;
+    CHECK(!rvet_two_discs(&c, &p, 0.25e-3, 0.25e-3, 0.499e-3, 1, 1));
+    rve_cell keep = c;
+    size_t n = 0;
+    unsigned char *img = rvet_image(&c, &n);
+    CHECK(img);
+#define RVET_UNCHANGED() do { CHECK(memcmp(&keep, &c, sizeof c) == 0); size_t n_ = 0; \
+        unsigned char *i_ = rvet_image(&c, &n_); int same_ = i_ && n_ == n && !memcmp(i_, img, n); free(i_); CHECK(same_); } while (0)
+    /* NaN parameter */
+    rve_params q = p;
+    q.contact_modulus = NAN;
+    CHECK(rve_params_check(&q, &e) == RVE_ERR_BAD_ARG);
+    NOTE("%s", e.message);
+    CHECK(strstr(e.message, "contact_modulus"));
+    CHECK(rve_cell_prepare(&c, &q, &e) == RVE_ERR_BAD_ARG);
+    RVET_UNCHANGED();
+    /* radii min > max */
+    q = p;
+    q.radius_min = 0.4e-3;
+    CHECK(rve_cell_prepare(&c, &q, &e) == RVE_ERR_BAD_ARG);
+    NOTE("%s", e.message);
+    CHECK(strstr(e.message, "radius_max"));
+    RVET_UNCHANGED();
+    /* zero particles */
+    double h[4] = { 1e-2, 0, 0, 1e-2 }, x[1] = { 0 }, r[1] = { 1e-4 };
+    CHECK(rve_cell_init_discs(&c, &p, h, 0, x, x, r, 0, NULL, NULL, NULL, &e) == RVE_ERR_BAD_ARG);
+    NOTE("%s", e.message);
+    q = p;
+    q.n_particles = 0;
+    CHECK(rve_cell_prepare(&c, &q, &e) == RVE_ERR_BAD_ARG);
+    RVET_UNCHANGED();
+    /* NaN position, NaN increment */
+    double xn[1] = { NAN };
+    CHECK(rve_cell_init_discs(&c, &p, h, 1, xn, x, r, 0, NULL, NULL, NULL, &e) == RVE_ERR_BAD_ARG);
+    double dH[4] = { 0, NAN, 0, 0 };
+    CHECK(rve_cell_deform(&c, dH, 10, &e) == RVE_ERR_BAD_ARG);
+    NOTE("%s", e.message);
+    RVET_UNCHANGED();
+    /* a foreign file, a damaged image, a truncated image */
+    const char *path = "build/test_rve_foreign.bin";
+    FILE *f = fopen(path, "wb");
+    CHECK(f);
+    for (int k = 0; k < 4096; k++) fputc("not a cell"[k % 10], f);
+    fclose(f);
+    CHECK(rve_cell_load_file(&c, path, &e) == RVE_ERR_BAD_FILE);
+    NOTE("%s", e.message);
+    remove(path);
+    CHECK(rve_cell_load_file(&c, "build/does/not/exist.bin", &e) == RVE_ERR_IO);
+    RVET_UNCHANGED();
+    unsigned char *bad = malloc(n);
+    CHECK(bad);
+    memcpy(bad, img, n);
+    bad[n / 2] ^= 0x10;
+    CHECK(rve_cell_restore(&c, bad, n, &e) == RVE_ERR_BAD_FILE);
+    NOTE("%s", e.message);
+    CHECK(rve_cell_restore(&c, img, n - 8, &e) == RVE_ERR_BAD_FILE);
+    NOTE("%s", e.message);
+    RVET_UNCHANGED();
+    /* a foreign text file is refused by the importer too */
+    CHECK(rve_cell_import(&c, &p, "Makefile", 0, &e) == RVE_ERR_BAD_FILE);
+    NOTE("%s", e.message);
+    RVET_UNCHANGED();
+    /* small buffer for save */
+    CHECK(rve_cell_save(&c, bad, n - 1, &n, &e) == RVE_ERR_BAD_ARG);
+    CHECK(strcmp(rve_status_name(RVE_ERR_BAD_FILE), "RVE_ERR_BAD_FILE: not a valid rve file or image") == 0);
+    free(bad);
+    free(img);
+#undef RVET_UNCHANGED
+    rve_cell_free(&c);
+    rve_cell_free(&c); /* harmless twice */
+    return 0;
+}
+
+static int test_rve_steps_rule(void)
+{
+    double a[4] = { 0, 0, 0, 0 }, b[4] = { 1e-4, -3e-4, 0, 2e-5 }, c[4] = { 0, 0, 0, 1.4e-5 }, d[4] = { 0, 0, 2.6e-5, 0 };
+    CHECK(rve_steps_for_increment(a) == 2);
+    CHECK(rve_steps_for_increment(b) == 30);
+    CHECK(rve_steps_for_increment(c) == 2);
+    CHECK(rve_steps_for_increment(d) == 3);
+    return 0;
+}
+
+/* The exchange format: the peer's 751-disc cell shipped in data/. */
+static int test_rve_import(void)
+{
+    rve_params p;
+    rve_params_default(&p);
+    rve_cell c = { 0 };
+    rve_error e;
+    rve_status st = rve_cell_import(&c, &p, "data/yade_cell_751.txt", 0, &e);
+    if (st) NOTE("%s", e.message);
+    CHECK(st == RVE_OK);
+    rve_info in;
+    rve_cell_info(&c, &in);
+    NOTE("imported %d discs, %d contacts (%d bonded), porosity %.4f, coordination %.3f, t = %g m, stress %.4g %.4g MPa",
+         in.n_discs, in.n_contacts, in.n_bonds, in.porosity, in.coordination, c.s.params.thickness,
+         in.stress[0] * 1e-6, in.stress[3] * 1e-6);
+    CHECK(in.n_discs == 751);
+    CHECK(in.n_bonds == 1370);
+    CHECK_NEAR(in.porosity, 0.3232, 0.0005);
+    CHECK_NEAR(c.s.params.thickness, 0.02, 1e-12);
+    CHECK(rve_cell_validate(&c, NULL) == RVE_OK);
+    CHECK(rve_cell_import(&c, &p, "data/yade_cell_751.txt", 8e-3, &e) == RVE_OK);
+    CHECK_NEAR(c.s.params.thickness, 8e-3, 1e-15);
+    rve_cell_free(&c);
+    return 0;
+}
+
+static const test_case rve_tests[] = {
+    { "rve_two_disc_normal", test_rve_two_disc_normal },
+    { "rve_two_disc_tangential", test_rve_two_disc_tangential },
+    { "rve_bond_break_tension", test_rve_bond_break_tension },
+    { "rve_bond_break_shear", test_rve_bond_break_shear },
+    { "rve_friction_cap", test_rve_friction_cap },
+    { "rve_energy_conservation", test_rve_energy_conservation },
+    { "rve_lattice_stress", test_rve_lattice_stress },
+    { "rve_periodic_boundary", test_rve_periodic_boundary },
+    { "rve_prepare_small", test_rve_prepare_small },
+    { "rve_tangent_fd", test_rve_tangent_fd },
+    { "rve_rigid_rotation", test_rve_rigid_rotation },
+    { "rve_servo", test_rve_servo },
+    { "rve_save_restore", test_rve_save_restore },
+    { "rve_threads", test_rve_threads },
+    { "rve_bad_input", test_rve_bad_input },
+    { "rve_steps_rule", test_rve_steps_rule },
+    { "rve_import", test_rve_import },
+    { 0, 0 }
+};

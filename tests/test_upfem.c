@@ -1,0 +1,648 @@
+/* Tests of up_fem.h against closed-form solutions, invariants and independent runs. */
+
+/* ---- the Terzaghi column of up_fem.h's verification problems ---- */
+static int column_init(upfem_poro_problem *c, int nz, double E, double nu, double k, double Kf, double n, double q,
+                       int drained, upfem_solver solver)
+{
+    upfem_poro_case pc;
+    upfem_terzaghi_default(&pc);
+    pc.ny = nz;
+    pc.young = E;
+    pc.poisson = nu;
+    pc.permeability = k;
+    pc.fluid_bulk_modulus = Kf;
+    pc.porosity = n;
+    pc.load = q;
+    pc.drained = drained;
+    pc.solver = solver;
+    upfem_error err;
+    if (upfem_terzaghi_init(c, &pc, &err)) { printf("    %s\n", err.message); return 1; }
+    return 0;
+}
+
+/* Largest |p - closed form| over the pressure nodes on the axis x = 0. */
+static double column_error(const upfem_poro_problem *c, double t)
+{
+    double e = 0, H = c->spec.height;
+    for (int i = 0; i < c->mesh.n_nodes; i++) {
+        if (fabs(c->mesh.xy[2 * i]) > 1e-12 || !c->model.has_dof[3 * i + 2]) continue;
+        double z = H - c->mesh.xy[2 * i + 1];
+        double d = fabs(c->model.p[i] - upfem_terzaghi_pressure(z, t, H, c->cv, c->p0, 200));
+        if (d > e) e = d;
+    }
+    return e;
+}
+
+static int test_upfem_patch(void)
+{
+    /* distorted 2x2 mesh: the centre corner and the mid-side nodes moved off the grid;
+       straight edges keep the isoparametric map exact for a linear field */
+    upfem_mesh mesh = { 0 };
+    CHECK(upfem_mesh_rectangle(&mesh, 2.0, 2.0, 2, 2, NULL) == UPFEM_OK);
+    int centre = -1;
+    for (int i = 0; i < mesh.n_nodes; i++)
+        if (fabs(mesh.xy[2 * i] - 1) < 1e-12 && fabs(mesh.xy[2 * i + 1] - 1) < 1e-12) centre = i;
+    CHECK(centre >= 0);
+    mesh.xy[2 * centre] = 1.23;
+    mesh.xy[2 * centre + 1] = 0.81;
+    /* put every mid-side node back at the middle of its (now slanted) edge */
+    for (int e = 0; e < mesh.n_elems; e++)
+        for (int s = 0; s < 4; s++) {
+            int a = mesh.conn[8 * e + s], b = mesh.conn[8 * e + (s + 1) % 4], mnode = mesh.conn[8 * e + 4 + s];
+            mesh.xy[2 * mnode] = 0.5 * (mesh.xy[2 * a] + mesh.xy[2 * b]);
+            mesh.xy[2 * mnode + 1] = 0.5 * (mesh.xy[2 * a + 1] + mesh.xy[2 * b + 1]);
+        }
+    const double A[4] = { 1.3e-3, -0.4e-3, 0.7e-3, -2.1e-3 }; /* displacement gradient */
+    const double s0[4] = { -1e6, 2e5, 2e5, -3e6 };
+    upfem_elastic el = { 0 };
+    upfem_model m = { 0 };
+    upfem_params par;
+    upfem_params_default(&par);
+    par.dry = 1;
+    CHECK(upfem_elastic_init(&el, 4 * mesh.n_elems, 2e9, 0.3, 0.3, s0, NULL) == UPFEM_OK);
+    upfem_error err;
+    CHECK(upfem_model_init(&m, &mesh, &par, upfem_elastic_material(&el), &err) == UPFEM_OK);
+    /* the initial stress needs tractions on the boundary to stay in equilibrium: prescribing
+       every boundary node carries them as reactions */
+    for (int i = 0; i < mesh.n_nodes; i++) {
+        double x = mesh.xy[2 * i], y = mesh.xy[2 * i + 1];
+        if (fabs(x) < 1e-12 || fabs(x - 2) < 1e-12 || fabs(y) < 1e-12 || fabs(y - 2) < 1e-12) {
+            CHECK(upfem_model_fix(&m, i, 0, A[0] * x + A[1] * y, NULL) == UPFEM_OK);
+            CHECK(upfem_model_fix(&m, i, 1, A[2] * x + A[3] * y, NULL) == UPFEM_OK);
+        }
+    }
+    CHECK(upfem_model_step(&m, 1.0, &err) == UPFEM_OK);
+    double worst_u = 0, worst_h = 0, worst_s = 0;
+    for (int i = 0; i < mesh.n_nodes; i++) {
+        double x = mesh.xy[2 * i], y = mesh.xy[2 * i + 1];
+        worst_u = fmax(worst_u, fabs(m.u[2 * i] - (A[0] * x + A[1] * y)));
+        worst_u = fmax(worst_u, fabs(m.u[2 * i + 1] - (A[2] * x + A[3] * y)));
+    }
+    double lam = 2e9 * 0.3 / (1.3 * 0.4), mu = 2e9 / 2.6;
+    double e12 = 0.5 * (A[1] + A[2]), tr = A[0] + A[3];
+    double s_want[4] = { s0[0] + lam * tr + 2 * mu * A[0], s0[1] + 2 * mu * e12, s0[2] + 2 * mu * e12,
+                         s0[3] + lam * tr + 2 * mu * A[3] };
+    for (int g = 0; g < m.n_points; g++)
+        for (int k = 0; k < 4; k++) {
+            worst_h = fmax(worst_h, fabs(m.grad_u[4 * g + k] - A[k]));
+            worst_s = fmax(worst_s, fabs(m.stress[4 * g + k] - s_want[k]));
+        }
+    NOTE("patch: max |u - exact| = %.3g m, max |H - A| = %.3g, max |s - exact| = %.3g Pa, iterations %d",
+         worst_u, worst_h, worst_s, m.last.iterations);
+    CHECK(worst_u <= 1e-15);
+    CHECK(worst_h <= 1e-14);
+    CHECK(worst_s <= 1e-8 * 3e6);
+    upfem_model_free(&m);
+    upfem_elastic_free(&el);
+    upfem_mesh_free(&mesh);
+    return 0;
+}
+
+static int test_upfem_terzaghi(void)
+{
+    upfem_poro_problem c;
+    const double q = 1e5;
+    CHECK(column_init(&c, 40, 1e7, 0.25, 1e-10, 2.2e9, 0.3, q, 1, UPFEM_SOLVER_BANDED) == 0);
+    upfem_error err;
+    /* the sudden load: an instantaneous (dt = 0, undrained) step */
+    CHECK(upfem_model_step(&c.model, 0.0, &err) == UPFEM_OK);
+    double dt = 2e-4 * c.spec.height * c.spec.height / c.cv, worst = 0, worst_T = 0;
+    int n_steps = (int)lround(1.0 / 2e-4);
+    for (int s = 1; s <= n_steps; s++) {
+        if (upfem_model_step(&c.model, dt, &err)) { printf("    %s\n", err.message); return 1; }
+        double T = c.cv * c.model.time / (c.spec.height * c.spec.height);
+        if (T >= 0.05 - 1e-9) {
+            double e = column_error(&c, c.model.time) / c.p0;
+            if (e > worst) { worst = e; worst_T = T; }
+        }
+    }
+    NOTE("Terzaghi: p0 = %.6g Pa, cv = %.4g m^2/s, 40 elements, dT = 2e-4: max |p - exact|/p0 = %.4f %% (at T = %.3f) "
+         "over 0.05 <= T <= 1, bandwidth %d", c.p0, c.cv, 100 * worst, worst_T, c.model.bandwidth);
+    CHECK(worst < 0.02);
+    upfem_poro_problem_free(&c);
+    return 0;
+}
+
+/* Backward Euler is first order: errors against a run with a 16x finer step halve with dt. */
+static int test_upfem_terzaghi_time_order(void)
+{
+    double p_at[4][128];
+    int n_nodes = 0;
+    const double dts[4] = { 0.04, 0.02, 0.01, 0.0025 };
+    for (int r = 0; r < 4; r++) {
+        upfem_poro_problem c;
+        CHECK(column_init(&c, 20, 1e7, 0.25, 1e-10, 2.2e9, 0.3, 1e5, 1, UPFEM_SOLVER_BANDED) == 0);
+        CHECK(upfem_model_step(&c.model, 0.0, NULL) == UPFEM_OK);
+        double T_end = 0.2, dt = dts[r] * c.spec.height * c.spec.height / c.cv;
+        int n = (int)lround(T_end / dts[r]);
+        for (int s = 0; s < n; s++) CHECK(upfem_model_step(&c.model, dt, NULL) == UPFEM_OK);
+        n_nodes = 0;
+        for (int i = 0; i < c.mesh.n_nodes && n_nodes < 128; i++)
+            if (c.model.has_dof[3 * i + 2]) p_at[r][n_nodes++] = c.model.p[i];
+        if (r == 2) NOTE("Terzaghi at T = 0.2, dT = 0.01: max error against closed form %.4f %% of p0",
+                         100 * column_error(&c, c.model.time) / c.p0);
+        upfem_poro_problem_free(&c);
+    }
+    double e[3];
+    for (int r = 0; r < 3; r++) {
+        e[r] = 0;
+        for (int i = 0; i < n_nodes; i++) e[r] = fmax(e[r], fabs(p_at[r][i] - p_at[3][i]));
+    }
+    /* first order: e_r = C (dt_r - dt_ref), so the ratios are (0.04-0.0025)/(0.02-0.0025)
+       and (0.02-0.0025)/(0.01-0.0025); second order would give about 4 and 5 */
+    double r1 = e[0] / e[1], r2 = e[1] / e[2];
+    double w1 = (dts[0] - dts[3]) / (dts[1] - dts[3]), w2 = (dts[1] - dts[3]) / (dts[2] - dts[3]);
+    NOTE("time-step errors vs the dT = 0.0025 run: %.4g %.4g %.4g Pa, ratios %.3f %.3f (first order predicts %.3f %.3f)",
+         e[0], e[1], e[2], r1, r2, w1, w2);
+    CHECK_REL(r1, w1, 0.1);
+    CHECK_REL(r2, w2, 0.1);
+    return 0;
+}
+
+static int test_upfem_undrained_exact(void)
+{
+    /* impervious column, sudden load: uniform p = q / (1 + S M) whatever the time step,
+       also when dt kappa / h^2 dwarfs the storage term (dt = 1e6 s) */
+    const double dts[3] = { 0.0, 10.0, 1e6 };
+    for (int r = 0; r < 3; r++) {
+        upfem_poro_problem c;
+        CHECK(column_init(&c, 6, 3e9, 0.2, 1e-12, 2.2e9, 0.3, 7e6, 0, UPFEM_SOLVER_BANDED) == 0);
+        upfem_error err;
+        if (upfem_model_step(&c.model, dts[r], &err)) { printf("    %s\n", err.message); return 1; }
+        double worst = 0;
+        for (int i = 0; i < c.mesh.n_nodes; i++)
+            if (c.model.has_dof[3 * i + 2]) worst = fmax(worst, fabs(c.model.p[i] - c.p0) / c.p0);
+        NOTE("undrained, dt = %g s: p0 = %.8g Pa, max rel error %.3g", dts[r], c.p0, worst);
+        CHECK(worst < 1e-8);
+        upfem_poro_problem_free(&c);
+    }
+    return 0;
+}
+
+static int test_upfem_tiny_dt_no_spurious_mode(void)
+{
+    upfem_poro_problem c;
+    CHECK(column_init(&c, 20, 1e7, 0.25, 1e-10, 2.2e9, 0.3, 1e5, 1, UPFEM_SOLVER_BANDED) == 0);
+    upfem_error err;
+    CHECK(upfem_model_step(&c.model, 1e-6, &err) == UPFEM_OK);
+    /* The diffusion length sqrt(cv dt) ~ 1 mm is far below the 50 mm elements: the
+       continuous pressure cannot follow the jump at the drained face and overshoots in the
+       first element; that boundary layer must decay geometrically into the specimen, with
+       no checkerboard across the width, and leave the interior at the undrained value. */
+    double dev[21] = { 0 }, across = 0;
+    for (int i = 0; i < c.mesh.n_nodes; i++) {
+        if (!c.model.has_dof[3 * i + 2]) continue;
+        int row = (int)lround((c.spec.height - c.mesh.xy[2 * i + 1]) / 0.05);
+        double d = (c.model.p[i] - c.p0) / c.p0;
+        if (row > 0) dev[row] = d;
+        for (int j = 0; j < c.mesh.n_nodes; j++)
+            if (c.model.has_dof[3 * j + 2] && fabs(c.mesh.xy[2 * j + 1] - c.mesh.xy[2 * i + 1]) < 1e-12)
+                across = fmax(across, fabs(c.model.p[j] - c.model.p[i]) / c.p0);
+    }
+    double worst_ratio = 0, interior = 0;
+    for (int r = 2; r <= 10; r++) worst_ratio = fmax(worst_ratio, fabs(dev[r] / dev[r - 1]));
+    for (int r = 10; r <= 20; r++) interior = fmax(interior, fabs(dev[r]));
+    NOTE("dt = 1e-6 s: (p - p_u)/p0 at depths 1..4 elements %.3g %.3g %.3g %.3g; worst decay ratio per element "
+         "%.3f; interior (depth >= H/2) %.2g; across the width %.2g", dev[1], dev[2], dev[3], dev[4], worst_ratio,
+         interior, across);
+    CHECK(worst_ratio < 0.5);
+    CHECK(interior < 1e-5);
+    CHECK(across < 1e-12);
+    upfem_poro_problem_free(&c);
+    return 0;
+}
+
+/* ---- Mandel's problem, quarter model, from up_fem.h's verification problems ---- */
+static int mandel_init(upfem_poro_problem *md, int nx, int ny, upfem_solver solver)
+{
+    upfem_poro_case pc;
+    upfem_mandel_default(&pc);
+    pc.nx = nx;
+    pc.ny = ny;
+    pc.solver = solver;
+    upfem_error err;
+    if (upfem_mandel_init(md, &pc, &err)) { printf("    %s\n", err.message); return 1; }
+    return 0;
+}
+
+static int test_upfem_mandel(void)
+{
+    upfem_poro_problem md;
+    CHECK(mandel_init(&md, 10, 4, UPFEM_SOLVER_BANDED) == 0);
+    double G = 1e8 / 2.4;
+    double c2 = 2 * 1e-9 * md.skempton_b * md.skempton_b * G * (1 - md.spec.poisson) * (1 + md.nu_undrained) * (1 + md.nu_undrained) /
+                (9 * (1 - md.nu_undrained) * (md.nu_undrained - md.spec.poisson));
+    NOTE("Mandel: B = %.5f, nu_u = %.5f, c = %.6g m^2/s (other form %.6g), p0 = %.6g Pa", md.skempton_b, md.nu_undrained, md.cv, c2, md.p0);
+    CHECK_REL(c2, md.cv, 1e-12);
+    CHECK_REL(upfem_mandel_pressure(0, 1e-12, md.spec.width, md.spec.load, md.spec.poisson, md.nu_undrained, md.skempton_b, md.cv, 400), md.p0, 2e-3);
+    upfem_error err;
+    CHECK(upfem_model_step(&md.model, 0.0, &err) == UPFEM_OK);
+    double worst = 0, peak_num = 0, peak_exact = 0;
+    double T_end = 1.0, dT = 0.002;
+    for (double T = dT; T <= T_end + 1e-12; T += dT) {
+        if (upfem_model_step(&md.model, dT * md.spec.width * md.spec.width / md.cv, &err)) { printf("    %s\n", err.message); return 1; }
+        double pn = md.model.p[md.centre_node];
+        double pe = upfem_mandel_pressure(0, md.model.time, md.spec.width, md.spec.load, md.spec.poisson, md.nu_undrained, md.skempton_b, md.cv, 200);
+        if (T >= 0.01) worst = fmax(worst, fabs(pn - pe) / md.p0);
+        peak_num = fmax(peak_num, pn);
+        peak_exact = fmax(peak_exact, pe);
+    }
+    NOTE("Mandel centre pressure: max |p - exact|/p0 = %.3f %% for 0.01 <= c t/a^2 <= 1; peak/p0 numeric %.4f, "
+         "exact %.4f (Mandel-Cryer rise)", 100 * worst, peak_num / md.p0, peak_exact / md.p0);
+    CHECK(worst < 0.03);
+    CHECK(peak_num > 1.02 * md.p0);
+    CHECK(peak_exact > 1.02 * md.p0);
+    /* the platen carries the applied force */
+    CHECK_REL(upfem_model_tie_value(&md.model, md.tie) < 0 ? 1.0 : 0.0, 1.0, 0);
+    upfem_poro_problem_free(&md);
+    return 0;
+}
+
+static int test_upfem_dense_vs_banded(void)
+{
+    upfem_poro_problem a, b;
+    CHECK(mandel_init(&a, 4, 3, UPFEM_SOLVER_BANDED) == 0);
+    CHECK(mandel_init(&b, 4, 3, UPFEM_SOLVER_DENSE) == 0);
+    double worst_u = 0, worst_p = 0, umax = 0, pmax = 0;
+    for (int s = 0; s < 5; s++) {
+        double dt = s == 0 ? 0.0 : 0.05 * a.spec.width * a.spec.width / a.cv;
+        CHECK(upfem_model_step(&a.model, dt, NULL) == UPFEM_OK);
+        CHECK(upfem_model_step(&b.model, dt, NULL) == UPFEM_OK);
+    }
+    for (int i = 0; i < a.mesh.n_nodes; i++) {
+        for (int k = 0; k < 2; k++) {
+            worst_u = fmax(worst_u, fabs(a.model.u[2 * i + k] - b.model.u[2 * i + k]));
+            umax = fmax(umax, fabs(a.model.u[2 * i + k]));
+        }
+        worst_p = fmax(worst_p, fabs(a.model.p[i] - b.model.p[i]));
+        pmax = fmax(pmax, fabs(a.model.p[i]));
+    }
+    NOTE("dense vs banded: max rel difference u %.3g, p %.3g; bandwidth %d of %d equations", worst_u / umax,
+         worst_p / pmax, a.model.bandwidth, a.model.n_eq);
+    CHECK(worst_u <= 1e-10 * umax);
+    CHECK(worst_p <= 1e-10 * pmax);
+    upfem_poro_problem_free(&a);
+    upfem_poro_problem_free(&b);
+    return 0;
+}
+
+static int test_upfem_rigid_platen_stress(void)
+{
+    /* dry elastic specimen under confining pressure s3 on the sides and a platen force:
+       uniform stress sigma_xx = -s3, sigma_yy = -F/width */
+    upfem_mesh mesh = { 0 };
+    CHECK(upfem_mesh_rectangle(&mesh, 0.05, 0.1, 3, 5, NULL) == UPFEM_OK);
+    upfem_params par;
+    upfem_params_default(&par);
+    par.dry = 1;
+    par.thickness = 0.5;
+    upfem_elastic el = { 0 };
+    upfem_model m = { 0 };
+    CHECK(upfem_elastic_init(&el, 4 * mesh.n_elems, 1e10, 0.25, 0.3, NULL, NULL) == UPFEM_OK);
+    CHECK(upfem_model_init(&m, &mesh, &par, upfem_elastic_material(&el), NULL) == UPFEM_OK);
+    int nodes[64], edges[64], n;
+    n = upfem_mesh_nodes_where(&mesh, 1, 0.0, 1e-12, nodes, 64);
+    CHECK(upfem_model_fix_nodes(&m, n, nodes, 1, 0.0, NULL) == UPFEM_OK);
+    CHECK(upfem_model_fix(&m, nodes[0], 0, 0.0, NULL) == UPFEM_OK);
+    n = upfem_mesh_nodes_where(&mesh, 1, 0.1, 1e-12, nodes, 64);
+    int tie;
+    CHECK(upfem_model_add_tie(&m, n, nodes, 1, &tie, NULL) == UPFEM_OK);
+    const double s3 = 3e7, s1 = 7e7;
+    CHECK(upfem_model_set_tie_force(&m, tie, -s1 * 0.05 * par.thickness, NULL) == UPFEM_OK);
+    n = upfem_mesh_edges_where(&mesh, 0, 0.0, 1e-12, edges, 64);
+    CHECK(upfem_model_add_pressure(&m, n, edges, s3, NULL, NULL) == UPFEM_OK);
+    n = upfem_mesh_edges_where(&mesh, 0, 0.05, 1e-12, edges, 64);
+    CHECK(upfem_model_add_pressure(&m, n, edges, s3, NULL, NULL) == UPFEM_OK);
+    upfem_error err;
+    CHECK(upfem_model_step(&m, 1.0, &err) == UPFEM_OK);
+    double worst = 0;
+    for (int g = 0; g < m.n_points; g++) {
+        worst = fmax(worst, fabs(m.stress[4 * g] + s3));
+        worst = fmax(worst, fabs(m.stress[4 * g + 3] + s1));
+        worst = fmax(worst, fabs(m.stress[4 * g + 1]));
+    }
+    NOTE("rigid platen: max |sigma - exact| = %.3g Pa of %.3g; platen u_y = %.6g m (exact %.6g)", worst, s1,
+         upfem_model_tie_value(&m, tie), -0.1 * (s1 * (1 - 0.0625) - s3 * 0.25 * 1.25) / 1e10);
+    CHECK(worst < 1e-6 * s1);
+    /* plane strain: eps_yy = ((1-nu^2) s_yy - nu (1+nu) s_xx)/E */
+    double eyy = ((1 - 0.0625) * -s1 - 0.25 * 1.25 * -s3) / 1e10;
+    CHECK_REL(upfem_model_tie_value(&m, tie), 0.1 * eyy, 1e-9);
+    upfem_model_free(&m);
+    upfem_elastic_free(&el);
+    upfem_mesh_free(&mesh);
+    return 0;
+}
+
+static int test_upfem_gravity_hydrostatic(void)
+{
+    /* drained top, gravity: after a long step the pore pressure is hydrostatic, the flux
+       vanishes and the bottom reaction carries the whole weight */
+    upfem_poro_problem c;
+    CHECK(column_init(&c, 8, 1e8, 0.25, 1e-10, 2.2e9, 0.3, 0.0, 1, UPFEM_SOLVER_BANDED) == 0);
+    upfem_poro_problem_free(&c);
+    memset(&c, 0, sizeof c);
+    upfem_mesh mesh = { 0 };
+    CHECK(upfem_mesh_rectangle(&mesh, 0.1, 1.0, 1, 8, NULL) == UPFEM_OK);
+    upfem_params par;
+    upfem_params_default(&par);
+    par.gravity[1] = -9.81;
+    par.permeability = 1e-10;
+    par.fluid_viscosity = 1e-3;
+    upfem_elastic el = { 0 };
+    upfem_model m = { 0 };
+    CHECK(upfem_elastic_init(&el, 32, 1e8, 0.25, 0.3, NULL, NULL) == UPFEM_OK);
+    CHECK(upfem_model_init(&m, &mesh, &par, upfem_elastic_material(&el), NULL) == UPFEM_OK);
+    for (int i = 0; i < mesh.n_nodes; i++) {
+        double x = mesh.xy[2 * i], y = mesh.xy[2 * i + 1];
+        if (fabs(x) < 1e-12 || fabs(x - 0.1) < 1e-12) upfem_model_fix(&m, i, 0, 0.0, NULL);
+        if (fabs(y) < 1e-12) upfem_model_fix(&m, i, 1, 0.0, NULL);
+        if (fabs(y - 1.0) < 1e-12 && m.has_dof[3 * i + 2]) upfem_model_fix(&m, i, 2, 0.0, NULL);
+    }
+    upfem_error err;
+    for (int s = 0; s < 3; s++)
+        if (upfem_model_step(&m, 1e3, &err)) { printf("    %s\n", err.message); return 1; }
+    double worst = 0, vmax = 0, reaction = 0;
+    for (int i = 0; i < mesh.n_nodes; i++) {
+        if (m.has_dof[3 * i + 2]) worst = fmax(worst, fabs(m.p[i] - 1000 * 9.81 * (1.0 - mesh.xy[2 * i + 1])));
+        if (fabs(mesh.xy[2 * i + 1]) < 1e-12) reaction += upfem_model_reaction(&m, i, 1);
+    }
+    for (int g = 0; g < m.n_points; g++) {
+        double v[2];
+        upfem_model_point_flux(&m, g, v);
+        vmax = fmax(vmax, hypot(v[0], v[1]));
+    }
+    double weight = (0.7 * 2650 + 0.3 * 1000) * 9.81 * 0.1 * 1.0;
+    NOTE("hydrostatic: max |p - rho_f g d| = %.3g Pa of %.4g, max |v| = %.3g m/s, bottom reaction %.8g N "
+         "(weight %.8g N)", worst, 9810.0, vmax, reaction, weight);
+    CHECK(worst < 1e-6 * 9810);
+    CHECK(vmax < 1e-14);
+    CHECK_REL(reaction, weight, 1e-9);
+    upfem_model_free(&m);
+    upfem_elastic_free(&el);
+    upfem_mesh_free(&mesh);
+    return 0;
+}
+
+/* A material that refuses increments above a limit, to exercise step cutting. */
+typedef struct picky {
+    upfem_elastic el;
+    double limit;
+    int calls;
+} picky;
+
+static upfem_status picky_trial(void *user, int n, const double *grad_du, double dt, double *stress, double *tangent,
+                                double *porosity, upfem_error *err)
+{
+    picky *pk = (picky *)user;
+    pk->calls++;
+    for (int g = 0; g < n; g++)
+        for (int k = 0; k < 4; k++)
+            if (fabs(grad_du[4 * g + k]) > pk->limit) {
+                if (err) { err->code = UPFEM_ERR_MATERIAL; snprintf(err->message, sizeof err->message, "point %d: increment too large", g); }
+                return UPFEM_ERR_MATERIAL;
+            }
+    return upfem_elastic_material(&pk->el).trial(&pk->el, n, grad_du, dt, stress, tangent, porosity, err);
+}
+
+static upfem_status picky_commit(void *user, int n, upfem_error *err)
+{
+    picky *pk = (picky *)user;
+    return upfem_elastic_material(&pk->el).commit(&pk->el, n, err);
+}
+
+static int test_upfem_step_cutting(void)
+{
+    upfem_mesh mesh = { 0 };
+    CHECK(upfem_mesh_rectangle(&mesh, 1.0, 1.0, 2, 2, NULL) == UPFEM_OK);
+    upfem_params par;
+    upfem_params_default(&par);
+    par.dry = 1;
+    par.max_cuts = 4;
+    picky pk = { { 0 }, 1.1e-3, 0 };
+    CHECK(upfem_elastic_init(&pk.el, 16, 1e9, 0.2, 0.3, NULL, NULL) == UPFEM_OK);
+    upfem_material mat = { picky_trial, picky_commit, &pk };
+    upfem_model m = { 0 };
+    CHECK(upfem_model_init(&m, &mesh, &par, mat, NULL) == UPFEM_OK);
+    int nodes[32];
+    int n = upfem_mesh_nodes_where(&mesh, 1, 0.0, 1e-12, nodes, 32);
+    CHECK(upfem_model_fix_nodes(&m, n, nodes, 1, 0.0, NULL) == UPFEM_OK);
+    CHECK(upfem_model_fix(&m, nodes[0], 0, 0.0, NULL) == UPFEM_OK);
+    n = upfem_mesh_nodes_where(&mesh, 1, 1.0, 1e-12, nodes, 32);
+    CHECK(upfem_model_fix_nodes(&m, n, nodes, 1, -4e-3, NULL) == UPFEM_OK); /* strain 4e-3: needs 4 sub-steps */
+    upfem_error err;
+    CHECK(upfem_model_step(&m, 1.0, &err) == UPFEM_OK);
+    NOTE("cutting: %d cuts, %d sub-steps, top u_y = %.6g", m.last.cuts, m.last.substeps, m.u[2 * nodes[0] + 1]);
+    CHECK(m.last.cuts == 2 && m.last.substeps == 4);
+    CHECK_NEAR(m.u[2 * nodes[0] + 1], -4e-3, 1e-15);
+    /* an increment that cannot pass within 4 cuts (needs 1/32): an error naming the step,
+       with the model left at its last converged sub-step */
+    CHECK(upfem_model_fix_nodes(&m, n, nodes, 1, -4e-3 - 40e-3, NULL) == UPFEM_OK);
+    upfem_status st = upfem_model_step(&m, 1.0, &err);
+    NOTE("refused: %s: %s", upfem_status_name(st), err.message);
+    CHECK(st == UPFEM_ERR_MATERIAL);
+    CHECK(strstr(err.message, "step 2") != NULL);
+    CHECK(m.last.converged == 0);
+    CHECK(m.step_count == 1);
+    /* what was committed is a consistent state: the top at a whole number of sub-steps */
+    double reached = -m.u[2 * nodes[0] + 1] - 4e-3;
+    CHECK(reached >= 0 && fabs(reached / 40e-3 * 16 - lround(reached / 40e-3 * 16)) < 1e-9);
+    upfem_model_free(&m);
+    upfem_elastic_free(&pk.el);
+    upfem_mesh_free(&mesh);
+    return 0;
+}
+
+static int test_upfem_checkpoint(void)
+{
+    upfem_poro_problem a;
+    CHECK(mandel_init(&a, 3, 3, UPFEM_SOLVER_BANDED) == 0);
+    double dt = 0.05 * a.spec.width * a.spec.width / a.cv;
+    CHECK(upfem_model_step(&a.model, 0.0, NULL) == UPFEM_OK);
+    CHECK(upfem_model_step(&a.model, dt, NULL) == UPFEM_OK);
+    size_t size = upfem_model_state_size(&a.model);
+    unsigned char *buf = (unsigned char *)malloc(size), *buf2 = (unsigned char *)malloc(size);
+    CHECK(upfem_model_save(&a.model, buf, size, NULL) == UPFEM_OK);
+    double strain_saved[4 * 36];
+    memcpy(strain_saved, a.elastic.strain, sizeof(double) * 4 * 36);
+    for (int s = 0; s < 3; s++) CHECK(upfem_model_step(&a.model, dt, NULL) == UPFEM_OK);
+    double p_first = a.model.p[a.centre_node];
+    /* restore the model (and the material, which is the caller's business) and run again */
+    CHECK(upfem_model_restore(&a.model, buf, size, NULL) == UPFEM_OK);
+    memcpy(a.elastic.strain, strain_saved, sizeof strain_saved);
+    for (int s = 0; s < 3; s++) CHECK(upfem_model_step(&a.model, dt, NULL) == UPFEM_OK);
+    NOTE("resumed centre pressure %.17g, uninterrupted %.17g", a.model.p[a.centre_node], p_first);
+    CHECK(memcmp(&a.model.p[a.centre_node], &p_first, sizeof p_first) == 0);
+    /* damaged and foreign buffers are refused, the model untouched */
+    CHECK(upfem_model_save(&a.model, buf2, size, NULL) == UPFEM_OK);
+    buf[size / 2] ^= 0x10;
+    upfem_error err;
+    CHECK(upfem_model_restore(&a.model, buf, size, &err) == UPFEM_ERR_BAD_FILE);
+    NOTE("damaged: %s", err.message);
+    memset(buf, 'x', size);
+    CHECK(upfem_model_restore(&a.model, buf, size, &err) == UPFEM_ERR_BAD_FILE);
+    NOTE("foreign: %s", err.message);
+    CHECK(upfem_model_save(&a.model, buf, size, NULL) == UPFEM_OK);
+    CHECK(memcmp(buf, buf2, size) == 0);
+    free(buf);
+    free(buf2);
+    upfem_poro_problem_free(&a);
+    return 0;
+}
+
+static int test_upfem_bad_input(void)
+{
+    upfem_error err;
+    upfem_mesh mesh, keep;
+    memset(&mesh, 0x5a, sizeof mesh);
+    keep = mesh;
+    CHECK(upfem_mesh_rectangle(&mesh, 0.0, 1.0, 2, 2, &err) == UPFEM_ERR_BAD_ARG);
+    NOTE("%s", err.message);
+    CHECK(upfem_mesh_rectangle(&mesh, NAN, 1.0, 2, 2, &err) == UPFEM_ERR_BAD_ARG);
+    CHECK(upfem_mesh_rectangle(&mesh, 1.0, -1.0, 2, 2, &err) == UPFEM_ERR_BAD_ARG);
+    CHECK(upfem_mesh_rectangle(&mesh, 1.0, 1.0, 0, 2, &err) == UPFEM_ERR_BAD_ARG);
+    NOTE("%s", err.message);
+    CHECK(memcmp(&mesh, &keep, sizeof mesh) == 0);
+    /* a user mesh with a NaN, an inverted element, a tiny element */
+    upfem_mesh good = { 0 };
+    CHECK(upfem_mesh_rectangle(&good, 1.0, 1.0, 1, 1, NULL) == UPFEM_OK);
+    double xy[16];
+    int conn[8];
+    memcpy(xy, good.xy, sizeof xy);
+    memcpy(conn, good.conn, sizeof conn);
+    xy[3] = NAN;
+    CHECK(upfem_mesh_from_arrays(&mesh, 8, xy, 1, conn, &err) == UPFEM_ERR_BAD_MESH);
+    NOTE("%s", err.message);
+    memcpy(xy, good.xy, sizeof xy);
+    int inv[8] = { conn[1], conn[0], conn[3], conn[2], conn[4], conn[7], conn[6], conn[5] };
+    CHECK(upfem_mesh_from_arrays(&mesh, 8, xy, 1, inv, &err) == UPFEM_ERR_BAD_MESH);
+    NOTE("%s", err.message);
+    for (int i = 0; i < 8; i++) xy[2 * i + 1] *= 1e-12;
+    CHECK(upfem_mesh_from_arrays(&mesh, 8, xy, 1, conn, &err) == UPFEM_ERR_BAD_MESH);
+    NOTE("%s", err.message);
+    CHECK(memcmp(&mesh, &keep, sizeof mesh) == 0);
+    /* bad params */
+    upfem_params par;
+    upfem_params_default(&par);
+    par.fluid_viscosity = NAN;
+    CHECK(upfem_params_check(&par, &err) == UPFEM_ERR_BAD_ARG);
+    NOTE("%s", err.message);
+    upfem_params_default(&par);
+    par.permeability = -1;
+    CHECK(upfem_params_check(&par, &err) == UPFEM_ERR_BAD_ARG);
+    /* a pressure condition in a dry model, and a non-corner pressure */
+    upfem_params_default(&par);
+    par.dry = 1;
+    upfem_elastic el = { 0 };
+    upfem_model m = { 0 };
+    CHECK(upfem_elastic_init(&el, 4, 1e9, 0.2, 0.3, NULL, NULL) == UPFEM_OK);
+    CHECK(upfem_model_init(&m, &good, &par, upfem_elastic_material(&el), NULL) == UPFEM_OK);
+    CHECK(upfem_model_fix(&m, 0, 2, 0.0, &err) == UPFEM_ERR_BAD_ARG);
+    NOTE("%s", err.message);
+    CHECK(upfem_model_fix(&m, 0, 0, NAN, &err) == UPFEM_ERR_BAD_ARG);
+    CHECK(upfem_model_fix(&m, 99, 0, 0.0, &err) == UPFEM_ERR_BAD_ARG);
+    /* singular constraints: nothing fixed but one node, a mechanism is left */
+    CHECK(upfem_model_fix(&m, 0, 0, 0.0, NULL) == UPFEM_OK);
+    CHECK(upfem_model_fix(&m, 0, 1, 0.0, NULL) == UPFEM_OK);
+    double u_before[16];
+    memcpy(u_before, m.u, sizeof u_before);
+    upfem_status st = upfem_model_step(&m, 1.0, &err);
+    NOTE("%s: %s", upfem_status_name(st), err.message);
+    CHECK(st == UPFEM_ERR_SINGULAR);
+    CHECK(memcmp(u_before, m.u, sizeof u_before) == 0);
+    upfem_model_free(&m);
+    /* wet model: pressure on a mid-side node has no unknown; NaN step */
+    par.dry = 0;
+    CHECK(upfem_model_init(&m, &good, &par, upfem_elastic_material(&el), NULL) == UPFEM_OK);
+    CHECK(upfem_model_fix(&m, good.conn[4], 2, 0.0, &err) == UPFEM_ERR_BAD_ARG);
+    NOTE("%s", err.message);
+    CHECK(upfem_model_step(&m, NAN, &err) == UPFEM_ERR_BAD_ARG);
+    CHECK(upfem_model_step(&m, -1.0, &err) == UPFEM_ERR_BAD_ARG);
+    upfem_model_free(&m);
+    /* a material that returns NaN is caught and named */
+    upfem_elastic_free(&el);
+    CHECK(upfem_elastic_init(&el, 4, 1e9, 0.2, 0.3, NULL, NULL) == UPFEM_OK);
+    el.stress0[2] = NAN;
+    st = upfem_model_init(&m, &good, &par, upfem_elastic_material(&el), &err);
+    NOTE("%s: %s", upfem_status_name(st), err.message);
+    CHECK(st == UPFEM_ERR_MATERIAL);
+    CHECK(m.u == NULL);
+    upfem_elastic_free(&el);
+    upfem_mesh_free(&good);
+    CHECK(strcmp(upfem_status_name(UPFEM_ERR_SINGULAR), "UPFEM_ERR_SINGULAR") == 0);
+    return 0;
+}
+
+static int test_upfem_writers(void)
+{
+    upfem_poro_problem a;
+    CHECK(mandel_init(&a, 2, 2, UPFEM_SOLVER_BANDED) == 0);
+    CHECK(upfem_model_step(&a.model, 0.0, NULL) == UPFEM_OK);
+    double extra[16];
+    for (int g = 0; g < 16; g++) extra[g] = g;
+    upfem_field f = { "index", 1, extra };
+    char vtk[] = "/tmp/upfem_test_XXXXXX";
+    int fd = mkstemp(vtk);
+    CHECK(fd >= 0);
+    close(fd);
+    CHECK(upfem_write_vtk(&a.model, vtk, 1, &f, NULL) == UPFEM_OK);
+    FILE *in = fopen(vtk, "r");
+    CHECK(in != NULL);
+    char line[256];
+    int n_points = -1, n_cells = -1, n_lines = 0, found_index = 0;
+    while (fgets(line, sizeof line, in)) {
+        n_lines++;
+        sscanf(line, "POINTS %d", &n_points);
+        sscanf(line, "CELLS %d", &n_cells);
+        if (strncmp(line, "SCALARS index", 13) == 0) found_index = 1;
+    }
+    fclose(in);
+    NOTE("VTK: %d points, %d cells, %d lines", n_points, n_cells, n_lines);
+    CHECK(n_points == a.mesh.n_nodes + a.mesh.n_elems);
+    CHECK(n_cells == 4 * a.mesh.n_elems);
+    CHECK(found_index);
+    CHECK(upfem_write_points_csv(&a.model, vtk, 1, &f, NULL) == UPFEM_OK);
+    in = fopen(vtk, "r");
+    CHECK(in != NULL);
+    n_lines = 0;
+    double p_sum = 0;
+    CHECK(fgets(line, sizeof line, in) != NULL);
+    CHECK(strstr(line, "s11") && strstr(line, "index"));
+    while (fgets(line, sizeof line, in)) {
+        int g, e;
+        double x, y, s11, s22, s12, e11, e22, e12, p;
+        if (sscanf(line, "%d,%d,%lf,%lf,%lf,%lf,%lf,%lf,%lf,%lf,%lf", &g, &e, &x, &y, &s11, &s22, &s12, &e11, &e22, &e12, &p) == 11) {
+            CHECK(g == n_lines);
+            p_sum += p;
+        }
+        n_lines++;
+    }
+    fclose(in);
+    CHECK(n_lines == a.model.n_points);
+    double p_want = 0;
+    for (int g = 0; g < a.model.n_points; g++) p_want += upfem_model_point_pressure(&a.model, g);
+    CHECK_REL(p_sum, p_want, 1e-8);
+    upfem_field bad = { "has space", 1, extra };
+    upfem_error err;
+    CHECK(upfem_write_vtk(&a.model, vtk, 1, &bad, &err) == UPFEM_ERR_BAD_ARG);
+    CHECK(upfem_write_vtk(&a.model, "/nonexistent/dir/x.vtk", 0, NULL, &err) == UPFEM_ERR_IO);
+    remove(vtk);
+    upfem_poro_problem_free(&a);
+    return 0;
+}
+
+static const test_case upfem_tests[] = {
+    { "upfem_patch", test_upfem_patch },
+    { "upfem_terzaghi", test_upfem_terzaghi },
+    { "upfem_terzaghi_time_order", test_upfem_terzaghi_time_order },
+    { "upfem_undrained_exact", test_upfem_undrained_exact },
+    { "upfem_tiny_dt_no_spurious_mode", test_upfem_tiny_dt_no_spurious_mode },
+    { "upfem_mandel", test_upfem_mandel },
+    { "upfem_dense_vs_banded", test_upfem_dense_vs_banded },
+    { "upfem_rigid_platen_stress", test_upfem_rigid_platen_stress },
+    { "upfem_gravity_hydrostatic", test_upfem_gravity_hydrostatic },
+    { "upfem_step_cutting", test_upfem_step_cutting },
+    { "upfem_checkpoint", test_upfem_checkpoint },
+    { "upfem_bad_input", test_upfem_bad_input },
+    { "upfem_writers", test_upfem_writers },
+    { 0, 0 }
+};

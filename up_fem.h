@@ -1,0 +1,2458 @@
+/* up_fem.h - plane-strain u-p finite elements (Q8 displacement, Q4 pressure). MIT license.
+   Version 0.1.0. Single-header library, STB style.
+
+   Solves the quasi-static, small-strain u-p equations of a saturated porous solid
+   (Zienkiewicz & Chan), Terzaghi effective stress with Biot coefficient alpha,
+   incompressible grains, fluid storage n/K_f and Darcy flow, with any material that
+   returns an effective stress and its tangent at the Gauss points:
+
+       div(sigma' - alpha p I) + rho b = 0
+       div(kappa (-grad p + rho_f g)) ... written as
+       alpha d(div u)/dt + (n/K_f) dp/dt - div(kappa (grad p - rho_f g)) = 0,  kappa = k/mu_f.
+
+   USAGE
+     In exactly one C file:   #define UP_FEM_IMPLEMENTATION
+                              #include "up_fem.h"
+     Link with -llapacke -lm. Compile with -std=c11 -ffp-contract=off (see THREADS).
+     Define UP_FEM_STATIC before the include to make every function static.
+
+   CONVENTIONS
+     SI units: m, Pa, s, kg; permeability k in m^2, viscosity in Pa s.
+     Stress and strain are TENSION-POSITIVE here (continuum mechanics); the pore pressure
+     p is positive in compression (fluid pressure). Total stress sigma = sigma' - alpha p I.
+     Tensors are 2x2 row-major: a[0]=a11 a[1]=a12 a[2]=a21 a[3]=a22 (x = 1, y = 2).
+     The displacement gradient is H_ij = d u_i / d x_j; a material tangent is
+     D[4*(2i+j) + (2k+l)] = d sigma'_ij / d H_kl.
+     Plane strain, out-of-plane thickness params.thickness (forces are per that thickness).
+     Indices are 0-based. Element nodes: corners 0..3 counter-clockwise, then mid-side
+     nodes 4 (edge 0-1), 5 (1-2), 6 (2-3), 7 (3-0). Pressure lives on the corners.
+     Gauss point g = 4*element + q, q = 0..3 near corners 0..3 (2x2 rule, +-1/sqrt(3)).
+     An element edge is 4*element + side, side s joining corners s and s+1.
+     Without gravity, p is the pore pressure in excess of the initial one (starts at 0);
+     with gravity it is the full pore pressure (hydrostatic p = rho_f |g| depth).
+     Degrees of freedom: comp 0 = u_x, 1 = u_y, 2 = p (corner nodes, wet models only).
+
+   TIME INTEGRATION AND SOLUTION
+     Generalised theta (params.theta, 1 = backward Euler) on the flow term, monolithic
+     Newton-Raphson on (u, p). Unknowns and equations are scaled per field before the
+     LAPACKE solve (banded dgbsv or dense dgesv), and convergence is judged per field:
+     the force residual against the largest force term (internal effective, pore pressure,
+     external, reactions) and the flow residual against the largest flow term. Permeability
+     and storage use the porosity committed at the start of the step, which keeps the
+     Newton tangent exact. A step that does not converge is cut in halves up to
+     params.max_cuts times; each converged sub-step is committed.
+
+   ERRORS
+     Every call that can fail returns a upfem_status (UPFEM_OK = 0) and fills the optional
+     upfem_error (code + message naming the bad value). On error the caller's data and the
+     model are left as they were, except upfem_model_step, which leaves the model at its
+     last converged sub-step (model->time says where). Nothing is printed unless
+     params.log is set.
+
+   MEMORY
+     upfem_mesh and upfem_model allocate once at init (UP_FEM_MALLOC/UP_FEM_FREE, define
+     both or neither); *_free releases and is harmless on a zeroed or half-built struct.
+     The model borrows the mesh (it must outlive the model) and the material callbacks.
+
+   THREADS
+     No global state. One model is used by one thread at a time. The material callback may
+     run its Gauss points in parallel. Results are bit-identical between runs with the same
+     inputs; compile with -ffp-contract=off (gcc's default gnu mode may fuse multiply-adds).
+
+   EXAMPLE
+     upfem_mesh mesh = {0}; upfem_model model = {0}; upfem_elastic el = {0};
+     upfem_mesh_rectangle(&mesh, 0.05, 0.1, 6, 10, NULL);
+     upfem_params par; upfem_params_default(&par);
+     upfem_elastic_init(&el, 4 * mesh.n_elems, 10e9, 0.25, 0.3, NULL, NULL);
+     upfem_model_init(&model, &mesh, &par, upfem_elastic_material(&el), NULL);
+     ... upfem_model_fix(&model, node, 1, 0.0, NULL); ...
+     upfem_model_step(&model, 10.0, NULL);
+*/
+#ifndef UP_FEM_H_INCLUDED
+#define UP_FEM_H_INCLUDED
+
+#define UP_FEM_VERSION_MAJOR 0
+#define UP_FEM_VERSION_MINOR 1
+#define UP_FEM_VERSION_PATCH 0
+#define UP_FEM_VERSION_STRING "0.1.0"
+
+#include <stddef.h>
+#include <stdint.h>
+
+#ifdef UP_FEM_STATIC
+#define UP_FEM_API static
+#else
+#define UP_FEM_API extern
+#endif
+
+#ifdef __cplusplus
+extern "C" {
+#endif
+
+#define UP_FEM_STATUS_LIST(X)                                              \
+    X(UPFEM_OK, "ok")                                                      \
+    X(UPFEM_ERR_BAD_ARG, "bad argument")                                   \
+    X(UPFEM_ERR_BAD_MESH, "bad mesh")                                      \
+    X(UPFEM_ERR_NO_MEMORY, "out of memory")                                \
+    X(UPFEM_ERR_SINGULAR, "singular system")                               \
+    X(UPFEM_ERR_NOT_CONVERGED, "not converged")                            \
+    X(UPFEM_ERR_MATERIAL, "material failed")                               \
+    X(UPFEM_ERR_IO, "input/output error")                                  \
+    X(UPFEM_ERR_BAD_FILE, "not a valid up_fem state")
+
+typedef enum upfem_status {
+#define UP_FEM__ENUM(code, text) code,
+    UP_FEM_STATUS_LIST(UP_FEM__ENUM)
+#undef UP_FEM__ENUM
+    UPFEM_STATUS_COUNT
+} upfem_status;
+
+typedef struct upfem_error {
+    upfem_status code;
+    char message[320];
+} upfem_error;
+
+typedef enum upfem_solver {
+    UPFEM_SOLVER_BANDED = 0, /* LAPACKE dgbsv on the reordered band (default) */
+    UPFEM_SOLVER_DENSE = 1   /* LAPACKE dgesv on the full matrix (verification) */
+} upfem_solver;
+
+/* Mesh of 8-node quadrilaterals. Owned by the caller; built by the functions below. */
+typedef struct upfem_mesh {
+    int n_nodes;
+    double *xy;   /* 2*n_nodes coordinates (m) */
+    int n_elems;
+    int *conn;    /* 8*n_elems node indices, see CONVENTIONS */
+} upfem_mesh;
+
+/* Material seen by the solver: a batch of Gauss points with trial/commit semantics.
+   trial: from each point's committed state, apply the displacement-gradient increment
+     grad_du[4*g..] over the time dt and write the effective stress stress[4*g..]
+     (tension-positive, absolute, not an increment), the tangent tangent[16*g..] and the
+     porosity porosity[g]. May be called any number of times before a commit.
+   commit: the last trial of every point becomes its committed state.
+   Both return UPFEM_OK or an error code (then fill err, may name the point). */
+typedef struct upfem_material {
+    upfem_status (*trial)(void *user, int n_points, const double *grad_du, double dt,
+                          double *stress, double *tangent, double *porosity,
+                          upfem_error *err);
+    upfem_status (*commit)(void *user, int n_points, upfem_error *err);
+    void *user;
+} upfem_material;
+
+typedef void (*upfem_log_fn)(void *user, const char *message);
+typedef double (*upfem_permeability_fn)(void *user, double porosity);
+
+typedef struct upfem_params {
+    int dry;                /* 1: no pressure unknowns at all (dry skeleton); default 0 */
+    double thickness;       /* out-of-plane thickness (m), > 0; default 1 */
+    double biot_alpha;      /* Biot coefficient, [0, 1]; default 1 */
+    double fluid_bulk_modulus; /* K_f (Pa), > 0, may be INFINITY; default 2.2e9 (water) */
+    double fluid_viscosity; /* mu_f (Pa s), > 0; default 8.9e-4 (water) */
+    double permeability;    /* k (m^2) used when permeability_fn is NULL; >= 0; default 4.2e-11 */
+    upfem_permeability_fn permeability_fn; /* k(porosity) per Gauss point, or NULL */
+    void *permeability_user;
+    double gravity[2];      /* body acceleration (m/s^2); default 0 (off) */
+    double solid_density;   /* grain density (kg/m^3) for gravity; default 2650 */
+    double fluid_density;   /* fluid density (kg/m^3) for gravity; default 1000 */
+    double theta;           /* time integration of the flow term, [0.5, 1]; default 1 */
+    upfem_solver solver;    /* default UPFEM_SOLVER_BANDED */
+    int max_iterations;     /* Newton iterations per (sub)step, >= 1; default 25 */
+    double tol_force;       /* relative force residual, > 0; default 1e-8 */
+    double tol_flow;        /* relative flow residual, > 0; default 1e-8 */
+    double tol_correction;  /* relative last correction per field, 0 = not checked; default 0 */
+    int max_cuts;           /* step halvings before giving up, >= 0; default 6 */
+    upfem_log_fn log;       /* progress messages, or NULL for silence */
+    void *log_user;
+} upfem_params;
+
+/* What one call of upfem_model_step did. Residuals are the relative ones judged. */
+typedef struct upfem_step_info {
+    int converged;          /* 1 if the whole step converged */
+    int iterations;         /* Newton iterations over all tries and sub-steps */
+    int substeps;           /* sub-steps committed */
+    int cuts;               /* halvings made */
+    double res_force;       /* last relative force residual */
+    double res_flow;        /* last relative flow residual (0 when dry) */
+    double corr_u, corr_p;  /* last relative corrections */
+    double time_material, time_assembly, time_solve; /* wall seconds */
+} upfem_step_info;
+
+/* A rigid link: listed dofs (all of one component) share one unknown, e.g. a platen. */
+typedef struct upfem_tie {
+    int n_members;
+    int *members;           /* dof indices 3*node + comp */
+    int fixed;              /* 1: displacement prescribed, 0: loaded by a total force */
+    double target;          /* prescribed total displacement (m) when fixed */
+    double force, force_committed; /* total force (N, per thickness) when free */
+} upfem_tie;
+
+typedef struct upfem_pressure_load {
+    int n_edges;
+    int *edges;             /* 4*element + side */
+    double target, committed; /* normal pressure (Pa), positive pushes into the body */
+} upfem_pressure_load;
+
+typedef struct upfem_model {
+    const upfem_mesh *mesh; /* borrowed */
+    upfem_params par;
+    upfem_material mat;     /* copied (the user pointer is borrowed) */
+    int n_nodes, n_points;
+    double time;            /* s */
+    int step_count;         /* calls of upfem_model_step that converged */
+    /* nodal unknowns, committed: u[2*node + comp], p[node] (0 where no pressure dof) */
+    double *u, *p;
+    /* Gauss points, committed */
+    double *stress;         /* 4 per point: effective stress (Pa) */
+    double *grad_u;         /* 4 per point: total displacement gradient */
+    double *porosity;       /* 1 per point */
+    double *tangent;        /* 16 per point: tangent of the committed state */
+    double *point_xy, *point_w; /* position; detJ * weight (m^2, without thickness) */
+    double *point_N, *point_dN; /* Q8 values (8) and x,y derivatives (16) per point */
+    double *point_Np, *point_dNp; /* Q4 values (4) and derivatives (8) per point */
+    /* degrees of freedom */
+    unsigned char *has_dof; /* 3 per node */
+    unsigned char *fixed;   /* 3 per node */
+    double *target;         /* 3 per node: prescribed total value where fixed */
+    int *tie_of;            /* 3 per node: tie index or -1 */
+    int n_ties; upfem_tie *ties;
+    int n_loads; upfem_pressure_load *loads;
+    int *node_order;        /* reverse Cuthill-McKee order of the nodes */
+    int *eq;                /* 3 per node: equation or -1 */
+    int n_eq, bandwidth, numbering_dirty;
+    unsigned char *eq_field;/* 0 = force, 1 = flow, per equation */
+    double *f_reaction;     /* 3 per node: internal minus external force after the last step */
+    upfem_step_info last;
+    /* scratch, sized at init or at renumbering */
+    double *u_trial, *p_trial, *u_start, *p_start;
+    double *stress_trial, *tangent_trial, *porosity_trial, *grad_du, *presc;
+    double *res, *res_terms, *ext, *sol, *mat_a;
+    int *ipiv;
+    size_t mat_size;
+} upfem_model;
+
+/* Isotropic linear elastic material (plane strain), for verification and teaching:
+   sigma' = sigma0 + lambda tr(eps) I + 2 mu eps, eps = sym(H), constant porosity. */
+typedef struct upfem_elastic {
+    double young, poisson, porosity0;
+    double stress0[4];
+    int n_points;
+    double *strain;         /* committed sym(H) per point, 4 each */
+    double *strain_trial;
+} upfem_elastic;
+
+/* ---- status ---- */
+UP_FEM_API const char *upfem_status_name(upfem_status code);
+
+/* ---- mesh ---- */
+/* Structured width x height rectangle with its lower-left corner at (0,0), nx x ny
+   elements. Returns UPFEM_ERR_BAD_ARG for non-finite or non-positive sizes. */
+UP_FEM_API upfem_status upfem_mesh_rectangle(upfem_mesh *mesh, double width, double height,
+                                             int nx, int ny, upfem_error *err);
+/* Copies a user mesh after checking indices and the Jacobian (positive and not tiny at
+   the corners and Gauss points of every element). */
+UP_FEM_API upfem_status upfem_mesh_from_arrays(upfem_mesh *mesh, int n_nodes, const double *xy,
+                                               int n_elems, const int *conn, upfem_error *err);
+UP_FEM_API void upfem_mesh_free(upfem_mesh *mesh);
+/* Nodes with |coordinate axis - value| <= tol, ascending. Writes at most cap indices to
+   out (may be NULL) and returns how many there are. */
+UP_FEM_API int upfem_mesh_nodes_where(const upfem_mesh *mesh, int axis, double value, double tol,
+                                      int *out, int cap);
+/* Element edges (4*element + side) whose three nodes all lie on that line. */
+UP_FEM_API int upfem_mesh_edges_where(const upfem_mesh *mesh, int axis, double value, double tol,
+                                      int *out, int cap);
+
+/* ---- parameters ---- */
+UP_FEM_API void upfem_params_default(upfem_params *par);
+UP_FEM_API upfem_status upfem_params_check(const upfem_params *par, upfem_error *err);
+/* Kozeny-Carman permeability (m^2), paper eq. 3: d^2 n^3 / (72 tau^2 (1-n)^2). */
+UP_FEM_API double upfem_kozeny_carman(double porosity, double grain_diameter, double tortuosity);
+/* Adapter for params.permeability_fn: user points to double[2] = {diameter, tortuosity}. */
+UP_FEM_API double upfem_kozeny_carman_fn(void *user, double porosity);
+
+/* ---- built-in elastic material ---- */
+UP_FEM_API upfem_status upfem_elastic_init(upfem_elastic *el, int n_points, double young,
+                                           double poisson, double porosity,
+                                           const double stress0[4], upfem_error *err);
+UP_FEM_API upfem_material upfem_elastic_material(upfem_elastic *el);
+UP_FEM_API void upfem_elastic_free(upfem_elastic *el);
+
+/* ---- model ---- */
+/* Builds the model, evaluates the material once with a zero increment to read the
+   initial effective stress and porosity, and commits it. */
+UP_FEM_API upfem_status upfem_model_init(upfem_model *model, const upfem_mesh *mesh,
+                                         const upfem_params *par, upfem_material mat,
+                                         upfem_error *err);
+UP_FEM_API void upfem_model_free(upfem_model *model);
+
+/* ---- boundary conditions (take effect in the next step, reached linearly over it) ---- */
+/* Prescribe dof (node, comp) to the total value (m, or Pa for comp 2). */
+UP_FEM_API upfem_status upfem_model_fix(upfem_model *model, int node, int comp, double value,
+                                        upfem_error *err);
+UP_FEM_API upfem_status upfem_model_fix_nodes(upfem_model *model, int n, const int *nodes,
+                                              int comp, double value, upfem_error *err);
+/* Release a prescribed dof. */
+UP_FEM_API upfem_status upfem_model_release(upfem_model *model, int node, int comp,
+                                            upfem_error *err);
+/* Normal pressure (Pa, positive pushes into the body) on edges; *load_id for later
+   changes (may be NULL). */
+UP_FEM_API upfem_status upfem_model_add_pressure(upfem_model *model, int n_edges,
+                                                 const int *edges, double pressure,
+                                                 int *load_id, upfem_error *err);
+UP_FEM_API upfem_status upfem_model_set_pressure(upfem_model *model, int load_id,
+                                                 double pressure, upfem_error *err);
+/* Rigid link of component comp (0 or 1) of the nodes: one shared unknown, initially
+   loaded by zero force. */
+UP_FEM_API upfem_status upfem_model_add_tie(upfem_model *model, int n_nodes, const int *nodes,
+                                            int comp, int *tie_id, upfem_error *err);
+UP_FEM_API upfem_status upfem_model_set_tie_force(upfem_model *model, int tie_id, double force,
+                                                  upfem_error *err);
+UP_FEM_API upfem_status upfem_model_set_tie_displacement(upfem_model *model, int tie_id,
+                                                         double value, upfem_error *err);
+
+/* ---- solution ---- */
+/* Advance by dt (s, >= 0; 0 = instantaneous, undrained). On success everything is
+   committed; on UPFEM_ERR_NOT_CONVERGED the model holds the last converged sub-step and
+   model->last has the norms. */
+UP_FEM_API upfem_status upfem_model_step(upfem_model *model, double dt, upfem_error *err);
+
+/* ---- results ---- */
+/* Pressure at any node (mid-side nodes: mean of their two corners). */
+UP_FEM_API double upfem_model_node_pressure(const upfem_model *model, int node);
+/* Pressure at a Gauss point and Darcy flux v = kappa (-grad p + rho_f g) (m/s). */
+UP_FEM_API double upfem_model_point_pressure(const upfem_model *model, int point);
+UP_FEM_API void upfem_model_point_flux(const upfem_model *model, int point, double v[2]);
+/* Permeability k (m^2) of a Gauss point from its committed porosity. */
+UP_FEM_API double upfem_model_point_permeability(const upfem_model *model, int point);
+/* Internal minus external force on a dof (the reaction where it is prescribed), N. */
+UP_FEM_API double upfem_model_reaction(const upfem_model *model, int node, int comp);
+/* Sum of the reactions of a tie's members (N); for a force-loaded tie this is ~0. */
+UP_FEM_API double upfem_model_tie_reaction(const upfem_model *model, int tie_id);
+UP_FEM_API double upfem_model_tie_value(const upfem_model *model, int tie_id);
+
+/* ---- writers ---- */
+/* A Gauss-point field for the writers: n_comp values per point. */
+typedef struct upfem_field {
+    const char *name;
+    int n_comp;
+    const double *values;
+} upfem_field;
+/* CSV, one row per node: node,x,y,ux,uy,p */
+UP_FEM_API upfem_status upfem_write_nodes_csv(const upfem_model *model, const char *path,
+                                              upfem_error *err);
+/* CSV, one row per Gauss point: point,element,x,y,s11,s22,s12,e11,e22,e12,p,vx,vy,porosity,k
+   then the extra fields. */
+UP_FEM_API upfem_status upfem_write_points_csv(const upfem_model *model, const char *path,
+                                               int n_fields, const upfem_field *fields,
+                                               upfem_error *err);
+/* Legacy VTK unstructured grid for ParaView: each element split into its four Gauss-point
+   quadrants (cell data: stress, strain, flux, porosity and the extra fields), nodal
+   displacement and pressure as point data. */
+UP_FEM_API upfem_status upfem_write_vtk(const upfem_model *model, const char *path,
+                                        int n_fields, const upfem_field *fields,
+                                        upfem_error *err);
+
+/* ---- checkpoint ---- */
+/* Bytes needed by upfem_model_save. */
+UP_FEM_API size_t upfem_model_state_size(const upfem_model *model);
+/* Writes the committed state (time, unknowns, Gauss-point state, loads) to buf. */
+UP_FEM_API upfem_status upfem_model_save(const upfem_model *model, void *buf, size_t size,
+                                         upfem_error *err);
+/* Restores a state saved from a model with the same mesh and options; a buffer that is
+   not ours, damaged or from another model is refused and the model is untouched. The
+   material's own state is the material's business. */
+UP_FEM_API upfem_status upfem_model_restore(upfem_model *model, const void *buf, size_t size,
+                                            upfem_error *err);
+
+/* ---- closed-form solutions for verification ---- */
+/* Terzaghi 1D consolidation: excess pressure at depth z below the drained face of a
+   column of height H, consolidation coefficient cv (m^2/s), initial pressure p0. */
+UP_FEM_API double upfem_terzaghi_pressure(double z, double t, double H, double cv, double p0,
+                                          int n_terms);
+/* Mandel's problem (plane strain, rigid smooth platens, total force 2F (N/m) on a
+   specimen 2a wide, drained sides): pressure at x (0 = centre) and time t, for drained
+   Poisson ratio nu, undrained nu_u, Skempton B and consolidation coefficient c. */
+UP_FEM_API double upfem_mandel_pressure(double x, double t, double a, double F, double nu,
+                                        double nu_u, double B, double c, int n_terms);
+
+/* ---- verification problems, built and ready to step ----
+   Terzaghi: a column width x height, nx x ny elements, bottom u_y = 0, sides u_x = 0,
+     top loaded by the pressure q = load (Pa), drained at the top when drained = 1,
+     impervious elsewhere. p0 = undrained pressure q/(1 + S M), cv = kappa/(S + 1/M),
+     with S = n/K_f and the oedometric modulus M.
+   Mandel: the quarter [0, width] x [0, height] of a specimen 2 width wide, symmetry on
+     x = 0 and y = 0, drained traction-free side x = width, a rigid smooth platen on top
+     carrying the force load = F (N per thickness; 2F on the whole specimen). Biot
+     constants from the 3D relations with incompressible grains: B = M/(K + M),
+     nu_u, c = kappa M (K + 4G/3)/(K + M + 4G/3), p0 = F B (1 + nu_u)/(3 width).
+   The problem struct holds the mesh the model borrows: do not move it after init. */
+typedef struct upfem_poro_case {
+    double young, poisson;      /* drained skeleton (Pa, -) */
+    double permeability;        /* k (m^2) */
+    double fluid_viscosity;     /* Pa s */
+    double fluid_bulk_modulus;  /* Pa, may be INFINITY */
+    double porosity;
+    double width, height;       /* m */
+    int nx, ny;                 /* elements */
+    double load;                /* Terzaghi: q (Pa, compressive); Mandel: F (N) */
+    int drained;                /* Terzaghi only: 1 = p = 0 on top */
+    upfem_solver solver;
+} upfem_poro_case;
+
+typedef struct upfem_poro_problem {
+    upfem_mesh mesh;
+    upfem_model model;
+    upfem_elastic elastic;
+    upfem_poro_case spec;
+    double p0;                  /* undrained pressure right after the load (Pa) */
+    double cv;                  /* consolidation coefficient (m^2/s) */
+    double skempton_b, nu_undrained; /* Mandel */
+    int centre_node;            /* node at (0, 0) */
+    int tie;                    /* Mandel: the platen tie */
+    int load_id;                /* Terzaghi: the top pressure load */
+} upfem_poro_problem;
+
+/* Defaults: E = 1e7 Pa, nu = 0.25, k = 1e-10 m^2, mu = 1e-3 Pa s, K_f = 2.2e9 Pa,
+   n = 0.3, a 0.1 x 1 m column of 1 x 40 elements loaded by 1e5 Pa, drained top. */
+UP_FEM_API void upfem_terzaghi_default(upfem_poro_case *c);
+/* Defaults: E = 1e8 Pa, nu = 0.2, k = 1e-12 m^2, mu = 1e-3 Pa s, K_f = 2e9 Pa, n = 0.3,
+   a = b = 1 m on 10 x 4 elements, F = 1e6 N. */
+UP_FEM_API void upfem_mandel_default(upfem_poro_case *c);
+UP_FEM_API upfem_status upfem_terzaghi_init(upfem_poro_problem *pb, const upfem_poro_case *c,
+                                            upfem_error *err);
+UP_FEM_API upfem_status upfem_mandel_init(upfem_poro_problem *pb, const upfem_poro_case *c,
+                                          upfem_error *err);
+UP_FEM_API void upfem_poro_problem_free(upfem_poro_problem *pb);
+
+#ifdef __cplusplus
+}
+#endif
+#endif /* UP_FEM_H_INCLUDED */
+
+/* ======================================================================== */
+#ifdef UP_FEM_IMPLEMENTATION
+#ifndef UP_FEM_IMPLEMENTATION_DONE
+#define UP_FEM_IMPLEMENTATION_DONE
+
+#include <lapacke.h>
+#include <math.h>
+#include <stdarg.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <time.h>
+
+#if defined(UP_FEM_MALLOC) && !defined(UP_FEM_FREE) || !defined(UP_FEM_MALLOC) && defined(UP_FEM_FREE)
+#error "define both UP_FEM_MALLOC and UP_FEM_FREE, or neither"
+#endif
+#ifndef UP_FEM_MALLOC
+#define UP_FEM_MALLOC(size) malloc(size)
+#define UP_FEM_FREE(ptr) free(ptr)
+#endif
+#ifndef UP_FEM_ASSERT
+#include <assert.h>
+#define UP_FEM_ASSERT(c) assert(c)
+#endif
+
+#define UP_FEM__G 0.57735026918962576451 /* 1/sqrt(3) */
+#define UP_FEM__PI 3.14159265358979323846
+
+static const double upfem__corner_xi[4][2] = { { -1, -1 }, { 1, -1 }, { 1, 1 }, { -1, 1 } };
+static const double upfem__node_xi[8][2] = { { -1, -1 }, { 1, -1 }, { 1, 1 }, { -1, 1 },
+                                             { 0, -1 },  { 1, 0 },  { 0, 1 }, { -1, 0 } };
+
+static upfem_status upfem__fail(upfem_error *err, upfem_status code, const char *fmt, ...)
+{
+    if (err) {
+        va_list ap;
+        va_start(ap, fmt);
+        err->code = code;
+        vsnprintf(err->message, sizeof err->message, fmt, ap);
+        va_end(ap);
+    }
+    return code;
+}
+
+static double upfem__now(void)
+{
+    struct timespec ts;
+    timespec_get(&ts, TIME_UTC);
+    return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
+}
+
+static void *upfem__calloc(size_t count, size_t size)
+{
+    if (size && count > (size_t)-1 / size) return NULL;
+    size_t bytes = count * size;
+    void *p = UP_FEM_MALLOC(bytes ? bytes : 1);
+    if (p) memset(p, 0, bytes ? bytes : 1);
+    return p;
+}
+
+static void upfem__log(const upfem_model *m, const char *fmt, ...)
+{
+    if (!m->par.log) return;
+    char buf[400];
+    va_list ap;
+    va_start(ap, fmt);
+    vsnprintf(buf, sizeof buf, fmt, ap);
+    va_end(ap);
+    m->par.log(m->par.log_user, buf);
+}
+
+UP_FEM_API const char *upfem_status_name(upfem_status code)
+{
+    static const char *names[] = {
+#define UP_FEM__NAME(c, text) #c,
+        UP_FEM_STATUS_LIST(UP_FEM__NAME)
+#undef UP_FEM__NAME
+    };
+    if ((int)code < 0 || code >= UPFEM_STATUS_COUNT) return "UPFEM_UNKNOWN_STATUS";
+    return names[code];
+}
+
+/* ---- shape functions ---- */
+
+static void upfem__q8(double xi, double eta, double N[8], double dN[16])
+{
+    for (int a = 0; a < 8; a++) {
+        double xa = upfem__node_xi[a][0], ya = upfem__node_xi[a][1];
+        double n, dx, dy;
+        if (a < 4) {
+            n = 0.25 * (1 + xi * xa) * (1 + eta * ya) * (xi * xa + eta * ya - 1);
+            dx = 0.25 * xa * (1 + eta * ya) * (2 * xi * xa + eta * ya);
+            dy = 0.25 * ya * (1 + xi * xa) * (xi * xa + 2 * eta * ya);
+        } else if (xa == 0) {
+            n = 0.5 * (1 - xi * xi) * (1 + eta * ya);
+            dx = -xi * (1 + eta * ya);
+            dy = 0.5 * ya * (1 - xi * xi);
+        } else {
+            n = 0.5 * (1 + xi * xa) * (1 - eta * eta);
+            dx = 0.5 * xa * (1 - eta * eta);
+            dy = -eta * (1 + xi * xa);
+        }
+        N[a] = n;
+        dN[2 * a] = dx;
+        dN[2 * a + 1] = dy;
+    }
+}
+
+static void upfem__q4(double xi, double eta, double N[4], double dN[8])
+{
+    for (int a = 0; a < 4; a++) {
+        double xa = upfem__corner_xi[a][0], ya = upfem__corner_xi[a][1];
+        N[a] = 0.25 * (1 + xi * xa) * (1 + eta * ya);
+        dN[2 * a] = 0.25 * xa * (1 + eta * ya);
+        dN[2 * a + 1] = 0.25 * ya * (1 + xi * xa);
+    }
+}
+
+/* Jacobian J_ij = d x_i / d xi_j of element e at (xi, eta); returns det J. */
+static double upfem__jacobian(const upfem_mesh *mesh, int e, double xi, double eta, double J[4],
+                              double N[8], double dN[16])
+{
+    upfem__q8(xi, eta, N, dN);
+    J[0] = J[1] = J[2] = J[3] = 0;
+    for (int a = 0; a < 8; a++) {
+        const double *x = mesh->xy + 2 * mesh->conn[8 * e + a];
+        J[0] += x[0] * dN[2 * a];
+        J[1] += x[0] * dN[2 * a + 1];
+        J[2] += x[1] * dN[2 * a];
+        J[3] += x[1] * dN[2 * a + 1];
+    }
+    return J[0] * J[3] - J[1] * J[2];
+}
+
+/* ---- mesh ---- */
+
+UP_FEM_API void upfem_mesh_free(upfem_mesh *mesh)
+{
+    if (!mesh) return;
+    UP_FEM_FREE(mesh->xy);
+    UP_FEM_FREE(mesh->conn);
+    memset(mesh, 0, sizeof *mesh);
+}
+
+static upfem_status upfem__mesh_check(const upfem_mesh *mesh, upfem_error *err)
+{
+    for (int i = 0; i < 2 * mesh->n_nodes; i++)
+        if (!isfinite(mesh->xy[i]))
+            return upfem__fail(err, UPFEM_ERR_BAD_MESH, "node %d coordinate %d = %g: must be finite",
+                               i / 2, i % 2, mesh->xy[i]);
+    for (int i = 0; i < 8 * mesh->n_elems; i++)
+        if (mesh->conn[i] < 0 || mesh->conn[i] >= mesh->n_nodes)
+            return upfem__fail(err, UPFEM_ERR_BAD_MESH,
+                               "element %d node %d = %d: must be in [0, %d)", i / 8, i % 8,
+                               mesh->conn[i], mesh->n_nodes);
+    for (int e = 0; e < mesh->n_elems; e++) {
+        for (int a = 0; a < 8; a++)
+            for (int b = a + 1; b < 8; b++)
+                if (mesh->conn[8 * e + a] == mesh->conn[8 * e + b])
+                    return upfem__fail(err, UPFEM_ERR_BAD_MESH,
+                                       "element %d uses node %d twice", e, mesh->conn[8 * e + a]);
+        /* Size scale: the squared diagonal; a Jacobian below 1e-10 of it is degenerate. */
+        const double *x0 = mesh->xy + 2 * mesh->conn[8 * e], *x2 = mesh->xy + 2 * mesh->conn[8 * e + 2];
+        double d2 = (x2[0] - x0[0]) * (x2[0] - x0[0]) + (x2[1] - x0[1]) * (x2[1] - x0[1]);
+        static const double pts[8][2] = { { -1, -1 }, { 1, -1 }, { 1, 1 }, { -1, 1 },
+                                          { -UP_FEM__G, -UP_FEM__G }, { UP_FEM__G, -UP_FEM__G },
+                                          { UP_FEM__G, UP_FEM__G }, { -UP_FEM__G, UP_FEM__G } };
+        for (int q = 0; q < 8; q++) {
+            double J[4], N[8], dN[16];
+            double det = upfem__jacobian(mesh, e, pts[q][0], pts[q][1], J, N, dN);
+            if (!(det > 1e-10 * 0.25 * d2))
+                return upfem__fail(err, UPFEM_ERR_BAD_MESH,
+                                   "element %d: Jacobian %g at (%g, %g) is %s (nodes must be "
+                                   "counter-clockwise, corners first)",
+                                   e, det, pts[q][0], pts[q][1], det <= 0 ? "not positive" : "tiny");
+        }
+    }
+    return UPFEM_OK;
+}
+
+UP_FEM_API upfem_status upfem_mesh_from_arrays(upfem_mesh *mesh, int n_nodes, const double *xy,
+                                               int n_elems, const int *conn, upfem_error *err)
+{
+    if (!mesh || !xy || !conn) return upfem__fail(err, UPFEM_ERR_BAD_ARG, "mesh, xy and conn must not be NULL");
+    if (n_nodes < 8 || n_elems < 1)
+        return upfem__fail(err, UPFEM_ERR_BAD_ARG, "n_nodes = %d, n_elems = %d: need >= 8 and >= 1",
+                           n_nodes, n_elems);
+    if ((size_t)n_elems > ((size_t)1 << 28))
+        return upfem__fail(err, UPFEM_ERR_BAD_ARG, "n_elems = %d: too large", n_elems);
+    upfem_mesh tmp = { n_nodes, NULL, n_elems, NULL };
+    tmp.xy = (double *)upfem__calloc((size_t)n_nodes * 2, sizeof(double));
+    tmp.conn = (int *)upfem__calloc((size_t)n_elems * 8, sizeof(int));
+    if (!tmp.xy || !tmp.conn) {
+        upfem_mesh_free(&tmp);
+        return upfem__fail(err, UPFEM_ERR_NO_MEMORY, "mesh of %d nodes, %d elements", n_nodes, n_elems);
+    }
+    memcpy(tmp.xy, xy, sizeof(double) * 2 * (size_t)n_nodes);
+    memcpy(tmp.conn, conn, sizeof(int) * 8 * (size_t)n_elems);
+    upfem_status st = upfem__mesh_check(&tmp, err);
+    if (st) {
+        upfem_mesh_free(&tmp);
+        return st;
+    }
+    *mesh = tmp;
+    return UPFEM_OK;
+}
+
+UP_FEM_API upfem_status upfem_mesh_rectangle(upfem_mesh *mesh, double width, double height,
+                                             int nx, int ny, upfem_error *err)
+{
+    if (!mesh) return upfem__fail(err, UPFEM_ERR_BAD_ARG, "mesh is NULL");
+    if (!(isfinite(width) && width > 0) || !(isfinite(height) && height > 0))
+        return upfem__fail(err, UPFEM_ERR_BAD_ARG, "width = %g, height = %g: must be finite and > 0",
+                           width, height);
+    if (nx < 1 || ny < 1 || nx > 4096 || ny > 4096)
+        return upfem__fail(err, UPFEM_ERR_BAD_ARG, "nx = %d, ny = %d: must be in [1, 4096]", nx, ny);
+    int n_nodes = (2 * nx + 1) * (ny + 1) + (nx + 1) * ny;
+    int n_elems = nx * ny;
+    double *xy = (double *)upfem__calloc((size_t)n_nodes * 2, sizeof(double));
+    int *conn = (int *)upfem__calloc((size_t)n_elems * 8, sizeof(int));
+    if (!xy || !conn) {
+        UP_FEM_FREE(xy);
+        UP_FEM_FREE(conn);
+        return upfem__fail(err, UPFEM_ERR_NO_MEMORY, "rectangle mesh %dx%d", nx, ny);
+    }
+    /* Rows of nodes bottom to top: full rows (2nx+1 nodes) at element edges, rows of
+       nx+1 mid-side nodes in between. */
+    int k = 0;
+    for (int r = 0; r <= 2 * ny; r++) {
+        double y = height * r / (2.0 * ny);
+        if (r % 2 == 0)
+            for (int i = 0; i <= 2 * nx; i++, k++) { xy[2 * k] = width * i / (2.0 * nx); xy[2 * k + 1] = y; }
+        else
+            for (int i = 0; i <= nx; i++, k++) { xy[2 * k] = width * i / (double)nx; xy[2 * k + 1] = y; }
+    }
+    int per2 = 3 * nx + 2; /* nodes in a full row plus a mid row */
+    for (int j = 0; j < ny; j++)
+        for (int i = 0; i < nx; i++) {
+            int *c = conn + 8 * (j * nx + i);
+            int b = j * per2, m = b + 2 * nx + 1, t = (j + 1) * per2;
+            c[0] = b + 2 * i;
+            c[1] = b + 2 * i + 2;
+            c[2] = t + 2 * i + 2;
+            c[3] = t + 2 * i;
+            c[4] = b + 2 * i + 1;
+            c[5] = m + i + 1;
+            c[6] = t + 2 * i + 1;
+            c[7] = m + i;
+        }
+    mesh->n_nodes = n_nodes;
+    mesh->xy = xy;
+    mesh->n_elems = n_elems;
+    mesh->conn = conn;
+    return UPFEM_OK;
+}
+
+UP_FEM_API int upfem_mesh_nodes_where(const upfem_mesh *mesh, int axis, double value, double tol,
+                                      int *out, int cap)
+{
+    int n = 0;
+    if (!mesh || axis < 0 || axis > 1) return 0;
+    for (int i = 0; i < mesh->n_nodes; i++)
+        if (fabs(mesh->xy[2 * i + axis] - value) <= tol) {
+            if (out && n < cap) out[n] = i;
+            n++;
+        }
+    return n;
+}
+
+UP_FEM_API int upfem_mesh_edges_where(const upfem_mesh *mesh, int axis, double value, double tol,
+                                      int *out, int cap)
+{
+    int n = 0;
+    if (!mesh || axis < 0 || axis > 1) return 0;
+    for (int e = 0; e < mesh->n_elems; e++)
+        for (int s = 0; s < 4; s++) {
+            int nodes[3] = { mesh->conn[8 * e + s], mesh->conn[8 * e + 4 + s], mesh->conn[8 * e + (s + 1) % 4] };
+            int on = 1;
+            for (int a = 0; a < 3; a++)
+                if (fabs(mesh->xy[2 * nodes[a] + axis] - value) > tol) on = 0;
+            if (on) {
+                if (out && n < cap) out[n] = 4 * e + s;
+                n++;
+            }
+        }
+    return n;
+}
+
+/* ---- parameters ---- */
+
+UP_FEM_API void upfem_params_default(upfem_params *par)
+{
+    memset(par, 0, sizeof *par);
+    par->thickness = 1.0;
+    par->biot_alpha = 1.0;
+    par->fluid_bulk_modulus = 2.2e9;
+    par->fluid_viscosity = 8.9e-4;
+    par->permeability = 4.2e-11;
+    par->solid_density = 2650.0;
+    par->fluid_density = 1000.0;
+    par->theta = 1.0;
+    par->solver = UPFEM_SOLVER_BANDED;
+    par->max_iterations = 25;
+    par->tol_force = 1e-8;
+    par->tol_flow = 1e-8;
+    par->tol_correction = 0.0;
+    par->max_cuts = 6;
+}
+
+UP_FEM_API upfem_status upfem_params_check(const upfem_params *par, upfem_error *err)
+{
+    if (!par) return upfem__fail(err, UPFEM_ERR_BAD_ARG, "params is NULL");
+#define UP_FEM__REQ(cond, name, val, what)                                                     \
+    if (!(cond)) return upfem__fail(err, UPFEM_ERR_BAD_ARG, "params.%s = %g: %s", name, (double)(val), what)
+    UP_FEM__REQ(par->dry == 0 || par->dry == 1, "dry", par->dry, "must be 0 or 1");
+    UP_FEM__REQ(isfinite(par->thickness) && par->thickness > 0, "thickness", par->thickness, "must be finite and > 0");
+    UP_FEM__REQ(par->biot_alpha >= 0 && par->biot_alpha <= 1, "biot_alpha", par->biot_alpha, "must be in [0, 1]");
+    UP_FEM__REQ(par->fluid_bulk_modulus > 0 && !isnan(par->fluid_bulk_modulus), "fluid_bulk_modulus",
+                par->fluid_bulk_modulus, "must be > 0 (INFINITY = incompressible fluid)");
+    UP_FEM__REQ(isfinite(par->fluid_viscosity) && par->fluid_viscosity > 0, "fluid_viscosity",
+                par->fluid_viscosity, "must be finite and > 0");
+    UP_FEM__REQ(isfinite(par->permeability) && par->permeability >= 0, "permeability", par->permeability,
+                "must be finite and >= 0 (m^2)");
+    UP_FEM__REQ(isfinite(par->gravity[0]) && isfinite(par->gravity[1]), "gravity",
+                isfinite(par->gravity[0]) ? par->gravity[1] : par->gravity[0], "must be finite");
+    UP_FEM__REQ(isfinite(par->solid_density) && par->solid_density >= 0, "solid_density", par->solid_density,
+                "must be finite and >= 0");
+    UP_FEM__REQ(isfinite(par->fluid_density) && par->fluid_density >= 0, "fluid_density", par->fluid_density,
+                "must be finite and >= 0");
+    UP_FEM__REQ(par->theta >= 0.5 && par->theta <= 1, "theta", par->theta, "must be in [0.5, 1]");
+    UP_FEM__REQ(par->solver == UPFEM_SOLVER_BANDED || par->solver == UPFEM_SOLVER_DENSE, "solver",
+                par->solver, "must be UPFEM_SOLVER_BANDED or UPFEM_SOLVER_DENSE");
+    UP_FEM__REQ(par->max_iterations >= 1 && par->max_iterations <= 10000, "max_iterations",
+                par->max_iterations, "must be in [1, 10000]");
+    UP_FEM__REQ(isfinite(par->tol_force) && par->tol_force > 0, "tol_force", par->tol_force, "must be > 0");
+    UP_FEM__REQ(isfinite(par->tol_flow) && par->tol_flow > 0, "tol_flow", par->tol_flow, "must be > 0");
+    UP_FEM__REQ(isfinite(par->tol_correction) && par->tol_correction >= 0, "tol_correction",
+                par->tol_correction, "must be >= 0");
+    UP_FEM__REQ(par->max_cuts >= 0 && par->max_cuts <= 30, "max_cuts", par->max_cuts, "must be in [0, 30]");
+#undef UP_FEM__REQ
+    return UPFEM_OK;
+}
+
+UP_FEM_API double upfem_kozeny_carman(double n, double d, double tau)
+{
+    if (!(n > 0 && n < 1) || !(d > 0) || !(tau > 0)) return NAN;
+    return d * d * n * n * n / (72.0 * tau * tau * (1 - n) * (1 - n));
+}
+
+UP_FEM_API double upfem_kozeny_carman_fn(void *user, double porosity)
+{
+    const double *dt = (const double *)user;
+    return upfem_kozeny_carman(porosity, dt[0], dt[1]);
+}
+
+/* ---- elastic material ---- */
+
+static upfem_status upfem__elastic_trial(void *user, int n, const double *grad_du, double dt,
+                                         double *stress, double *tangent, double *porosity,
+                                         upfem_error *err)
+{
+    (void)dt;
+    upfem_elastic *el = (upfem_elastic *)user;
+    if (n != el->n_points)
+        return upfem__fail(err, UPFEM_ERR_MATERIAL, "elastic material has %d points, asked for %d",
+                           el->n_points, n);
+    double lam = el->young * el->poisson / ((1 + el->poisson) * (1 - 2 * el->poisson));
+    double mu = el->young / (2 * (1 + el->poisson));
+    for (int g = 0; g < n; g++) {
+        const double *H = grad_du + 4 * g;
+        double *e = el->strain_trial + 4 * g, *s = stress + 4 * g, *D = tangent + 16 * g;
+        const double *e0 = el->strain + 4 * g;
+        e[0] = e0[0] + H[0];
+        e[1] = e0[1] + 0.5 * (H[1] + H[2]);
+        e[2] = e[1];
+        e[3] = e0[3] + H[3];
+        double tr = e[0] + e[3];
+        for (int k = 0; k < 4; k++) s[k] = el->stress0[k] + 2 * mu * e[k];
+        s[0] += lam * tr;
+        s[3] += lam * tr;
+        for (int ij = 0; ij < 4; ij++)
+            for (int kl = 0; kl < 4; kl++) {
+                int i = ij / 2, j = ij % 2, k = kl / 2, l = kl % 2;
+                D[4 * ij + kl] = lam * (i == j) * (k == l) + mu * ((i == k) * (j == l) + (i == l) * (j == k));
+            }
+        porosity[g] = el->porosity0;
+    }
+    return UPFEM_OK;
+}
+
+static upfem_status upfem__elastic_commit(void *user, int n, upfem_error *err)
+{
+    upfem_elastic *el = (upfem_elastic *)user;
+    if (n != el->n_points)
+        return upfem__fail(err, UPFEM_ERR_MATERIAL, "elastic material has %d points, asked for %d",
+                           el->n_points, n);
+    memcpy(el->strain, el->strain_trial, sizeof(double) * 4 * (size_t)n);
+    return UPFEM_OK;
+}
+
+UP_FEM_API upfem_status upfem_elastic_init(upfem_elastic *el, int n_points, double young,
+                                           double poisson, double porosity,
+                                           const double stress0[4], upfem_error *err)
+{
+    if (!el) return upfem__fail(err, UPFEM_ERR_BAD_ARG, "elastic material is NULL");
+    if (n_points < 1) return upfem__fail(err, UPFEM_ERR_BAD_ARG, "n_points = %d: must be >= 1", n_points);
+    if (!(isfinite(young) && young > 0))
+        return upfem__fail(err, UPFEM_ERR_BAD_ARG, "young = %g: must be finite and > 0", young);
+    if (!(poisson > -1 && poisson < 0.5))
+        return upfem__fail(err, UPFEM_ERR_BAD_ARG, "poisson = %g: must be in (-1, 0.5)", poisson);
+    if (!(porosity >= 0 && porosity < 1))
+        return upfem__fail(err, UPFEM_ERR_BAD_ARG, "porosity = %g: must be in [0, 1)", porosity);
+    if (stress0)
+        for (int k = 0; k < 4; k++)
+            if (!isfinite(stress0[k]))
+                return upfem__fail(err, UPFEM_ERR_BAD_ARG, "stress0[%d] = %g: must be finite", k, stress0[k]);
+    double *a = (double *)upfem__calloc((size_t)n_points * 8, sizeof(double));
+    if (!a) return upfem__fail(err, UPFEM_ERR_NO_MEMORY, "elastic material of %d points", n_points);
+    memset(el, 0, sizeof *el);
+    el->young = young;
+    el->poisson = poisson;
+    el->porosity0 = porosity;
+    if (stress0) memcpy(el->stress0, stress0, sizeof el->stress0);
+    el->n_points = n_points;
+    el->strain = a;
+    el->strain_trial = a + 4 * (size_t)n_points;
+    return UPFEM_OK;
+}
+
+UP_FEM_API upfem_material upfem_elastic_material(upfem_elastic *el)
+{
+    upfem_material m = { upfem__elastic_trial, upfem__elastic_commit, el };
+    return m;
+}
+
+UP_FEM_API void upfem_elastic_free(upfem_elastic *el)
+{
+    if (!el) return;
+    UP_FEM_FREE(el->strain);
+    memset(el, 0, sizeof *el);
+}
+
+/* ---- model set-up ---- */
+
+UP_FEM_API void upfem_model_free(upfem_model *m)
+{
+    if (!m) return;
+    double *dbl[] = { m->u, m->p, m->stress, m->grad_u, m->porosity, m->tangent, m->point_xy,
+                      m->point_w, m->point_N, m->point_dN, m->point_Np, m->point_dNp, m->target,
+                      m->f_reaction, m->u_trial, m->p_trial, m->u_start, m->p_start,
+                      m->stress_trial, m->tangent_trial, m->porosity_trial, m->grad_du, m->presc,
+                      m->res, m->res_terms,
+                      m->ext, m->sol, m->mat_a };
+    for (size_t i = 0; i < sizeof dbl / sizeof dbl[0]; i++) UP_FEM_FREE(dbl[i]);
+    UP_FEM_FREE(m->has_dof);
+    UP_FEM_FREE(m->fixed);
+    UP_FEM_FREE(m->tie_of);
+    UP_FEM_FREE(m->node_order);
+    UP_FEM_FREE(m->eq);
+    UP_FEM_FREE(m->eq_field);
+    UP_FEM_FREE(m->ipiv);
+    for (int i = 0; i < m->n_ties; i++) UP_FEM_FREE(m->ties[i].members);
+    UP_FEM_FREE(m->ties);
+    for (int i = 0; i < m->n_loads; i++) UP_FEM_FREE(m->loads[i].edges);
+    UP_FEM_FREE(m->loads);
+    memset(m, 0, sizeof *m);
+}
+
+/* Reverse Cuthill-McKee on the node graph (nodes sharing an element), from a
+   pseudo-peripheral start node; ties broken by index so the order is deterministic.
+   Nodes with the same rep[] (a rigid tie) are one vertex, placed together. */
+static upfem_status upfem__rcm(const upfem_mesh *mesh, const int *rep, int *order)
+{
+    int nn = mesh->n_nodes, ne = mesh->n_elems;
+    int *deg = (int *)upfem__calloc((size_t)nn + 1, sizeof(int));
+    int *start = (int *)upfem__calloc((size_t)nn + 1, sizeof(int));
+    int *adj = (int *)upfem__calloc((size_t)ne * 64, sizeof(int));
+    int *level = (int *)upfem__calloc((size_t)nn, sizeof(int));
+    int *queue = (int *)upfem__calloc((size_t)nn, sizeof(int));
+    upfem_status st = UPFEM_OK;
+    if (!deg || !start || !adj || !level || !queue) { st = UPFEM_ERR_NO_MEMORY; goto done; }
+    /* adjacency with duplicates removed per node */
+    for (int e = 0; e < ne; e++)
+        for (int a = 0; a < 8; a++) deg[rep[mesh->conn[8 * e + a]]] += 7;
+    for (int i = 0; i < nn; i++) start[i + 1] = start[i] + deg[i];
+    memset(deg, 0, sizeof(int) * (size_t)nn);
+    for (int e = 0; e < ne; e++)
+        for (int a = 0; a < 8; a++) {
+            int i = rep[mesh->conn[8 * e + a]];
+            for (int b = 0; b < 8; b++) {
+                int j = rep[mesh->conn[8 * e + b]];
+                if (j == i) continue;
+                int dup = 0;
+                for (int k = start[i]; k < start[i] + deg[i]; k++)
+                    if (adj[k] == j) { dup = 1; break; }
+                if (!dup) adj[start[i] + deg[i]++] = j;
+            }
+        }
+    /* sort each neighbour list by (degree, index) */
+    for (int i = 0; i < nn; i++) {
+        int *l = adj + start[i];
+        for (int x = 1; x < deg[i]; x++) {
+            int v = l[x], y = x - 1;
+            while (y >= 0 && (deg[l[y]] > deg[v] || (deg[l[y]] == deg[v] && l[y] > v))) { l[y + 1] = l[y]; y--; }
+            l[y + 1] = v;
+        }
+    }
+    int n_done = 0, n_rep = 0;
+    int *mark = (int *)upfem__calloc((size_t)nn, sizeof(int));
+    if (!mark) { st = UPFEM_ERR_NO_MEMORY; goto done; }
+    for (int i = 0; i < nn; i++) {
+        if (rep[i] != i) mark[i] = 1; /* represented by its tie */
+        else n_rep++;
+    }
+    while (n_done < n_rep) {
+        /* start: unvisited node of least degree, then two sweeps towards the far end */
+        int s = -1;
+        for (int i = 0; i < nn; i++)
+            if (!mark[i] && (s < 0 || deg[i] < deg[s])) s = i;
+        for (int sweep = 0; sweep < 2; sweep++) {
+            for (int i = 0; i < nn; i++) level[i] = -1;
+            int qh = 0, qt = 0, last = s;
+            queue[qt++] = s;
+            level[s] = 0;
+            while (qh < qt) {
+                int v = queue[qh++];
+                last = v;
+                for (int k = start[v]; k < start[v] + deg[v]; k++)
+                    if (level[adj[k]] < 0 && !mark[adj[k]]) { level[adj[k]] = level[v] + 1; queue[qt++] = adj[k]; }
+            }
+            int best = last;
+            for (int k = 0; k < qt; k++) {
+                int v = queue[k];
+                if (level[v] == level[last] && (deg[v] < deg[best] || (deg[v] == deg[best] && v < best))) best = v;
+            }
+            s = best;
+        }
+        int qh = n_done, qt = n_done;
+        order[qt++] = s;
+        mark[s] = 1;
+        while (qh < qt) {
+            int v = order[qh++];
+            for (int k = start[v]; k < start[v] + deg[v]; k++)
+                if (!mark[adj[k]]) { mark[adj[k]] = 1; order[qt++] = adj[k]; }
+        }
+        n_done = qt;
+    }
+    /* reverse, then expand each tie vertex into its member nodes */
+    for (int i = 0; i < n_rep; i++) queue[i] = order[n_rep - 1 - i];
+    int k = 0;
+    for (int i = 0; i < n_rep; i++) {
+        order[k++] = queue[i];
+        for (int j = 0; j < nn; j++)
+            if (rep[j] == queue[i] && j != queue[i]) order[k++] = j;
+    }
+    UP_FEM_FREE(mark);
+done:
+    UP_FEM_FREE(deg);
+    UP_FEM_FREE(start);
+    UP_FEM_FREE(adj);
+    UP_FEM_FREE(level);
+    UP_FEM_FREE(queue);
+    return st;
+}
+
+static double upfem__point_kappa(const upfem_model *m, int g, double porosity, int *bad)
+{
+    double k = m->par.permeability_fn ? m->par.permeability_fn(m->par.permeability_user, porosity)
+                                      : m->par.permeability;
+    if (!(isfinite(k) && k >= 0)) {
+        if (bad) *bad = 1;
+        (void)g;
+        return 0;
+    }
+    return k / m->par.fluid_viscosity;
+}
+
+static upfem_status upfem__check_material_output(const upfem_model *m, const double *stress,
+                                                 const double *tangent, const double *porosity,
+                                                 upfem_error *err)
+{
+    for (int g = 0; g < m->n_points; g++) {
+        for (int k = 0; k < 4; k++)
+            if (!isfinite(stress[4 * g + k]))
+                return upfem__fail(err, UPFEM_ERR_MATERIAL, "Gauss point %d: stress[%d] = %g is not finite",
+                                   g, k, stress[4 * g + k]);
+        for (int k = 0; k < 16; k++)
+            if (!isfinite(tangent[16 * g + k]))
+                return upfem__fail(err, UPFEM_ERR_MATERIAL, "Gauss point %d: tangent[%d] = %g is not finite",
+                                   g, k, tangent[16 * g + k]);
+        if (!(porosity[g] >= 0 && porosity[g] < 1))
+            return upfem__fail(err, UPFEM_ERR_MATERIAL, "Gauss point %d: porosity %g not in [0, 1)", g,
+                               porosity[g]);
+        if (!m->par.dry) {
+            int bad = 0;
+            upfem__point_kappa(m, g, porosity[g], &bad);
+            if (bad)
+                return upfem__fail(err, UPFEM_ERR_BAD_ARG,
+                                   "Gauss point %d: permeability of porosity %g is not finite or < 0", g,
+                                   porosity[g]);
+        }
+    }
+    return UPFEM_OK;
+}
+
+UP_FEM_API upfem_status upfem_model_init(upfem_model *model, const upfem_mesh *mesh,
+                                         const upfem_params *par, upfem_material mat,
+                                         upfem_error *err)
+{
+    if (!model || !mesh || !par) return upfem__fail(err, UPFEM_ERR_BAD_ARG, "model, mesh and params must not be NULL");
+    if (!mat.trial || !mat.commit) return upfem__fail(err, UPFEM_ERR_BAD_ARG, "material trial and commit must be set");
+    if (!mesh->xy || !mesh->conn || mesh->n_nodes < 8 || mesh->n_elems < 1)
+        return upfem__fail(err, UPFEM_ERR_BAD_MESH, "mesh is empty (n_nodes = %d, n_elems = %d)",
+                           mesh->n_nodes, mesh->n_elems);
+    upfem_status st = upfem_params_check(par, err);
+    if (st) return st;
+    st = upfem__mesh_check(mesh, err);
+    if (st) return st;
+
+    upfem_model m;
+    memset(&m, 0, sizeof m);
+    m.mesh = mesh;
+    m.par = *par;
+    m.mat = mat;
+    int nn = mesh->n_nodes, np = 4 * mesh->n_elems;
+    m.n_nodes = nn;
+    m.n_points = np;
+    size_t n3 = 3 * (size_t)nn;
+#define UP_FEM__ALLOC(ptr, count, type)                                           \
+    do {                                                                          \
+        (ptr) = (type *)upfem__calloc((size_t)(count), sizeof(type));             \
+        if (!(ptr)) { st = UPFEM_ERR_NO_MEMORY; goto fail; }                      \
+    } while (0)
+    UP_FEM__ALLOC(m.u, 2 * (size_t)nn, double);
+    UP_FEM__ALLOC(m.p, nn, double);
+    UP_FEM__ALLOC(m.u_trial, 2 * (size_t)nn, double);
+    UP_FEM__ALLOC(m.p_trial, nn, double);
+    UP_FEM__ALLOC(m.u_start, 2 * (size_t)nn, double);
+    UP_FEM__ALLOC(m.p_start, nn, double);
+    UP_FEM__ALLOC(m.stress, 4 * (size_t)np, double);
+    UP_FEM__ALLOC(m.stress_trial, 4 * (size_t)np, double);
+    UP_FEM__ALLOC(m.grad_u, 4 * (size_t)np, double);
+    UP_FEM__ALLOC(m.grad_du, 4 * (size_t)np, double);
+    UP_FEM__ALLOC(m.porosity, np, double);
+    UP_FEM__ALLOC(m.porosity_trial, np, double);
+    UP_FEM__ALLOC(m.tangent, 16 * (size_t)np, double);
+    UP_FEM__ALLOC(m.tangent_trial, 16 * (size_t)np, double);
+    UP_FEM__ALLOC(m.presc, n3, double);
+    UP_FEM__ALLOC(m.point_xy, 2 * (size_t)np, double);
+    UP_FEM__ALLOC(m.point_w, np, double);
+    UP_FEM__ALLOC(m.point_N, 8 * (size_t)np, double);
+    UP_FEM__ALLOC(m.point_dN, 16 * (size_t)np, double);
+    UP_FEM__ALLOC(m.point_Np, 4 * (size_t)np, double);
+    UP_FEM__ALLOC(m.point_dNp, 8 * (size_t)np, double);
+    UP_FEM__ALLOC(m.has_dof, n3, unsigned char);
+    UP_FEM__ALLOC(m.fixed, n3, unsigned char);
+    UP_FEM__ALLOC(m.target, n3, double);
+    UP_FEM__ALLOC(m.tie_of, n3, int);
+    UP_FEM__ALLOC(m.eq, n3, int);
+    UP_FEM__ALLOC(m.f_reaction, n3, double);
+    UP_FEM__ALLOC(m.res, n3, double);
+    UP_FEM__ALLOC(m.res_terms, 3 * n3, double);
+    UP_FEM__ALLOC(m.ext, n3, double);
+    UP_FEM__ALLOC(m.sol, n3, double);
+    UP_FEM__ALLOC(m.eq_field, n3, unsigned char);
+    UP_FEM__ALLOC(m.ipiv, n3, int);
+    UP_FEM__ALLOC(m.node_order, nn, int);
+#undef UP_FEM__ALLOC
+    for (size_t i = 0; i < n3; i++) m.tie_of[i] = -1;
+    for (int i = 0; i < nn; i++) m.has_dof[3 * i] = m.has_dof[3 * i + 1] = 1;
+    if (!par->dry)
+        for (int e = 0; e < mesh->n_elems; e++)
+            for (int a = 0; a < 4; a++) m.has_dof[3 * mesh->conn[8 * e + a] + 2] = 1;
+    /* A node that is a corner of one element and a mid-side node of another would need a
+       pressure value there that the mid-side interpolation does not give. */
+    if (!par->dry)
+        for (int e = 0; e < mesh->n_elems; e++)
+            for (int a = 4; a < 8; a++)
+                if (m.has_dof[3 * mesh->conn[8 * e + a] + 2]) {
+                    st = upfem__fail(err, UPFEM_ERR_BAD_MESH,
+                                     "node %d is a corner of one element and a mid-side node of element %d",
+                                     mesh->conn[8 * e + a], e);
+                    goto fail_reported;
+                }
+    /* Gauss-point geometry, computed once (small strain: the mesh does not move). */
+    for (int e = 0; e < mesh->n_elems; e++)
+        for (int q = 0; q < 4; q++) {
+            int g = 4 * e + q;
+            double xi = UP_FEM__G * upfem__corner_xi[q][0], eta = UP_FEM__G * upfem__corner_xi[q][1];
+            double J[4], N[8], dNr[16], Np[4], dNpr[8];
+            double det = upfem__jacobian(mesh, e, xi, eta, J, N, dNr);
+            upfem__q4(xi, eta, Np, dNpr);
+            double Ji[4] = { J[3] / det, -J[1] / det, -J[2] / det, J[0] / det };
+            double x = 0, y = 0;
+            for (int a = 0; a < 8; a++) {
+                const double *xa = mesh->xy + 2 * mesh->conn[8 * e + a];
+                x += N[a] * xa[0];
+                y += N[a] * xa[1];
+                m.point_N[8 * g + a] = N[a];
+                /* dN/dx_j = dN/dxi_k (J^-1)_kj */
+                m.point_dN[16 * g + 2 * a] = dNr[2 * a] * Ji[0] + dNr[2 * a + 1] * Ji[2];
+                m.point_dN[16 * g + 2 * a + 1] = dNr[2 * a] * Ji[1] + dNr[2 * a + 1] * Ji[3];
+            }
+            for (int a = 0; a < 4; a++) {
+                m.point_Np[4 * g + a] = Np[a];
+                m.point_dNp[8 * g + 2 * a] = dNpr[2 * a] * Ji[0] + dNpr[2 * a + 1] * Ji[2];
+                m.point_dNp[8 * g + 2 * a + 1] = dNpr[2 * a] * Ji[1] + dNpr[2 * a + 1] * Ji[3];
+            }
+            m.point_xy[2 * g] = x;
+            m.point_xy[2 * g + 1] = y;
+            m.point_w[g] = det;
+        }
+    /* initial state: the material's committed stress and porosity */
+    st = mat.trial(mat.user, np, m.grad_du, 0.0, m.stress, m.tangent, m.porosity, err);
+    if (st) goto fail_reported;
+    st = upfem__check_material_output(&m, m.stress, m.tangent, m.porosity, err);
+    if (st) goto fail_reported;
+    st = mat.commit(mat.user, np, err);
+    if (st) goto fail_reported;
+    m.numbering_dirty = 1;
+    m.last.converged = 1;
+    *model = m;
+    return UPFEM_OK;
+fail:
+    upfem__fail(err, st, "model of %d nodes, %d elements: out of memory", nn, mesh->n_elems);
+fail_reported:
+    upfem_model_free(&m);
+    return st;
+}
+
+/* ---- boundary conditions ---- */
+
+static upfem_status upfem__check_dof(const upfem_model *m, int node, int comp, upfem_error *err)
+{
+    if (!m || !m->u) return upfem__fail(err, UPFEM_ERR_BAD_ARG, "model is not initialised");
+    if (node < 0 || node >= m->n_nodes)
+        return upfem__fail(err, UPFEM_ERR_BAD_ARG, "node = %d: must be in [0, %d)", node, m->n_nodes);
+    if (comp < 0 || comp > 2)
+        return upfem__fail(err, UPFEM_ERR_BAD_ARG, "comp = %d: must be 0 (u_x), 1 (u_y) or 2 (p)", comp);
+    if (comp == 2 && m->par.dry)
+        return upfem__fail(err, UPFEM_ERR_BAD_ARG, "node %d: a pressure condition in a dry model (no pressure unknowns)", node);
+    if (!m->has_dof[3 * node + comp])
+        return upfem__fail(err, UPFEM_ERR_BAD_ARG, "node %d has no pressure unknown (not an element corner)", node);
+    return UPFEM_OK;
+}
+
+UP_FEM_API upfem_status upfem_model_fix(upfem_model *m, int node, int comp, double value, upfem_error *err)
+{
+    upfem_status st = upfem__check_dof(m, node, comp, err);
+    if (st) return st;
+    if (!isfinite(value)) return upfem__fail(err, UPFEM_ERR_BAD_ARG, "node %d comp %d: value %g must be finite", node, comp, value);
+    if (m->tie_of[3 * node + comp] >= 0)
+        return upfem__fail(err, UPFEM_ERR_BAD_ARG, "node %d comp %d belongs to tie %d: prescribe the tie instead",
+                           node, comp, m->tie_of[3 * node + comp]);
+    if (!m->fixed[3 * node + comp]) m->numbering_dirty = 1;
+    m->fixed[3 * node + comp] = 1;
+    m->target[3 * node + comp] = value;
+    return UPFEM_OK;
+}
+
+UP_FEM_API upfem_status upfem_model_fix_nodes(upfem_model *m, int n, const int *nodes, int comp, double value,
+                                              upfem_error *err)
+{
+    if (n < 0 || (n > 0 && !nodes)) return upfem__fail(err, UPFEM_ERR_BAD_ARG, "n = %d nodes: bad list", n);
+    for (int i = 0; i < n; i++) {
+        upfem_status st = upfem__check_dof(m, nodes[i], comp, err);
+        if (st) return st;
+        if (m->tie_of[3 * nodes[i] + comp] >= 0)
+            return upfem__fail(err, UPFEM_ERR_BAD_ARG, "node %d comp %d belongs to a tie", nodes[i], comp);
+    }
+    for (int i = 0; i < n; i++) {
+        upfem_status st = upfem_model_fix(m, nodes[i], comp, value, err);
+        if (st) return st;
+    }
+    return UPFEM_OK;
+}
+
+UP_FEM_API upfem_status upfem_model_release(upfem_model *m, int node, int comp, upfem_error *err)
+{
+    upfem_status st = upfem__check_dof(m, node, comp, err);
+    if (st) return st;
+    if (m->fixed[3 * node + comp]) m->numbering_dirty = 1;
+    m->fixed[3 * node + comp] = 0;
+    return UPFEM_OK;
+}
+
+UP_FEM_API upfem_status upfem_model_add_pressure(upfem_model *m, int n_edges, const int *edges, double pressure,
+                                                 int *load_id, upfem_error *err)
+{
+    if (!m || !m->u) return upfem__fail(err, UPFEM_ERR_BAD_ARG, "model is not initialised");
+    if (n_edges < 1 || !edges) return upfem__fail(err, UPFEM_ERR_BAD_ARG, "n_edges = %d: need a list of edges", n_edges);
+    if (!isfinite(pressure)) return upfem__fail(err, UPFEM_ERR_BAD_ARG, "pressure = %g: must be finite", pressure);
+    for (int i = 0; i < n_edges; i++)
+        if (edges[i] < 0 || edges[i] >= 4 * m->mesh->n_elems)
+            return upfem__fail(err, UPFEM_ERR_BAD_ARG, "edge %d = %d: must be in [0, %d)", i, edges[i], 4 * m->mesh->n_elems);
+    upfem_pressure_load *grown = (upfem_pressure_load *)upfem__calloc((size_t)m->n_loads + 1, sizeof *grown);
+    int *copy = (int *)upfem__calloc((size_t)n_edges, sizeof(int));
+    if (!grown || !copy) {
+        UP_FEM_FREE(grown);
+        UP_FEM_FREE(copy);
+        return upfem__fail(err, UPFEM_ERR_NO_MEMORY, "pressure load of %d edges", n_edges);
+    }
+    if (m->n_loads) memcpy(grown, m->loads, sizeof *grown * (size_t)m->n_loads);
+    memcpy(copy, edges, sizeof(int) * (size_t)n_edges);
+    UP_FEM_FREE(m->loads);
+    m->loads = grown;
+    upfem_pressure_load *l = &m->loads[m->n_loads];
+    l->n_edges = n_edges;
+    l->edges = copy;
+    l->target = pressure;
+    l->committed = 0;
+    if (load_id) *load_id = m->n_loads;
+    m->n_loads++;
+    return UPFEM_OK;
+}
+
+UP_FEM_API upfem_status upfem_model_set_pressure(upfem_model *m, int id, double pressure, upfem_error *err)
+{
+    if (!m || id < 0 || id >= m->n_loads) return upfem__fail(err, UPFEM_ERR_BAD_ARG, "load id %d does not exist", id);
+    if (!isfinite(pressure)) return upfem__fail(err, UPFEM_ERR_BAD_ARG, "pressure = %g: must be finite", pressure);
+    m->loads[id].target = pressure;
+    return UPFEM_OK;
+}
+
+UP_FEM_API upfem_status upfem_model_add_tie(upfem_model *m, int n, const int *nodes, int comp, int *tie_id,
+                                            upfem_error *err)
+{
+    if (!m || !m->u) return upfem__fail(err, UPFEM_ERR_BAD_ARG, "model is not initialised");
+    if (n < 2 || !nodes) return upfem__fail(err, UPFEM_ERR_BAD_ARG, "a tie needs >= 2 nodes, got %d", n);
+    if (comp < 0 || comp > 1) return upfem__fail(err, UPFEM_ERR_BAD_ARG, "tie comp = %d: must be 0 or 1", comp);
+    for (int i = 0; i < n; i++) {
+        upfem_status st = upfem__check_dof(m, nodes[i], comp, err);
+        if (st) return st;
+        int d = 3 * nodes[i] + comp;
+        if (m->fixed[d]) return upfem__fail(err, UPFEM_ERR_BAD_ARG, "node %d comp %d is prescribed and cannot join a tie", nodes[i], comp);
+        if (m->tie_of[d] >= 0) return upfem__fail(err, UPFEM_ERR_BAD_ARG, "node %d comp %d already belongs to tie %d", nodes[i], comp, m->tie_of[d]);
+        for (int j = 0; j < i; j++)
+            if (nodes[j] == nodes[i]) return upfem__fail(err, UPFEM_ERR_BAD_ARG, "node %d listed twice in a tie", nodes[i]);
+        if (m->u[2 * nodes[i] + comp] != m->u[2 * nodes[0] + comp])
+            return upfem__fail(err, UPFEM_ERR_BAD_ARG, "tie members must have the same current displacement (node %d)", nodes[i]);
+    }
+    upfem_tie *grown = (upfem_tie *)upfem__calloc((size_t)m->n_ties + 1, sizeof *grown);
+    int *mem = (int *)upfem__calloc((size_t)n, sizeof(int));
+    if (!grown || !mem) {
+        UP_FEM_FREE(grown);
+        UP_FEM_FREE(mem);
+        return upfem__fail(err, UPFEM_ERR_NO_MEMORY, "tie of %d nodes", n);
+    }
+    if (m->n_ties) memcpy(grown, m->ties, sizeof *grown * (size_t)m->n_ties);
+    UP_FEM_FREE(m->ties);
+    m->ties = grown;
+    upfem_tie *t = &m->ties[m->n_ties];
+    t->n_members = n;
+    t->members = mem;
+    for (int i = 0; i < n; i++) {
+        mem[i] = 3 * nodes[i] + comp;
+        m->tie_of[mem[i]] = m->n_ties;
+    }
+    t->target = m->u[2 * nodes[0] + comp];
+    if (tie_id) *tie_id = m->n_ties;
+    m->n_ties++;
+    m->numbering_dirty = 1;
+    return UPFEM_OK;
+}
+
+UP_FEM_API upfem_status upfem_model_set_tie_force(upfem_model *m, int id, double force, upfem_error *err)
+{
+    if (!m || id < 0 || id >= m->n_ties) return upfem__fail(err, UPFEM_ERR_BAD_ARG, "tie id %d does not exist", id);
+    if (!isfinite(force)) return upfem__fail(err, UPFEM_ERR_BAD_ARG, "tie %d force = %g: must be finite", id, force);
+    if (m->ties[id].fixed) m->numbering_dirty = 1;
+    m->ties[id].fixed = 0;
+    m->ties[id].force = force;
+    return UPFEM_OK;
+}
+
+UP_FEM_API upfem_status upfem_model_set_tie_displacement(upfem_model *m, int id, double value, upfem_error *err)
+{
+    if (!m || id < 0 || id >= m->n_ties) return upfem__fail(err, UPFEM_ERR_BAD_ARG, "tie id %d does not exist", id);
+    if (!isfinite(value)) return upfem__fail(err, UPFEM_ERR_BAD_ARG, "tie %d displacement = %g: must be finite", id, value);
+    if (!m->ties[id].fixed) m->numbering_dirty = 1;
+    m->ties[id].fixed = 1;
+    m->ties[id].target = value;
+    return UPFEM_OK;
+}
+
+/* ---- equation numbering ---- */
+
+static int upfem__dof_free(const upfem_model *m, int d)
+{
+    if (!m->has_dof[d] || m->fixed[d]) return 0;
+    if (m->tie_of[d] >= 0 && m->ties[m->tie_of[d]].fixed) return 0;
+    return 1;
+}
+
+/* Equations follow the RCM node order, so the band is narrow; a tie's shared equation is
+   numbered where its first member is met. Allocates the matrix for the new size. */
+static int upfem__find(int *parent, int i)
+{
+    while (parent[i] != i) i = parent[i] = parent[parent[i]];
+    return i;
+}
+
+static upfem_status upfem__number(upfem_model *m, upfem_error *err)
+{
+    int nn = m->n_nodes;
+    int *tie_eq = NULL;
+    /* node order: RCM with every tie's nodes merged into one vertex */
+    int *rep = (int *)upfem__calloc((size_t)nn, sizeof(int));
+    if (!rep) return upfem__fail(err, UPFEM_ERR_NO_MEMORY, "numbering");
+    for (int i = 0; i < nn; i++) rep[i] = i;
+    for (int t = 0; t < m->n_ties; t++)
+        for (int k = 1; k < m->ties[t].n_members; k++) {
+            int a = upfem__find(rep, m->ties[t].members[0] / 3), b = upfem__find(rep, m->ties[t].members[k] / 3);
+            if (a != b) rep[a > b ? a : b] = a < b ? a : b;
+        }
+    for (int i = 0; i < nn; i++) rep[i] = upfem__find(rep, i);
+    upfem_status st = upfem__rcm(m->mesh, rep, m->node_order);
+    UP_FEM_FREE(rep);
+    if (st) return upfem__fail(err, st, "numbering: out of memory");
+    if (m->n_ties) {
+        tie_eq = (int *)upfem__calloc((size_t)m->n_ties, sizeof(int));
+        if (!tie_eq) return upfem__fail(err, UPFEM_ERR_NO_MEMORY, "numbering");
+        for (int t = 0; t < m->n_ties; t++) tie_eq[t] = -1;
+    }
+    int n = 0;
+    for (int k = 0; k < nn; k++) {
+        int node = m->node_order[k];
+        for (int c = 0; c < 3; c++) {
+            int d = 3 * node + c;
+            m->eq[d] = -1;
+            if (!upfem__dof_free(m, d)) continue;
+            int t = m->tie_of[d];
+            if (t >= 0) {
+                if (tie_eq[t] < 0) { tie_eq[t] = n; m->eq_field[n] = 0; n++; }
+                m->eq[d] = tie_eq[t];
+            } else {
+                m->eq_field[n] = (unsigned char)(c == 2);
+                m->eq[d] = n++;
+            }
+        }
+    }
+    UP_FEM_FREE(tie_eq);
+    int bw = 0;
+    for (int e = 0; e < m->mesh->n_elems; e++) {
+        int lo = n, hi = -1;
+        for (int a = 0; a < 8; a++)
+            for (int c = 0; c < 3; c++) {
+                int q = m->eq[3 * m->mesh->conn[8 * e + a] + c];
+                if (q < 0) continue;
+                if (q < lo) lo = q;
+                if (q > hi) hi = q;
+            }
+        if (hi - lo > bw) bw = hi - lo;
+    }
+    if (n == 0) return upfem__fail(err, UPFEM_ERR_BAD_ARG, "no free unknowns: every dof is prescribed");
+    size_t need = m->par.solver == UPFEM_SOLVER_DENSE ? (size_t)n * (size_t)n
+                                                      : (size_t)(3 * bw + 1) * (size_t)n;
+    if (need > m->mat_size) {
+        double *a = (double *)upfem__calloc(need, sizeof(double));
+        if (!a) return upfem__fail(err, UPFEM_ERR_NO_MEMORY, "system matrix of %zu doubles", need);
+        UP_FEM_FREE(m->mat_a);
+        m->mat_a = a;
+        m->mat_size = need;
+    }
+    m->n_eq = n;
+    m->bandwidth = bw;
+    m->numbering_dirty = 0;
+    return UPFEM_OK;
+}
+
+static void upfem__mat_add(upfem_model *m, int i, int j, double v)
+{
+    if (m->par.solver == UPFEM_SOLVER_DENSE) {
+        m->mat_a[(size_t)j * (size_t)m->n_eq + (size_t)i] += v;
+    } else {
+        int kl = m->bandwidth, ldab = 3 * kl + 1;
+        m->mat_a[(size_t)(2 * kl + i - j) + (size_t)j * (size_t)ldab] += v;
+    }
+}
+
+static double *upfem__mat_ref(upfem_model *m, int i, int j)
+{
+    if (m->par.solver == UPFEM_SOLVER_DENSE) return &m->mat_a[(size_t)j * (size_t)m->n_eq + (size_t)i];
+    int kl = m->bandwidth, ldab = 3 * kl + 1;
+    return &m->mat_a[(size_t)(2 * kl + i - j) + (size_t)j * (size_t)ldab];
+}
+
+/* ---- loads ---- */
+
+/* External force of the edge pressures at the load fraction f of the step, and of gravity. */
+static void upfem__external(upfem_model *m, double f, double *ext)
+{
+    const upfem_mesh *mesh = m->mesh;
+    memset(ext, 0, sizeof(double) * 3 * (size_t)m->n_nodes);
+    static const double zq[3] = { -0.77459666924148337704, 0.0, 0.77459666924148337704 };
+    static const double wq[3] = { 5.0 / 9.0, 8.0 / 9.0, 5.0 / 9.0 };
+    for (int l = 0; l < m->n_loads; l++) {
+        const upfem_pressure_load *ld = &m->loads[l];
+        double pr = ld->committed + f * (ld->target - ld->committed);
+        for (int k = 0; k < ld->n_edges; k++) {
+            int e = ld->edges[k] / 4, s = ld->edges[k] % 4;
+            int nodes[3] = { mesh->conn[8 * e + s], mesh->conn[8 * e + 4 + s], mesh->conn[8 * e + (s + 1) % 4] };
+            for (int q = 0; q < 3; q++) {
+                double z = zq[q];
+                double Nz[3] = { 0.5 * z * (z - 1), 1 - z * z, 0.5 * z * (z + 1) };
+                double dNz[3] = { z - 0.5, -2 * z, z + 0.5 };
+                double tx = 0, ty = 0;
+                for (int a = 0; a < 3; a++) {
+                    tx += dNz[a] * mesh->xy[2 * nodes[a]];
+                    ty += dNz[a] * mesh->xy[2 * nodes[a] + 1];
+                }
+                /* outward normal times |t| is (ty, -tx) on a counter-clockwise element */
+                for (int a = 0; a < 3; a++) {
+                    ext[3 * nodes[a]] += -pr * wq[q] * Nz[a] * ty * m->par.thickness;
+                    ext[3 * nodes[a] + 1] += pr * wq[q] * Nz[a] * tx * m->par.thickness;
+                }
+            }
+        }
+    }
+    if (m->par.gravity[0] != 0 || m->par.gravity[1] != 0) {
+        for (int g = 0; g < m->n_points; g++) {
+            int e = g / 4;
+            double n = m->porosity[g];
+            double rho = (1 - n) * m->par.solid_density + (m->par.dry ? 0.0 : n * m->par.fluid_density);
+            double w = m->point_w[g] * m->par.thickness * rho;
+            for (int a = 0; a < 8; a++) {
+                int node = mesh->conn[8 * e + a];
+                ext[3 * node] += w * m->point_N[8 * g + a] * m->par.gravity[0];
+                ext[3 * node + 1] += w * m->point_N[8 * g + a] * m->par.gravity[1];
+            }
+        }
+    }
+}
+
+/* ---- assembly ---- */
+
+/* Residual (internal minus external, and the mass balance times -1 so that the system is
+   symmetric for a symmetric tangent) and the Jacobian, from the given Gauss-point stress
+   and tangent. res_terms keeps the separate terms per dof, to judge convergence relative
+   to them. With presc (prescribed increments per dof), the residual is linearised to
+   R + K presc: the predictor that spreads a prescribed boundary motion over the mesh
+   before any material point sees it. */
+static void upfem__assemble(upfem_model *m, double dt, const double *stress, const double *tangent,
+                            const double *presc)
+{
+    const int want_matrix = 1;
+    const upfem_mesh *mesh = m->mesh;
+    const upfem_params *par = &m->par;
+    size_t n3 = 3 * (size_t)m->n_nodes;
+    double *res = m->res, *t1 = m->res_terms, *t2 = m->res_terms + n3, *t3 = m->res_terms + 2 * n3;
+    memset(res, 0, sizeof(double) * n3);
+    memset(m->res_terms, 0, sizeof(double) * 3 * n3);
+    if (want_matrix) {
+        size_t need = par->solver == UPFEM_SOLVER_DENSE ? (size_t)m->n_eq * (size_t)m->n_eq
+                                                        : (size_t)(3 * m->bandwidth + 1) * (size_t)m->n_eq;
+        memset(m->mat_a, 0, sizeof(double) * need);
+    }
+    double alpha = par->biot_alpha, th = par->thickness, theta = par->theta;
+    double inv_kf = isinf(par->fluid_bulk_modulus) ? 0.0 : 1.0 / par->fluid_bulk_modulus;
+    int wet = !par->dry;
+    for (int e = 0; e < mesh->n_elems; e++) {
+        const int *conn = mesh->conn + 8 * e;
+        int dofs[20], eqs[20];
+        for (int a = 0; a < 8; a++)
+            for (int c = 0; c < 2; c++) dofs[2 * a + c] = 3 * conn[a] + c;
+        for (int a = 0; a < 4; a++) dofs[16 + a] = 3 * conn[a] + 2;
+        int nd = wet ? 20 : 16;
+        for (int k = 0; k < nd; k++) eqs[k] = m->eq[dofs[k]];
+        double Ke[20][20];
+        double re[20], r1[20], r2[20], r3[20];
+        memset(re, 0, sizeof re);
+        memset(r1, 0, sizeof r1);
+        memset(r2, 0, sizeof r2);
+        memset(r3, 0, sizeof r3);
+        memset(Ke, 0, sizeof Ke);
+        for (int q = 0; q < 4; q++) {
+            int g = 4 * e + q;
+            const double *dN = m->point_dN + 16 * g, *Np = m->point_Np + 4 * g, *dNp = m->point_dNp + 8 * g;
+            const double *s = stress + 4 * g, *D = tangent + 16 * g;
+            double w = m->point_w[g] * th;
+            /* the a* sums are magnitudes before cancellation: the round-off scale of each
+               term, against which its residual is judged */
+            double pg = 0, dpg = 0, gp_th[2] = { 0, 0 }, apg = 0, adpg = 0, pbar = 0;
+            /* gradients from deviations about the element mean: the same value, without the
+               round-off of a large uniform pressure that would hide its absolute level */
+            if (wet)
+                for (int a = 0; a < 4; a++)
+                    pbar += 0.25 * (theta * m->p_trial[conn[a]] + (1 - theta) * m->p[conn[a]]);
+            if (wet)
+                for (int a = 0; a < 4; a++) {
+                    double pt = m->p_trial[conn[a]], pn = m->p[conn[a]];
+                    pg += Np[a] * pt;
+                    dpg += Np[a] * (pt - pn);
+                    apg += fabs(Np[a] * pt);
+                    adpg += fabs(Np[a] * (pt - pn));
+                    double pth = theta * pt + (1 - theta) * pn - pbar;
+                    gp_th[0] += dNp[2 * a] * pth;
+                    gp_th[1] += dNp[2 * a + 1] * pth;
+                }
+            /* force rows */
+            for (int a = 0; a < 8; a++)
+                for (int i = 0; i < 2; i++) {
+                    double fs = w * (s[2 * i] * dN[2 * a] + s[2 * i + 1] * dN[2 * a + 1]);
+                    double fp = -w * alpha * pg * dN[2 * a + i];
+                    re[2 * a + i] += fs + fp;
+                    r1[2 * a + i] += w * (fabs(s[2 * i] * dN[2 * a]) + fabs(s[2 * i + 1] * dN[2 * a + 1]));
+                    r2[2 * a + i] += w * alpha * apg * fabs(dN[2 * a + i]);
+                }
+            if (wet) {
+                const double *H = m->grad_du + 4 * g;
+                double div = H[0] + H[3];
+                double S = m->porosity[g] * inv_kf;
+                double kap = upfem__point_kappa(m, g, m->porosity[g], NULL);
+                double gx = par->fluid_density * par->gravity[0], gy = par->fluid_density * par->gravity[1];
+                double adiv = 0;
+                for (int a = 0; a < 8; a++)
+                    adiv += fabs(dN[2 * a] * (m->u_trial[2 * conn[a]] - m->u[2 * conn[a]])) +
+                            fabs(dN[2 * a + 1] * (m->u_trial[2 * conn[a] + 1] - m->u[2 * conn[a] + 1]));
+                for (int b = 0; b < 4; b++) {
+                    double vol = -w * Np[b] * (alpha * div + S * dpg);
+                    double flow = -w * dt * kap * (dNp[2 * b] * (gp_th[0] - gx) + dNp[2 * b + 1] * (gp_th[1] - gy));
+                    re[16 + b] += vol + flow;
+                    double aflow = fabs(dNp[2 * b] * gx + dNp[2 * b + 1] * gy);
+                    for (int a = 0; a < 4; a++)
+                        aflow += fabs((dNp[2 * b] * dNp[2 * a] + dNp[2 * b + 1] * dNp[2 * a + 1]) *
+                                      (theta * m->p_trial[conn[a]] + (1 - theta) * m->p[conn[a]] - pbar));
+                    r1[16 + b] += w * Np[b] * alpha * adiv;
+                    r2[16 + b] += w * Np[b] * S * adpg;
+                    r3[16 + b] += w * dt * kap * aflow;
+                }
+                if (want_matrix) {
+                    for (int a = 0; a < 8; a++)
+                        for (int i = 0; i < 2; i++)
+                            for (int b = 0; b < 4; b++) {
+                                double c = -w * alpha * dN[2 * a + i] * Np[b];
+                                Ke[2 * a + i][16 + b] += c;
+                                Ke[16 + b][2 * a + i] += c;
+                            }
+                    for (int b = 0; b < 4; b++)
+                        for (int c = 0; c < 4; c++)
+                            Ke[16 + b][16 + c] += -w * (S * Np[b] * Np[c] +
+                                                        theta * dt * kap * (dNp[2 * b] * dNp[2 * c] + dNp[2 * b + 1] * dNp[2 * c + 1]));
+                }
+            }
+            if (want_matrix) {
+                /* K[(a,i),(b,k)] = w dN_a,j D[ij,kl] dN_b,l */
+                for (int a = 0; a < 8; a++)
+                    for (int i = 0; i < 2; i++) {
+                        double Da[4]; /* sum_j dN_a,j D[ij, kl] for kl = 0..3 */
+                        for (int kl = 0; kl < 4; kl++)
+                            Da[kl] = dN[2 * a] * D[4 * (2 * i) + kl] + dN[2 * a + 1] * D[4 * (2 * i + 1) + kl];
+                        for (int b = 0; b < 8; b++)
+                            for (int k = 0; k < 2; k++)
+                                Ke[2 * a + i][2 * b + k] += w * (Da[2 * k] * dN[2 * b] + Da[2 * k + 1] * dN[2 * b + 1]);
+                    }
+            }
+        }
+        if (presc)
+            for (int a = 0; a < nd; a++)
+                for (int b = 0; b < nd; b++)
+                    if (eqs[b] < 0) re[a] += Ke[a][b] * presc[dofs[b]];
+        for (int k = 0; k < nd; k++) {
+            res[dofs[k]] += re[k];
+            t1[dofs[k]] += r1[k];
+            t2[dofs[k]] += r2[k];
+            t3[dofs[k]] += r3[k];
+        }
+        if (want_matrix)
+            for (int a = 0; a < nd; a++) {
+                if (eqs[a] < 0) continue;
+                for (int b = 0; b < nd; b++)
+                    if (eqs[b] >= 0 && Ke[a][b] != 0) upfem__mat_add(m, eqs[a], eqs[b], Ke[a][b]);
+            }
+    }
+}
+
+/* Relative residuals of the free equations per field (ties summed over their members). */
+static void upfem__residual_norms(upfem_model *m, double *rel_force, double *rel_flow)
+{
+    size_t n3 = 3 * (size_t)m->n_nodes;
+    double *eqres = m->sol; /* scratch, reused before the solve */
+    memset(eqres, 0, sizeof(double) * (size_t)m->n_eq);
+    double ref_f = 0, ref_p = 0;
+    for (size_t d = 0; d < n3; d++) {
+        if (!m->has_dof[d]) continue;
+        double a = fabs(m->res_terms[d]), b = fabs(m->res_terms[n3 + d]), c = fabs(m->res_terms[2 * n3 + d]);
+        double r = m->res[d] - (d % 3 == 2 ? 0.0 : m->ext[d]);
+        m->f_reaction[d] = r;
+        if (d % 3 == 2) {
+            double x = a > b ? a : b;
+            x = x > c ? x : c;
+            if (x > ref_p) ref_p = x;
+        } else {
+            double x = a > b ? a : b;
+            double ex = fabs(m->ext[d]);
+            x = x > ex ? x : ex;
+            if (x > ref_f) ref_f = x;
+        }
+        if (m->eq[d] >= 0) eqres[m->eq[d]] += r;
+    }
+    double rf = 0, rp = 0;
+    for (int i = 0; i < m->n_eq; i++) {
+        double v = fabs(eqres[i]);
+        if (m->eq_field[i]) { if (v > rp) rp = v; }
+        else if (v > rf) rf = v;
+    }
+    *rel_force = rf == 0 ? 0 : (ref_f > 0 ? rf / ref_f : INFINITY);
+    *rel_flow = rp == 0 ? 0 : (ref_p > 0 ? rp / ref_p : INFINITY);
+    if (isnan(rf) || isnan(ref_f)) *rel_force = NAN;
+    if (isnan(rp) || isnan(ref_p)) *rel_flow = NAN;
+}
+
+/* Scale the free system per field (column scale of the pressure unknowns, row scale of
+   each field's equations), solve it with LAPACKE and write the correction to sol. */
+static upfem_status upfem__solve(upfem_model *m, upfem_error *err)
+{
+    int n = m->n_eq, kl = m->bandwidth;
+    double *b = m->sol;
+    /* right-hand side: minus the residual per equation */
+    memset(b, 0, sizeof(double) * (size_t)n);
+    size_t n3 = 3 * (size_t)m->n_nodes;
+    for (size_t d = 0; d < n3; d++)
+        if (m->eq[d] >= 0) b[m->eq[d]] -= m->res[d] - (d % 3 == 2 ? 0.0 : m->ext[d]);
+    /* block magnitudes */
+    double amax[2][2] = { { 0, 0 }, { 0, 0 } };
+    for (int j = 0; j < n; j++) {
+        int lo = m->par.solver == UPFEM_SOLVER_DENSE ? 0 : (j - kl > 0 ? j - kl : 0);
+        int hi = m->par.solver == UPFEM_SOLVER_DENSE ? n - 1 : (j + kl < n - 1 ? j + kl : n - 1);
+        for (int i = lo; i <= hi; i++) {
+            double v = fabs(*upfem__mat_ref(m, i, j));
+            if (v > amax[m->eq_field[i]][m->eq_field[j]]) amax[m->eq_field[i]][m->eq_field[j]] = v;
+        }
+    }
+    if (!isfinite(amax[0][0] + amax[0][1] + amax[1][0] + amax[1][1]))
+        return upfem__fail(err, UPFEM_ERR_MATERIAL, "system matrix has non-finite entries");
+    double col[2] = { 1.0, 1.0 }, row[2] = { 1.0, 1.0 };
+    if (amax[0][1] > 0 && amax[0][0] > 0) col[1] = amax[0][0] / amax[0][1];
+    else if (amax[1][1] > 0 && amax[1][0] > 0) col[1] = amax[1][0] / amax[1][1];
+    if (amax[0][0] > 0) row[0] = 1.0 / amax[0][0];
+    double r1 = amax[1][0] > amax[1][1] * col[1] ? amax[1][0] : amax[1][1] * col[1];
+    if (r1 > 0) row[1] = 1.0 / r1;
+    for (int j = 0; j < n; j++) {
+        int lo = m->par.solver == UPFEM_SOLVER_DENSE ? 0 : (j - kl > 0 ? j - kl : 0);
+        int hi = m->par.solver == UPFEM_SOLVER_DENSE ? n - 1 : (j + kl < n - 1 ? j + kl : n - 1);
+        for (int i = lo; i <= hi; i++) *upfem__mat_ref(m, i, j) *= row[m->eq_field[i]] * col[m->eq_field[j]];
+    }
+    for (int i = 0; i < n; i++) b[i] *= row[m->eq_field[i]];
+    lapack_int info;
+    lapack_int *ipiv = (lapack_int *)m->ipiv;
+    if (sizeof(lapack_int) != sizeof(int)) return upfem__fail(err, UPFEM_ERR_BAD_ARG, "unsupported lapack_int size");
+    double dmin = INFINITY, dmax = 0;
+    if (m->par.solver == UPFEM_SOLVER_DENSE) {
+        info = LAPACKE_dgesv(LAPACK_COL_MAJOR, n, 1, m->mat_a, n, ipiv, b, n);
+        for (int i = 0; i < n; i++) {
+            double v = fabs(m->mat_a[(size_t)i * (size_t)n + (size_t)i]);
+            if (v < dmin) dmin = v;
+            if (v > dmax) dmax = v;
+        }
+    } else {
+        info = LAPACKE_dgbsv(LAPACK_COL_MAJOR, n, kl, kl, 1, m->mat_a, 3 * kl + 1, ipiv, b, n);
+        for (int i = 0; i < n; i++) {
+            double v = fabs(m->mat_a[(size_t)(2 * kl) + (size_t)i * (size_t)(3 * kl + 1)]);
+            if (v < dmin) dmin = v;
+            if (v > dmax) dmax = v;
+        }
+    }
+    if (info < 0) return upfem__fail(err, UPFEM_ERR_BAD_ARG, "LAPACKE solver: argument %d illegal (info = %d)", (int)-info, (int)info);
+    /* A zero pivot, or one 1e-13 below the largest, means constraints leave a mechanism
+       or an undetermined pressure. */
+    if (info > 0 || !(dmin > 1e-13 * dmax)) {
+        int bad = info > 0 ? (int)info - 1 : 0;
+        if (info == 0) {
+            for (int i = 0; i < n; i++) {
+                double v = m->par.solver == UPFEM_SOLVER_DENSE ? fabs(m->mat_a[(size_t)i * (size_t)n + (size_t)i])
+                                                              : fabs(m->mat_a[(size_t)(2 * kl) + (size_t)i * (size_t)(3 * kl + 1)]);
+                if (v == dmin) { bad = i; break; }
+            }
+        }
+        int node = -1, comp = -1;
+        for (size_t d = 0; d < n3; d++)
+            if (m->eq[d] == bad) { node = (int)(d / 3); comp = (int)(d % 3); break; }
+        return upfem__fail(err, UPFEM_ERR_SINGULAR,
+                           "singular system (LAPACKE info = %d, pivot ratio %.3g) at equation %d (node %d, comp %d): "
+                           "the boundary conditions leave a rigid-body mode or an undetermined pressure",
+                           (int)info, dmax > 0 ? dmin / dmax : 0.0, bad, node, comp);
+    }
+    for (int i = 0; i < n; i++) {
+        b[i] *= col[m->eq_field[i]];
+        if (!isfinite(b[i])) return upfem__fail(err, UPFEM_ERR_SINGULAR, "solution not finite at equation %d", i);
+    }
+    return UPFEM_OK;
+}
+
+/* Gradients of the trial displacement increment at every Gauss point. */
+static void upfem__grad_du(upfem_model *m)
+{
+    const upfem_mesh *mesh = m->mesh;
+    for (int g = 0; g < m->n_points; g++) {
+        const int *conn = mesh->conn + 8 * (g / 4);
+        const double *dN = m->point_dN + 16 * g;
+        double *H = m->grad_du + 4 * g;
+        H[0] = H[1] = H[2] = H[3] = 0;
+        for (int a = 0; a < 8; a++) {
+            double dux = m->u_trial[2 * conn[a]] - m->u[2 * conn[a]];
+            double duy = m->u_trial[2 * conn[a] + 1] - m->u[2 * conn[a] + 1];
+            H[0] += dux * dN[2 * a];
+            H[1] += dux * dN[2 * a + 1];
+            H[2] += duy * dN[2 * a];
+            H[3] += duy * dN[2 * a + 1];
+        }
+    }
+}
+
+/* Prescribed values at the fraction f of the step. */
+static void upfem__apply_prescribed(upfem_model *m, double f)
+{
+    for (int node = 0; node < m->n_nodes; node++) {
+        for (int c = 0; c < 2; c++) {
+            int d = 3 * node + c;
+            double *u = &m->u_trial[2 * node + c];
+            double start = m->u_start[2 * node + c];
+            if (m->fixed[d]) *u = start + f * (m->target[d] - start);
+            else if (m->tie_of[d] >= 0 && m->ties[m->tie_of[d]].fixed)
+                *u = start + f * (m->ties[m->tie_of[d]].target - start);
+        }
+        if (m->has_dof[3 * node + 2] && m->fixed[3 * node + 2])
+            m->p_trial[node] = m->p_start[node] + f * (m->target[3 * node + 2] - m->p_start[node]);
+    }
+}
+
+/* Add the Newton correction in m->sol to the trial unknowns; returns the largest
+   corrections of u and p. */
+static void upfem__update(upfem_model *m, double *cu, double *cp)
+{
+    *cu = *cp = 0;
+    for (int node = 0; node < m->n_nodes; node++) {
+        for (int c = 0; c < 2; c++) {
+            int q = m->eq[3 * node + c];
+            if (q >= 0) {
+                m->u_trial[2 * node + c] += m->sol[q];
+                if (fabs(m->sol[q]) > *cu) *cu = fabs(m->sol[q]);
+            }
+        }
+        int q = m->eq[3 * node + 2];
+        if (q >= 0) {
+            m->p_trial[node] += m->sol[q];
+            if (fabs(m->sol[q]) > *cp) *cp = fabs(m->sol[q]);
+        }
+    }
+}
+
+/* Newton iterations from the committed state to the fraction f1 of the step. The first
+   solve is a predictor with the committed tangent and the prescribed increments; every
+   later iteration evaluates the material at the trial state. */
+static upfem_status upfem__substep(upfem_model *m, double f1, double dt_sub, upfem_step_info *info,
+                                   upfem_error *err)
+{
+    const upfem_params *par = &m->par;
+    size_t nn = (size_t)m->n_nodes;
+    memcpy(m->u_trial, m->u, sizeof(double) * 2 * nn);
+    memcpy(m->p_trial, m->p, sizeof(double) * nn);
+    upfem__apply_prescribed(m, f1);
+    for (size_t node = 0; node < nn; node++) {
+        for (int c = 0; c < 2; c++) m->presc[3 * node + c] = m->u_trial[2 * node + c] - m->u[2 * node + c];
+        m->presc[3 * node + 2] = m->p_trial[node] - m->p[node];
+    }
+    memcpy(m->u_trial, m->u, sizeof(double) * 2 * nn);
+    memcpy(m->p_trial, m->p, sizeof(double) * nn);
+    upfem__external(m, f1, m->ext);
+    for (int t = 0; t < m->n_ties; t++) {
+        const upfem_tie *tie = &m->ties[t];
+        if (tie->fixed) continue;
+        double F = tie->force_committed + f1 * (tie->force - tie->force_committed);
+        m->ext[tie->members[0]] += F; /* the shared equation sums its members */
+    }
+    /* predictor */
+    double t0 = upfem__now();
+    memset(m->grad_du, 0, sizeof(double) * 4 * (size_t)m->n_points);
+    upfem__assemble(m, dt_sub, m->stress, m->tangent, m->presc);
+    double t1 = upfem__now();
+    info->time_assembly += t1 - t0;
+    upfem_status st = upfem__solve(m, err);
+    info->time_solve += upfem__now() - t1;
+    if (st) return st;
+    double cu, cp;
+    upfem__update(m, &cu, &cp);
+    upfem__apply_prescribed(m, f1);
+    info->iterations++;
+    for (int it = 1;; it++) {
+        t0 = upfem__now();
+        upfem__grad_du(m);
+        st = m->mat.trial(m->mat.user, m->n_points, m->grad_du, dt_sub, m->stress_trial, m->tangent_trial,
+                          m->porosity_trial, err);
+        if (st) return st;
+        st = upfem__check_material_output(m, m->stress_trial, m->tangent_trial, m->porosity_trial, err);
+        if (st) return st;
+        t1 = upfem__now();
+        info->time_material += t1 - t0;
+        upfem__assemble(m, dt_sub, m->stress_trial, m->tangent_trial, NULL);
+        double t2 = upfem__now();
+        info->time_assembly += t2 - t1;
+        double rf, rp;
+        upfem__residual_norms(m, &rf, &rp);
+        info->res_force = rf;
+        info->res_flow = rp;
+        if (isnan(rf) || isnan(rp)) return upfem__fail(err, UPFEM_ERR_NOT_CONVERGED, "residual is NaN");
+        int ok = rf <= par->tol_force && rp <= par->tol_flow;
+        if (ok && par->tol_correction > 0)
+            ok = info->corr_u <= par->tol_correction && info->corr_p <= par->tol_correction;
+        if (ok) return UPFEM_OK;
+        if (it >= par->max_iterations)
+            return upfem__fail(err, UPFEM_ERR_NOT_CONVERGED,
+                               "%d iterations: force residual %.3g (tol %.3g), flow residual %.3g (tol %.3g)",
+                               it, rf, par->tol_force, rp, par->tol_flow);
+        st = upfem__solve(m, err);
+        info->time_solve += upfem__now() - t2;
+        if (st) return st;
+        info->iterations++;
+        upfem__update(m, &cu, &cp);
+        double du = 0, dp = 0;
+        for (size_t k = 0; k < 2 * nn; k++) du = fmax(du, fabs(m->u_trial[k] - m->u[k]));
+        for (size_t k = 0; k < nn; k++) dp = fmax(dp, fabs(m->p_trial[k] - m->p[k]));
+        info->corr_u = du > 0 ? cu / du : 0;
+        info->corr_p = dp > 0 ? cp / dp : 0;
+    }
+}
+
+static upfem_status upfem__commit(upfem_model *m, double f1, upfem_error *err)
+{
+    upfem_status st = m->mat.commit(m->mat.user, m->n_points, err);
+    if (st) return st;
+    size_t nn = (size_t)m->n_nodes, np = (size_t)m->n_points;
+    for (size_t k = 0; k < 4 * np; k++) m->grad_u[k] += m->grad_du[k];
+    memcpy(m->u, m->u_trial, sizeof(double) * 2 * nn);
+    memcpy(m->p, m->p_trial, sizeof(double) * nn);
+    memcpy(m->stress, m->stress_trial, sizeof(double) * 4 * np);
+    memcpy(m->tangent, m->tangent_trial, sizeof(double) * 16 * np);
+    memcpy(m->porosity, m->porosity_trial, sizeof(double) * np);
+    (void)f1;
+    return UPFEM_OK;
+}
+
+UP_FEM_API upfem_status upfem_model_step(upfem_model *m, double dt, upfem_error *err)
+{
+    if (!m || !m->u) return upfem__fail(err, UPFEM_ERR_BAD_ARG, "model is not initialised");
+    if (!(isfinite(dt) && dt >= 0)) return upfem__fail(err, UPFEM_ERR_BAD_ARG, "dt = %g: must be finite and >= 0", dt);
+    upfem_status st;
+    if (m->numbering_dirty) {
+        st = upfem__number(m, err);
+        if (st) return st;
+    }
+    upfem_step_info info;
+    memset(&info, 0, sizeof info);
+    size_t nn = (size_t)m->n_nodes;
+    memcpy(m->u_start, m->u, sizeof(double) * 2 * nn);
+    memcpy(m->p_start, m->p, sizeof(double) * nn);
+    /* loads at the start of the step, so sub-steps interpolate from them */
+    double *p_start_load = NULL, *f_start_tie = NULL;
+    if (m->n_loads || m->n_ties) {
+        p_start_load = (double *)upfem__calloc((size_t)m->n_loads + (size_t)m->n_ties + 1, sizeof(double));
+        if (!p_start_load) return upfem__fail(err, UPFEM_ERR_NO_MEMORY, "step");
+        f_start_tie = p_start_load + m->n_loads;
+        for (int l = 0; l < m->n_loads; l++) p_start_load[l] = m->loads[l].committed;
+        for (int t = 0; t < m->n_ties; t++) f_start_tie[t] = m->ties[t].force_committed;
+    }
+    double f0 = 0, width = 1;
+    st = UPFEM_OK;
+    upfem_error sub_err;
+    while (f0 < 1) {
+        double f1 = f0 + width >= 1 ? 1 : f0 + width;
+        /* sub-steps interpolate between the committed state and the step's targets: express
+           the remaining targets relative to the last committed sub-step */
+        double frac = (f1 - f0) / (1 - f0);
+        for (int l = 0; l < m->n_loads; l++)
+            m->loads[l].committed = p_start_load[l] + f0 * (m->loads[l].target - p_start_load[l]);
+        for (int t = 0; t < m->n_ties; t++)
+            m->ties[t].force_committed = f_start_tie[t] + f0 * (m->ties[t].force - f_start_tie[t]);
+        memcpy(m->u_start, m->u, sizeof(double) * 2 * nn);
+        memcpy(m->p_start, m->p, sizeof(double) * nn);
+        memset(&sub_err, 0, sizeof sub_err);
+        st = upfem__substep(m, frac, dt * (f1 - f0), &info, &sub_err);
+        if (st == UPFEM_OK) st = upfem__commit(m, f1, &sub_err);
+        if (st == UPFEM_OK) {
+            m->time += dt * (f1 - f0);
+            info.substeps++;
+            f0 = f1;
+            continue;
+        }
+        if (st != UPFEM_ERR_NOT_CONVERGED && st != UPFEM_ERR_MATERIAL) break;
+        if (info.cuts >= m->par.max_cuts) break;
+        info.cuts++;
+        width = (f1 - f0) / 2;
+        upfem__log(m, "step %d: cut to %.4g of the step (%s)", m->step_count + 1, width, sub_err.message);
+    }
+    /* committed loads: reached fraction f0 */
+    for (int l = 0; l < m->n_loads; l++)
+        m->loads[l].committed = p_start_load[l] + f0 * (m->loads[l].target - p_start_load[l]);
+    for (int t = 0; t < m->n_ties; t++)
+        m->ties[t].force_committed = f_start_tie[t] + f0 * (m->ties[t].force - f_start_tie[t]);
+    UP_FEM_FREE(p_start_load);
+    info.converged = st == UPFEM_OK;
+    m->last = info;
+    if (st) {
+        return upfem__fail(err, st, "step %d (t = %g s, reached %.4g of it, %d cuts): %s", m->step_count + 1,
+                           m->time, f0, info.cuts, sub_err.message);
+    }
+    m->step_count++;
+    upfem__log(m, "step %d: t = %g s, %d iterations, %d sub-steps, force res %.2e, flow res %.2e",
+               m->step_count, m->time, info.iterations, info.substeps, info.res_force, info.res_flow);
+    return UPFEM_OK;
+}
+
+/* ---- results ---- */
+
+UP_FEM_API double upfem_model_node_pressure(const upfem_model *m, int node)
+{
+    if (!m || node < 0 || node >= m->n_nodes || m->par.dry) return 0;
+    if (m->has_dof[3 * node + 2]) return m->p[node];
+    /* mid-side node: find an element that uses it */
+    for (int e = 0; e < m->mesh->n_elems; e++)
+        for (int a = 4; a < 8; a++)
+            if (m->mesh->conn[8 * e + a] == node)
+                return 0.5 * (m->p[m->mesh->conn[8 * e + a - 4]] + m->p[m->mesh->conn[8 * e + (a - 3) % 4]]);
+    return 0;
+}
+
+UP_FEM_API double upfem_model_point_pressure(const upfem_model *m, int g)
+{
+    if (!m || g < 0 || g >= m->n_points || m->par.dry) return 0;
+    const int *conn = m->mesh->conn + 8 * (g / 4);
+    double p = 0;
+    for (int a = 0; a < 4; a++) p += m->point_Np[4 * g + a] * m->p[conn[a]];
+    return p;
+}
+
+UP_FEM_API double upfem_model_point_permeability(const upfem_model *m, int g)
+{
+    if (!m || g < 0 || g >= m->n_points) return 0;
+    return upfem__point_kappa(m, g, m->porosity[g], NULL) * m->par.fluid_viscosity;
+}
+
+UP_FEM_API void upfem_model_point_flux(const upfem_model *m, int g, double v[2])
+{
+    v[0] = v[1] = 0;
+    if (!m || g < 0 || g >= m->n_points || m->par.dry) return;
+    const int *conn = m->mesh->conn + 8 * (g / 4);
+    double gp[2] = { 0, 0 };
+    for (int a = 0; a < 4; a++) {
+        gp[0] += m->point_dNp[8 * g + 2 * a] * m->p[conn[a]];
+        gp[1] += m->point_dNp[8 * g + 2 * a + 1] * m->p[conn[a]];
+    }
+    double kap = upfem__point_kappa(m, g, m->porosity[g], NULL);
+    v[0] = kap * (-gp[0] + m->par.fluid_density * m->par.gravity[0]);
+    v[1] = kap * (-gp[1] + m->par.fluid_density * m->par.gravity[1]);
+}
+
+UP_FEM_API double upfem_model_reaction(const upfem_model *m, int node, int comp)
+{
+    if (!m || node < 0 || node >= m->n_nodes || comp < 0 || comp > 2) return 0;
+    return m->f_reaction[3 * node + comp];
+}
+
+UP_FEM_API double upfem_model_tie_reaction(const upfem_model *m, int id)
+{
+    if (!m || id < 0 || id >= m->n_ties) return 0;
+    double s = 0;
+    for (int k = 0; k < m->ties[id].n_members; k++) s += m->f_reaction[m->ties[id].members[k]];
+    return s;
+}
+
+UP_FEM_API double upfem_model_tie_value(const upfem_model *m, int id)
+{
+    if (!m || id < 0 || id >= m->n_ties) return 0;
+    int d = m->ties[id].members[0];
+    return m->u[2 * (d / 3) + d % 3];
+}
+
+/* ---- writers ---- */
+
+static upfem_status upfem__check_fields(const upfem_model *m, int n_fields, const upfem_field *fields,
+                                        upfem_error *err)
+{
+    if (n_fields < 0 || (n_fields > 0 && !fields))
+        return upfem__fail(err, UPFEM_ERR_BAD_ARG, "n_fields = %d: bad field list", n_fields);
+    for (int f = 0; f < n_fields; f++) {
+        if (!fields[f].name || !fields[f].values || fields[f].n_comp < 1 || fields[f].n_comp > 9)
+            return upfem__fail(err, UPFEM_ERR_BAD_ARG, "field %d: needs a name, values and 1..9 components", f);
+        for (const char *c = fields[f].name; *c; c++)
+            if (*c == ' ' || *c == ',' || *c == '\n')
+                return upfem__fail(err, UPFEM_ERR_BAD_ARG, "field name '%s': no spaces or commas", fields[f].name);
+    }
+    (void)m;
+    return UPFEM_OK;
+}
+
+UP_FEM_API upfem_status upfem_write_nodes_csv(const upfem_model *m, const char *path, upfem_error *err)
+{
+    if (!m || !m->u || !path) return upfem__fail(err, UPFEM_ERR_BAD_ARG, "model and path must be set");
+    FILE *f = fopen(path, "w");
+    if (!f) return upfem__fail(err, UPFEM_ERR_IO, "cannot open '%s' for writing", path);
+    fprintf(f, "node,x,y,ux,uy,p\n");
+    for (int i = 0; i < m->n_nodes; i++)
+        fprintf(f, "%d,%.10g,%.10g,%.10g,%.10g,%.10g\n", i, m->mesh->xy[2 * i], m->mesh->xy[2 * i + 1], m->u[2 * i],
+                m->u[2 * i + 1], upfem_model_node_pressure(m, i));
+    if (fclose(f) != 0) return upfem__fail(err, UPFEM_ERR_IO, "error writing '%s'", path);
+    return UPFEM_OK;
+}
+
+UP_FEM_API upfem_status upfem_write_points_csv(const upfem_model *m, const char *path, int n_fields,
+                                               const upfem_field *fields, upfem_error *err)
+{
+    if (!m || !m->u || !path) return upfem__fail(err, UPFEM_ERR_BAD_ARG, "model and path must be set");
+    upfem_status st = upfem__check_fields(m, n_fields, fields, err);
+    if (st) return st;
+    FILE *f = fopen(path, "w");
+    if (!f) return upfem__fail(err, UPFEM_ERR_IO, "cannot open '%s' for writing", path);
+    fprintf(f, "point,element,x,y,s11,s22,s12,e11,e22,e12,p,vx,vy,porosity,k");
+    for (int k = 0; k < n_fields; k++) {
+        if (fields[k].n_comp == 1) fprintf(f, ",%s", fields[k].name);
+        else
+            for (int c = 0; c < fields[k].n_comp; c++) fprintf(f, ",%s_%d", fields[k].name, c);
+    }
+    fprintf(f, "\n");
+    for (int g = 0; g < m->n_points; g++) {
+        const double *s = m->stress + 4 * g, *H = m->grad_u + 4 * g;
+        double v[2];
+        upfem_model_point_flux(m, g, v);
+        fprintf(f, "%d,%d,%.10g,%.10g,%.10g,%.10g,%.10g,%.10g,%.10g,%.10g,%.10g,%.6g,%.6g,%.8g,%.6g", g, g / 4,
+                m->point_xy[2 * g], m->point_xy[2 * g + 1], s[0], s[3], 0.5 * (s[1] + s[2]), H[0], H[3],
+                0.5 * (H[1] + H[2]), upfem_model_point_pressure(m, g), v[0], v[1], m->porosity[g],
+                upfem_model_point_permeability(m, g));
+        for (int k = 0; k < n_fields; k++)
+            for (int c = 0; c < fields[k].n_comp; c++) fprintf(f, ",%.10g", fields[k].values[(size_t)g * fields[k].n_comp + c]);
+        fprintf(f, "\n");
+    }
+    if (fclose(f) != 0) return upfem__fail(err, UPFEM_ERR_IO, "error writing '%s'", path);
+    return UPFEM_OK;
+}
+
+UP_FEM_API upfem_status upfem_write_vtk(const upfem_model *m, const char *path, int n_fields,
+                                        const upfem_field *fields, upfem_error *err)
+{
+    if (!m || !m->u || !path) return upfem__fail(err, UPFEM_ERR_BAD_ARG, "model and path must be set");
+    upfem_status st = upfem__check_fields(m, n_fields, fields, err);
+    if (st) return st;
+    FILE *f = fopen(path, "w");
+    if (!f) return upfem__fail(err, UPFEM_ERR_IO, "cannot open '%s' for writing", path);
+    const upfem_mesh *mesh = m->mesh;
+    int nn = m->n_nodes, ne = mesh->n_elems, npts = nn + ne;
+    fprintf(f, "# vtk DataFile Version 3.0\nup_fem Gauss-point quadrants, t = %.10g s\nASCII\nDATASET UNSTRUCTURED_GRID\n", m->time);
+    fprintf(f, "POINTS %d double\n", npts);
+    for (int i = 0; i < nn; i++) fprintf(f, "%.10g %.10g 0\n", mesh->xy[2 * i], mesh->xy[2 * i + 1]);
+    /* element centres, Q8 at (0, 0) */
+    double Nc[8], dNc[16];
+    upfem__q8(0, 0, Nc, dNc);
+    for (int e = 0; e < ne; e++) {
+        double x = 0, y = 0;
+        for (int a = 0; a < 8; a++) {
+            x += Nc[a] * mesh->xy[2 * mesh->conn[8 * e + a]];
+            y += Nc[a] * mesh->xy[2 * mesh->conn[8 * e + a] + 1];
+        }
+        fprintf(f, "%.10g %.10g 0\n", x, y);
+    }
+    fprintf(f, "CELLS %d %d\n", 4 * ne, 20 * ne);
+    for (int e = 0; e < ne; e++) {
+        const int *c = mesh->conn + 8 * e;
+        for (int q = 0; q < 4; q++)
+            fprintf(f, "4 %d %d %d %d\n", c[q], c[4 + q], nn + e, c[4 + (q + 3) % 4]);
+    }
+    fprintf(f, "CELL_TYPES %d\n", 4 * ne);
+    for (int k = 0; k < 4 * ne; k++) fprintf(f, "9\n");
+    fprintf(f, "POINT_DATA %d\nVECTORS displacement double\n", npts);
+    for (int i = 0; i < nn; i++) fprintf(f, "%.10g %.10g 0\n", m->u[2 * i], m->u[2 * i + 1]);
+    for (int e = 0; e < ne; e++) {
+        double ux = 0, uy = 0;
+        for (int a = 0; a < 8; a++) {
+            ux += Nc[a] * m->u[2 * mesh->conn[8 * e + a]];
+            uy += Nc[a] * m->u[2 * mesh->conn[8 * e + a] + 1];
+        }
+        fprintf(f, "%.10g %.10g 0\n", ux, uy);
+    }
+    if (!m->par.dry) {
+        fprintf(f, "SCALARS p double 1\nLOOKUP_TABLE default\n");
+        for (int i = 0; i < nn; i++) fprintf(f, "%.10g\n", upfem_model_node_pressure(m, i));
+        for (int e = 0; e < ne; e++) {
+            double p = 0;
+            for (int a = 0; a < 4; a++) p += 0.25 * m->p[mesh->conn[8 * e + a]];
+            fprintf(f, "%.10g\n", p);
+        }
+    }
+    fprintf(f, "CELL_DATA %d\n", 4 * ne);
+    fprintf(f, "TENSORS stress double\n");
+    for (int g = 0; g < m->n_points; g++) {
+        const double *s = m->stress + 4 * g;
+        fprintf(f, "%.10g %.10g 0\n%.10g %.10g 0\n0 0 0\n", s[0], s[1], s[2], s[3]);
+    }
+    fprintf(f, "TENSORS strain double\n");
+    for (int g = 0; g < m->n_points; g++) {
+        const double *H = m->grad_u + 4 * g;
+        double e12 = 0.5 * (H[1] + H[2]);
+        fprintf(f, "%.10g %.10g 0\n%.10g %.10g 0\n0 0 0\n", H[0], e12, e12, H[3]);
+    }
+    fprintf(f, "SCALARS porosity double 1\nLOOKUP_TABLE default\n");
+    for (int g = 0; g < m->n_points; g++) fprintf(f, "%.10g\n", m->porosity[g]);
+    if (!m->par.dry) {
+        fprintf(f, "VECTORS darcy_flux double\n");
+        for (int g = 0; g < m->n_points; g++) {
+            double v[2];
+            upfem_model_point_flux(m, g, v);
+            fprintf(f, "%.6g %.6g 0\n", v[0], v[1]);
+        }
+    }
+    for (int k = 0; k < n_fields; k++) {
+        fprintf(f, "SCALARS %s double %d\nLOOKUP_TABLE default\n", fields[k].name, fields[k].n_comp > 4 ? 4 : fields[k].n_comp);
+        for (int g = 0; g < m->n_points; g++) {
+            for (int c = 0; c < fields[k].n_comp && c < 4; c++)
+                fprintf(f, "%s%.10g", c ? " " : "", fields[k].values[(size_t)g * fields[k].n_comp + c]);
+            fprintf(f, "\n");
+        }
+    }
+    if (fclose(f) != 0) return upfem__fail(err, UPFEM_ERR_IO, "error writing '%s'", path);
+    return UPFEM_OK;
+}
+
+/* ---- checkpoint ---- */
+
+#define UP_FEM__MAGIC 0x4d465055u /* "UPFM" */
+#define UP_FEM__STATE_VERSION 1u
+
+static uint64_t upfem__fnv(const unsigned char *p, size_t n)
+{
+    uint64_t h = 1469598103934665603ull;
+    for (size_t i = 0; i < n; i++) { h ^= p[i]; h *= 1099511628211ull; }
+    return h;
+}
+
+/* header: magic, version, n_nodes, n_points, n_ties, n_loads, dry (7 x uint32), then
+   payload doubles, then the FNV-1a checksum of everything before it. */
+static size_t upfem__payload_doubles(const upfem_model *m)
+{
+    size_t nn = (size_t)m->n_nodes, np = (size_t)m->n_points;
+    return 2 + 2 * nn + nn + 4 * np * 2 + np + 16 * np + 3 * nn + 2 * (size_t)m->n_ties + (size_t)m->n_loads * 2;
+}
+
+UP_FEM_API size_t upfem_model_state_size(const upfem_model *m)
+{
+    if (!m || !m->u) return 0;
+    return 7 * sizeof(uint32_t) + sizeof(double) * upfem__payload_doubles(m) + sizeof(uint64_t) + 3 * (size_t)m->n_nodes;
+}
+
+UP_FEM_API upfem_status upfem_model_save(const upfem_model *m, void *buf, size_t size, upfem_error *err)
+{
+    size_t need = upfem_model_state_size(m);
+    if (!need || !buf) return upfem__fail(err, UPFEM_ERR_BAD_ARG, "model not initialised or buffer NULL");
+    if (size < need) return upfem__fail(err, UPFEM_ERR_BAD_ARG, "buffer of %zu bytes, need %zu", size, need);
+    unsigned char *p = (unsigned char *)buf;
+    uint32_t hdr[7] = { UP_FEM__MAGIC, UP_FEM__STATE_VERSION, (uint32_t)m->n_nodes, (uint32_t)m->n_points,
+                        (uint32_t)m->n_ties, (uint32_t)m->n_loads, (uint32_t)m->par.dry };
+    memcpy(p, hdr, sizeof hdr);
+    p += sizeof hdr;
+    size_t nn = (size_t)m->n_nodes, np = (size_t)m->n_points;
+#define UP_FEM__PUT(src, count) do { memcpy(p, (src), sizeof(double) * (count)); p += sizeof(double) * (count); } while (0)
+    double tc[2] = { m->time, (double)m->step_count };
+    UP_FEM__PUT(tc, 2);
+    UP_FEM__PUT(m->u, 2 * nn);
+    UP_FEM__PUT(m->p, nn);
+    UP_FEM__PUT(m->stress, 4 * np);
+    UP_FEM__PUT(m->grad_u, 4 * np);
+    UP_FEM__PUT(m->porosity, np);
+    UP_FEM__PUT(m->tangent, 16 * np);
+    UP_FEM__PUT(m->target, 3 * nn);
+    for (int t = 0; t < m->n_ties; t++) {
+        double v[2] = { m->ties[t].target, m->ties[t].force_committed };
+        UP_FEM__PUT(v, 2);
+    }
+    for (int l = 0; l < m->n_loads; l++) {
+        double v[2] = { m->loads[l].target, m->loads[l].committed };
+        UP_FEM__PUT(v, 2);
+    }
+#undef UP_FEM__PUT
+    memcpy(p, m->fixed, 3 * nn);
+    p += 3 * nn;
+    uint64_t h = upfem__fnv((const unsigned char *)buf, (size_t)(p - (unsigned char *)buf));
+    memcpy(p, &h, sizeof h);
+    return UPFEM_OK;
+}
+
+UP_FEM_API upfem_status upfem_model_restore(upfem_model *m, const void *buf, size_t size, upfem_error *err)
+{
+    size_t need = upfem_model_state_size(m);
+    if (!need || !buf) return upfem__fail(err, UPFEM_ERR_BAD_ARG, "model not initialised or buffer NULL");
+    if (size < 7 * sizeof(uint32_t)) return upfem__fail(err, UPFEM_ERR_BAD_FILE, "state of %zu bytes is too short", size);
+    const unsigned char *p = (const unsigned char *)buf;
+    uint32_t hdr[7];
+    memcpy(hdr, p, sizeof hdr);
+    if (hdr[0] != UP_FEM__MAGIC) return upfem__fail(err, UPFEM_ERR_BAD_FILE, "not an up_fem state (magic 0x%08x)", hdr[0]);
+    if (hdr[1] != UP_FEM__STATE_VERSION)
+        return upfem__fail(err, UPFEM_ERR_BAD_FILE, "up_fem state version %u, this code reads %u", hdr[1], UP_FEM__STATE_VERSION);
+    if (hdr[2] != (uint32_t)m->n_nodes || hdr[3] != (uint32_t)m->n_points || hdr[4] != (uint32_t)m->n_ties ||
+        hdr[5] != (uint32_t)m->n_loads || hdr[6] != (uint32_t)m->par.dry)
+        return upfem__fail(err, UPFEM_ERR_BAD_FILE,
+                           "state is of another model (%u nodes, %u points, %u ties, %u loads, dry %u)", hdr[2], hdr[3],
+                           hdr[4], hdr[5], hdr[6]);
+    if (size != need) return upfem__fail(err, UPFEM_ERR_BAD_FILE, "state of %zu bytes, expected %zu", size, need);
+    uint64_t h, want = upfem__fnv(p, need - sizeof h);
+    memcpy(&h, p + need - sizeof h, sizeof h);
+    if (h != want) return upfem__fail(err, UPFEM_ERR_BAD_FILE, "state checksum mismatch (damaged)");
+    p += sizeof hdr;
+    size_t nn = (size_t)m->n_nodes, np = (size_t)m->n_points;
+#define UP_FEM__GET(dst, count) do { memcpy((dst), p, sizeof(double) * (count)); p += sizeof(double) * (count); } while (0)
+    double tc[2];
+    UP_FEM__GET(tc, 2);
+    m->time = tc[0];
+    m->step_count = (int)tc[1];
+    UP_FEM__GET(m->u, 2 * nn);
+    UP_FEM__GET(m->p, nn);
+    UP_FEM__GET(m->stress, 4 * np);
+    UP_FEM__GET(m->grad_u, 4 * np);
+    UP_FEM__GET(m->porosity, np);
+    UP_FEM__GET(m->tangent, 16 * np);
+    UP_FEM__GET(m->target, 3 * nn);
+    for (int t = 0; t < m->n_ties; t++) {
+        double v[2];
+        UP_FEM__GET(v, 2);
+        m->ties[t].target = v[0];
+        m->ties[t].force_committed = v[1];
+    }
+    for (int l = 0; l < m->n_loads; l++) {
+        double v[2];
+        UP_FEM__GET(v, 2);
+        m->loads[l].target = v[0];
+        m->loads[l].committed = v[1];
+    }
+#undef UP_FEM__GET
+    memcpy(m->fixed, p, 3 * nn);
+    m->numbering_dirty = 1;
+    return UPFEM_OK;
+}
+
+/* ---- closed-form solutions ---- */
+
+UP_FEM_API double upfem_terzaghi_pressure(double z, double t, double H, double cv, double p0, int n_terms)
+{
+    if (t <= 0) return z > 0 ? p0 : 0;
+    double s = 0;
+    for (int k = 0; k < n_terms; k++) {
+        double m = (2 * k + 1) * UP_FEM__PI / 2;
+        s += 2.0 / m * sin(m * z / H) * exp(-m * m * cv * t / (H * H));
+    }
+    return p0 * s;
+}
+
+UP_FEM_API double upfem_mandel_pressure(double x, double t, double a, double F, double nu, double nu_u, double B,
+                                        double c, int n_terms)
+{
+    /* roots of tan r = k r, k = (1 - nu)/(nu_u - nu) > 1: one in each ((i-1) pi, (i-1/2) pi),
+       where f(r) = sin r - k r cos r changes sign */
+    double k = (1 - nu) / (nu_u - nu);
+    double sum = 0;
+    for (int i = 1; i <= n_terms; i++) {
+        double lo = (i - 1) * UP_FEM__PI + 1e-12, hi = (i - 0.5) * UP_FEM__PI - 1e-12;
+        double flo = sin(lo) - k * lo * cos(lo);
+        for (int it = 0; it < 200; it++) {
+            double mid = 0.5 * (lo + hi), fm = sin(mid) - k * mid * cos(mid);
+            if ((fm > 0) == (flo > 0)) { lo = mid; flo = fm; } else hi = mid;
+        }
+        double r = 0.5 * (lo + hi);
+        sum += sin(r) / (r - sin(r) * cos(r)) * (cos(r * x / a) - cos(r)) * exp(-r * r * c * t / (a * a));
+    }
+    return 2.0 * F * B * (1 + nu_u) / (3.0 * a) * sum;
+}
+
+/* ---- verification problems ---- */
+
+UP_FEM_API void upfem_terzaghi_default(upfem_poro_case *c)
+{
+    memset(c, 0, sizeof *c);
+    c->young = 1e7;
+    c->poisson = 0.25;
+    c->permeability = 1e-10;
+    c->fluid_viscosity = 1e-3;
+    c->fluid_bulk_modulus = 2.2e9;
+    c->porosity = 0.3;
+    c->width = 0.1;
+    c->height = 1.0;
+    c->nx = 1;
+    c->ny = 40;
+    c->load = 1e5;
+    c->drained = 1;
+    c->solver = UPFEM_SOLVER_BANDED;
+}
+
+UP_FEM_API void upfem_mandel_default(upfem_poro_case *c)
+{
+    memset(c, 0, sizeof *c);
+    c->young = 1e8;
+    c->poisson = 0.2;
+    c->permeability = 1e-12;
+    c->fluid_viscosity = 1e-3;
+    c->fluid_bulk_modulus = 2e9;
+    c->porosity = 0.3;
+    c->width = 1.0;
+    c->height = 1.0;
+    c->nx = 10;
+    c->ny = 4;
+    c->load = 1e6;
+    c->solver = UPFEM_SOLVER_BANDED;
+}
+
+UP_FEM_API void upfem_poro_problem_free(upfem_poro_problem *pb)
+{
+    if (!pb) return;
+    upfem_model_free(&pb->model);
+    upfem_elastic_free(&pb->elastic);
+    upfem_mesh_free(&pb->mesh);
+}
+
+static upfem_status upfem__poro_common(upfem_poro_problem *pb, const upfem_poro_case *c, upfem_error *err)
+{
+    memset(pb, 0, sizeof *pb);
+    if (!c) return upfem__fail(err, UPFEM_ERR_BAD_ARG, "case is NULL");
+    if (!isfinite(c->load)) return upfem__fail(err, UPFEM_ERR_BAD_ARG, "load = %g: must be finite", c->load);
+    pb->spec = *c;
+    upfem_status st = upfem_mesh_rectangle(&pb->mesh, c->width, c->height, c->nx, c->ny, err);
+    if (st) return st;
+    upfem_params par;
+    upfem_params_default(&par);
+    par.permeability = c->permeability;
+    par.fluid_viscosity = c->fluid_viscosity;
+    par.fluid_bulk_modulus = c->fluid_bulk_modulus;
+    par.solver = c->solver;
+    st = upfem_elastic_init(&pb->elastic, 4 * pb->mesh.n_elems, c->young, c->poisson, c->porosity, NULL, err);
+    if (!st) st = upfem_model_init(&pb->model, &pb->mesh, &par, upfem_elastic_material(&pb->elastic), err);
+    if (st) {
+        upfem_poro_problem_free(pb);
+        return st;
+    }
+    double tol = 1e-9 * (c->width < c->height ? c->width : c->height);
+    for (int i = 0; i < pb->mesh.n_nodes; i++)
+        if (fabs(pb->mesh.xy[2 * i]) < tol && fabs(pb->mesh.xy[2 * i + 1]) < tol) pb->centre_node = i;
+    return UPFEM_OK;
+}
+
+UP_FEM_API upfem_status upfem_terzaghi_init(upfem_poro_problem *pb, const upfem_poro_case *c, upfem_error *err)
+{
+    upfem_status st = upfem__poro_common(pb, c, err);
+    if (st) return st;
+    upfem_model *m = &pb->model;
+    double W = c->width, H = c->height, tol = 1e-9 * (W < H ? W : H);
+    for (int i = 0; i < pb->mesh.n_nodes && !st; i++) {
+        double x = pb->mesh.xy[2 * i], y = pb->mesh.xy[2 * i + 1];
+        if (fabs(x) < tol || fabs(x - W) < tol) st = upfem_model_fix(m, i, 0, 0.0, err);
+        if (!st && fabs(y) < tol) st = upfem_model_fix(m, i, 1, 0.0, err);
+        if (!st && c->drained && fabs(y - H) < tol && m->has_dof[3 * i + 2]) st = upfem_model_fix(m, i, 2, 0.0, err);
+    }
+    int n = upfem_mesh_edges_where(&pb->mesh, 1, H, tol, NULL, 0);
+    int *edges = (int *)upfem__calloc((size_t)n + 1, sizeof(int));
+    if (!st && !edges) st = upfem__fail(err, UPFEM_ERR_NO_MEMORY, "Terzaghi top edges");
+    if (!st) {
+        upfem_mesh_edges_where(&pb->mesh, 1, H, tol, edges, n);
+        st = upfem_model_add_pressure(m, n, edges, c->load, &pb->load_id, err);
+    }
+    UP_FEM_FREE(edges);
+    if (st) {
+        upfem_poro_problem_free(pb);
+        return st;
+    }
+    double M = c->young * (1 - c->poisson) / ((1 + c->poisson) * (1 - 2 * c->poisson));
+    double S = isinf(c->fluid_bulk_modulus) ? 0 : c->porosity / c->fluid_bulk_modulus;
+    pb->p0 = c->load / (1 + S * M);
+    pb->cv = c->permeability / c->fluid_viscosity / (S + 1 / M);
+    return UPFEM_OK;
+}
+
+UP_FEM_API upfem_status upfem_mandel_init(upfem_poro_problem *pb, const upfem_poro_case *c, upfem_error *err)
+{
+    upfem_status st = upfem__poro_common(pb, c, err);
+    if (st) return st;
+    upfem_model *m = &pb->model;
+    double a = c->width, b = c->height, tol = 1e-9 * (a < b ? a : b);
+    for (int i = 0; i < pb->mesh.n_nodes && !st; i++) {
+        double x = pb->mesh.xy[2 * i], y = pb->mesh.xy[2 * i + 1];
+        if (fabs(x) < tol) st = upfem_model_fix(m, i, 0, 0.0, err);
+        if (!st && fabs(y) < tol) st = upfem_model_fix(m, i, 1, 0.0, err);
+        if (!st && fabs(x - a) < tol && m->has_dof[3 * i + 2]) st = upfem_model_fix(m, i, 2, 0.0, err);
+    }
+    int n = upfem_mesh_nodes_where(&pb->mesh, 1, b, tol, NULL, 0);
+    int *top = (int *)upfem__calloc((size_t)n + 1, sizeof(int));
+    if (!st && !top) st = upfem__fail(err, UPFEM_ERR_NO_MEMORY, "Mandel top nodes");
+    if (!st) {
+        upfem_mesh_nodes_where(&pb->mesh, 1, b, tol, top, n);
+        st = upfem_model_add_tie(m, n, top, 1, &pb->tie, err);
+    }
+    if (!st) st = upfem_model_set_tie_force(m, pb->tie, -c->load, err);
+    UP_FEM_FREE(top);
+    if (st) {
+        upfem_poro_problem_free(pb);
+        return st;
+    }
+    double E = c->young, nu = c->poisson;
+    double G = E / (2 * (1 + nu)), K = E / (3 * (1 - 2 * nu));
+    double M = isinf(c->fluid_bulk_modulus) ? INFINITY : c->fluid_bulk_modulus / c->porosity;
+    double kappa = c->permeability / c->fluid_viscosity;
+    if (isinf(M)) {
+        pb->skempton_b = 1;
+        pb->nu_undrained = 0.5;
+        pb->cv = kappa * (K + 4 * G / 3);
+    } else {
+        double Ku = K + M;
+        pb->skempton_b = M / Ku;
+        pb->nu_undrained = (3 * Ku - 2 * G) / (2 * (3 * Ku + G));
+        pb->cv = kappa * M * (K + 4 * G / 3) / (Ku + 4 * G / 3);
+    }
+    pb->p0 = c->load * pb->skempton_b * (1 + pb->nu_undrained) / (3 * a);
+    return UPFEM_OK;
+}
+
+#endif /* UP_FEM_IMPLEMENTATION_DONE */
+#endif /* UP_FEM_IMPLEMENTATION */
+
+/* MIT License. Copyright (c) 2026 the femdem authors.
+   Permission is hereby granted, free of charge, to any person obtaining a copy of this
+   software and associated documentation files, to deal in the software without
+   restriction, including without limitation the rights to use, copy, modify, merge,
+   publish, distribute, sublicense, and/or sell copies, subject to the condition that this
+   notice is included in all copies or substantial portions of the software. THE SOFTWARE
+   IS PROVIDED "AS IS", WITHOUT WARRANTY OF ANY KIND. */
