@@ -1,19 +1,1460 @@
 /* femdem.h - hierarchical FEMxDEM coupling for saturated granular rock. MIT license.
-   This module is under construction: so far it only gathers the two modules it couples,
-   rve.h (the DEM cell at each Gauss point) and up_fem.h (the u-p finite elements).
+   Version 0.2.0. Single-header library, STB style.
+
+   The specimen is solved by up_fem.h (u-p finite elements, Terzaghi effective stress,
+   Darcy flow); every Gauss point owns a periodic DEM cell of rve.h that receives the
+   displacement-gradient increment of the step and returns the effective stress, the
+   tangent and the porosity; the porosity sets the Kozeny-Carman permeability of that
+   point (paper eq. 3). No phenomenological constitutive law stands in between.
 
    USAGE
      #define RVE_IMPLEMENTATION
      #define UP_FEM_IMPLEMENTATION
      #define FEMDEM_IMPLEMENTATION
      #include "femdem.h"
+     Link with -llapacke -lm, compile with -fopenmp -std=c11 -ffp-contract=off.
+
+   TWO LEVELS
+     femdem_cells: the DEM cells of all Gauss points as an up_fem material (trial and
+       commit, evaluated in parallel with OpenMP, schedule(dynamic)). Use it with any
+       up_fem model.
+     femdem_sim: the paper's biaxial scene (femdem_scene: a struct of data) with its
+       outputs: global.csv, steps.csv, history.csv, VTK and CSV snapshots, PNG pictures
+       (gnuplot), checkpoints and resume.
+
+   CONVENTIONS
+     SI units. The library's API (up_fem, rve) is tension-positive; the scene's OUTPUTS
+     follow the paper (compression positive for strains and stresses: eps1, sigma1_eff,
+     sigma3_eff, eps_v, p'), converted in one place (femdem__point_measures). p is the
+     excess pore pressure, positive in compression. The specimen is width x height with
+     its lower-left corner at (0, 0); y is the axial (loading) direction.
+     eps_q = sqrt((e11 - e22)^2 + 4 e12^2), eps_v = e11 + e22, q = sqrt((s11 - s22)^2 +
+     4 s12^2), p' = (s11 + s22)/2 (paper's definitions, compression positive).
+
+   ERRORS
+     Functions return femdem_status (FEMDEM_OK = 0) and fill an optional femdem_error.
+     A failing Gauss point is named (the lowest index when several fail). Nothing is
+     printed unless femdem_scene.quiet is 0 (progress on stderr) or a log is set.
+
+   THREADS AND DETERMINISM
+     The cells of different Gauss points are independent: the same inputs give the same
+     bytes for any number of OpenMP threads. All sums over Gauss points run in index
+     order after the parallel loop.
+
+   MEMORY
+     Two DEM cells per Gauss point (the committed one and the trial one); for the paper's
+     12 x 20 mesh (960 points) and the 749-disc cell that is the dominant cost.
 */
 #ifndef FEMDEM_H_INCLUDED
 #define FEMDEM_H_INCLUDED
+
 #define FEMDEM_VERSION_MAJOR 0
-#define FEMDEM_VERSION_MINOR 1
+#define FEMDEM_VERSION_MINOR 2
 #define FEMDEM_VERSION_PATCH 0
-#define FEMDEM_VERSION_STRING "0.1.0"
+#define FEMDEM_VERSION_STRING "0.2.0"
+
+#include <stddef.h>
+#include <stdint.h>
 #include "rve.h"
 #include "up_fem.h"
+
+#ifdef FEMDEM_STATIC
+#define FEMDEM_API static
+#else
+#define FEMDEM_API extern
+#endif
+
+#ifdef __cplusplus
+extern "C" {
+#endif
+
+#define FEMDEM_STATUS_LIST(X)                                  \
+    X(FEMDEM_OK, "ok")                                         \
+    X(FEMDEM_ERR_BAD_ARG, "bad argument")                      \
+    X(FEMDEM_ERR_NO_MEMORY, "out of memory")                   \
+    X(FEMDEM_ERR_IO, "input/output error")                     \
+    X(FEMDEM_ERR_BAD_FILE, "not a valid femdem checkpoint")    \
+    X(FEMDEM_ERR_CELL, "a DEM cell failed")                    \
+    X(FEMDEM_ERR_SOLVER, "the finite-element solver failed")
+
+typedef enum femdem_status {
+#define FEMDEM__ENUM(code, text) code,
+    FEMDEM_STATUS_LIST(FEMDEM__ENUM)
+#undef FEMDEM__ENUM
+    FEMDEM_STATUS_COUNT
+} femdem_status;
+
+typedef struct femdem_error {
+    femdem_status code;
+    char message[512];
+} femdem_error;
+
+/* DEM work per evaluation of a cell. */
+typedef struct femdem_rve_options {
+    double strain_per_step;   /* largest |dH_ij| per DEM step; steps = max(min_steps,
+                                 round(max|dH| / strain_per_step)); default 1e-5 (the
+                                 reference implementation's rule) */
+    int min_steps;            /* default 2 */
+    int max_steps;            /* cap per evaluation, default 1000000 */
+    int relax_steps;          /* extra DEM steps at fixed cell shape after the increment
+                                 (relaxation towards equilibrium), default 0 */
+    double damping;           /* local damping of every cell, [0, 1); < 0 = keep the
+                                 cell's own (default -1) */
+} femdem_rve_options;
+
+/* The DEM cells of all Gauss points, as an up_fem material. */
+typedef struct femdem_cells {
+    int n_points;
+    rve_cell **committed;     /* n_points cells: the converged state */
+    rve_cell **trial;         /* n_points cells: the last trial */
+    rve_cell *storage;        /* 2 n_points cells owned here */
+    femdem_rve_options opt;
+    int *status;              /* per point: rve_status of the last trial */
+    char (*message)[256];     /* per point: rve message of a failure */
+    long long *dem_steps;     /* per point: DEM steps in the last trial */
+    long long total_dem_steps;/* over all trials */
+    double time_dem;          /* wall seconds in trials */
+    int trial_valid;          /* 1 when trial[] holds the last trial of every point */
+} femdem_cells;
+
+typedef enum femdem_condition { FEMDEM_DRY = 0, FEMDEM_DRAINED = 1, FEMDEM_UNDRAINED = 2 } femdem_condition;
+typedef enum femdem_platens { FEMDEM_SMOOTH = 0, FEMDEM_ROUGH = 1 } femdem_platens;
+
+#define FEMDEM_MAX_SNAPSHOTS 32
+#define FEMDEM_MAX_HISTORY 32
+
+typedef void (*femdem_log_fn)(void *user, const char *message);
+
+/* A biaxial scene (paper Section 2.1, Fig. 2a). femdem_scene_default() fills the paper's
+   values where it states them and says what it chose where it does not. */
+typedef struct femdem_scene {
+    double width, height;     /* m; default 0.05 x 0.10 (the reference implementation's
+                                 biaxial specimen; the paper gives no size) */
+    int nx, ny;               /* elements; default 12 x 20 */
+    double sigma3;            /* Pa, confining pressure on the sides (compression positive);
+                                 default 30e6 */
+    femdem_condition condition; /* dry: no pressure unknowns; drained: p = 0 on top and
+                                 bottom; undrained: all faces impervious. Sides always
+                                 impervious. Default FEMDEM_DRY */
+    femdem_platens platens;   /* smooth: free lateral slip, bottom centre fixed; rough: no
+                                 lateral displacement on top and bottom. Default smooth */
+    double strain_rate;       /* 1/s, nominal axial compression rate; default 1e-5 */
+    double dt;                /* s, time step; default 10 */
+    double final_strain;      /* axial strain to reach; default 0.02 */
+    int weak_points;          /* 1: two weak Gauss points (cohesion x weak_factor); default 1 */
+    double weak_factor;       /* default 0.8 */
+    double weak_xy[4];        /* m, the two weak points: the Gauss points nearest to
+                                 (x0, y0) and (x1, y1). Default (W/3, H/2) and (2W/3, H/2) */
+    /* fluid and permeability (paper Section 2) */
+    double fluid_bulk_modulus;/* Pa, default 2.2e9 */
+    double fluid_viscosity;   /* Pa s, default 8.9e-4 */
+    double grain_diameter;    /* m, Kozeny-Carman d, default 0.5e-3 */
+    double tortuosity;        /* Kozeny-Carman tau, default 2.5 */
+    /* the cells */
+    rve_params cell;          /* micro-parameters and packing recipe; its confinement is
+                                 set to sigma3 when the scene prepares the packing */
+    const char *cell_file;    /* a saved prepared cell to load instead of preparing (borrowed);
+                                 default NULL */
+    femdem_rve_options rve;
+    /* the solver */
+    double tol_force;         /* relative force residual; default 1e-4 */
+    double tol_flow;          /* relative flow residual; default 1e-6 */
+    int max_iterations;       /* Newton iterations per try; default 12 */
+    int max_cuts;             /* step halvings; default 2 */
+    int accept_unconverged;   /* 1: a sub-step still unconverged after max_cuts halvings is
+                                 committed at its best iterate and recorded (converged = 0
+                                 in global.csv, its residual in steps.csv); 0: the run stops
+                                 with an error. Default 1: after the peak single bond breaks
+                                 make the cells' response discontinuous, and Newton cannot
+                                 always reach the tolerance */
+    /* outputs */
+    const char *out_dir;      /* folder for every file (created); NULL = no files (borrowed) */
+    int n_snapshots;          /* field snapshots at these axial strains */
+    double snapshot_strain[FEMDEM_MAX_SNAPSHOTS];
+    int n_history;            /* Gauss points whose histories go to history.csv; -1 entries
+                                 = the weak points */
+    int history_points[FEMDEM_MAX_HISTORY];
+    int checkpoint_every;     /* steps between checkpoints (0 = none); default 10 */
+    int plots;                /* 1: PNG pictures with gnuplot when it is installed; default 1 */
+    int quiet;                /* 1: no progress line on stderr; default 0 */
+} femdem_scene;
+
+/* One row of global.csv (compression positive). */
+typedef struct femdem_record {
+    int step;
+    double eps1, sigma1_eff, sigma3_eff, p_mean, N_g;
+    int newton_iters, converged;
+    double wall_s;
+    double res_force, res_flow;
+    int cuts;
+    double time_dem, time_assembly, time_solve;
+} femdem_record;
+
+/* A running scene. */
+typedef struct femdem_sim {
+    femdem_scene scene;
+    upfem_mesh mesh;
+    upfem_model model;
+    femdem_cells cells;
+    double kc[2];             /* Kozeny-Carman diameter and tortuosity */
+    int tie;                  /* the top platen */
+    int weak[2];              /* weak Gauss points, -1 = none */
+    int step, n_steps;
+    int total_initial_contacts;
+    int *broken_prev;         /* per point: broken bonds at the last step */
+    double *eps_v_prev;       /* per point: eps_v at the last step */
+    double *deps_v;           /* per point: increment of eps_v in the last step */
+    int next_snapshot;
+    femdem_record *records;   /* n_steps + 1 rows (row 0: the initial state) */
+    double wall_start, wall_used; /* wall seconds of this process, and before a resume */
+    femdem_log_fn log;
+    void *log_user;
+} femdem_sim;
+
+/* Per-Gauss-point measures of the paper's plots (compression positive). */
+typedef struct femdem_point_measures {
+    double x, y;              /* m, position */
+    double N_l;               /* broken bonds / initial contacts of the cell */
+    double eps_q, eps_v;      /* accumulated deviatoric and volumetric strain */
+    double theta;             /* rad, mean disc rotation */
+    double q, p_eff;          /* Pa, effective stress invariants */
+    double p, dp;             /* Pa, pore pressure and its deviation from the mean */
+    double vx, vy;            /* m/s, Darcy flux */
+    double deps_v;            /* eps_v increment of the last step */
+    double porosity;
+    double eta, v0, v1, gamma;/* D = R(eta) (C(v0, v1) + S(gamma)), paper eq. 4 */
+} femdem_point_measures;
+
+FEMDEM_API const char *femdem_status_name(femdem_status code);
+FEMDEM_API void femdem_rve_options_default(femdem_rve_options *opt);
+/* DEM steps the options give for an increment. */
+FEMDEM_API int femdem_rve_steps(const femdem_rve_options *opt, const double dH[4]);
+
+/* n_points copies of prototype; cohesion_factor[g] (may be NULL: all 1) weakens point g. */
+FEMDEM_API femdem_status femdem_cells_init(femdem_cells *fc, int n_points, const rve_cell *prototype,
+                                           const double *cohesion_factor, const femdem_rve_options *opt,
+                                           femdem_error *err);
+FEMDEM_API upfem_material femdem_cells_material(femdem_cells *fc);
+FEMDEM_API void femdem_cells_free(femdem_cells *fc);
+
+/* D = R(eta) (C + S) of a deformation gradient F (row-major), paper eq. 4. */
+FEMDEM_API void femdem_decompose(const double F[4], double *eta, double *v0, double *v1, double *gamma);
+
+FEMDEM_API void femdem_scene_default(femdem_scene *sc);
+FEMDEM_API femdem_status femdem_scene_check(const femdem_scene *sc, femdem_error *err);
+/* Builds the mesh, the model, the boundary conditions and the cells (prepares the packing
+   at sigma3, or loads scene->cell_file). With resume_file, the state is read from that
+   checkpoint instead (the scene must be the one that wrote it). */
+FEMDEM_API femdem_status femdem_sim_init(femdem_sim *sim, const femdem_scene *sc, const char *resume_file,
+                                         femdem_error *err);
+/* One load step (dt, strain_rate * dt of axial strain); writes the outputs it is due. */
+FEMDEM_API femdem_status femdem_sim_step(femdem_sim *sim, femdem_error *err);
+/* Steps until final_strain, then the pictures. */
+FEMDEM_API femdem_status femdem_sim_run(femdem_sim *sim, femdem_error *err);
+FEMDEM_API void femdem_sim_measures(const femdem_sim *sim, int point, femdem_point_measures *out);
+FEMDEM_API femdem_status femdem_sim_snapshot(femdem_sim *sim, const char *tag, femdem_error *err);
+/* Atomic checkpoint (write then rename) of everything the run needs to continue. */
+FEMDEM_API femdem_status femdem_sim_checkpoint(const femdem_sim *sim, const char *path, femdem_error *err);
+/* global.csv and the pictures from the records so far. */
+FEMDEM_API femdem_status femdem_sim_write_global(const femdem_sim *sim, femdem_error *err);
+FEMDEM_API femdem_status femdem_sim_plot(const femdem_sim *sim, femdem_error *err);
+FEMDEM_API void femdem_sim_free(femdem_sim *sim);
+
+#ifdef __cplusplus
+}
+#endif
 #endif /* FEMDEM_H_INCLUDED */
+
+/* ======================================================================== */
+#ifdef FEMDEM_IMPLEMENTATION
+#ifndef FEMDEM_IMPLEMENTATION_DONE
+#define FEMDEM_IMPLEMENTATION_DONE
+
+#include <math.h>
+#include <stdarg.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <time.h>
+#include <errno.h>
+#include <sys/stat.h>
+#ifdef _OPENMP
+#include <omp.h>
+#endif
+
+static femdem_status femdem__fail(femdem_error *err, femdem_status code, const char *fmt, ...)
+{
+    if (err) {
+        va_list ap;
+        va_start(ap, fmt);
+        err->code = code;
+        vsnprintf(err->message, sizeof err->message, fmt, ap);
+        va_end(ap);
+    }
+    return code;
+}
+
+static double femdem__now(void)
+{
+    struct timespec ts;
+    timespec_get(&ts, TIME_UTC);
+    return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
+}
+
+FEMDEM_API const char *femdem_status_name(femdem_status code)
+{
+    static const char *names[] = {
+#define FEMDEM__NAME(c, text) #c,
+        FEMDEM_STATUS_LIST(FEMDEM__NAME)
+#undef FEMDEM__NAME
+    };
+    if ((int)code < 0 || code >= FEMDEM_STATUS_COUNT) return "FEMDEM_UNKNOWN_STATUS";
+    return names[code];
+}
+
+FEMDEM_API void femdem_rve_options_default(femdem_rve_options *opt)
+{
+    opt->strain_per_step = 1e-5;
+    opt->min_steps = 2;
+    opt->max_steps = 1000000;
+    opt->relax_steps = 0;
+    opt->damping = -1;
+}
+
+FEMDEM_API int femdem_rve_steps(const femdem_rve_options *opt, const double dH[4])
+{
+    double m = 0;
+    for (int k = 0; k < 4; k++)
+        if (fabs(dH[k]) > m) m = fabs(dH[k]);
+    double n = floor(m / opt->strain_per_step + 0.5);
+    if (!(n >= opt->min_steps)) n = opt->min_steps;
+    if (n > opt->max_steps) n = opt->max_steps;
+    return (int)n;
+}
+
+static femdem_status femdem__check_options(const femdem_rve_options *o, femdem_error *err)
+{
+    if (!(isfinite(o->strain_per_step) && o->strain_per_step > 0))
+        return femdem__fail(err, FEMDEM_ERR_BAD_ARG, "rve.strain_per_step = %g: must be finite and > 0", o->strain_per_step);
+    if (o->min_steps < 1 || o->max_steps < o->min_steps)
+        return femdem__fail(err, FEMDEM_ERR_BAD_ARG, "rve.min_steps = %d, max_steps = %d: need 1 <= min <= max",
+                            o->min_steps, o->max_steps);
+    if (o->relax_steps < 0) return femdem__fail(err, FEMDEM_ERR_BAD_ARG, "rve.relax_steps = %d: must be >= 0", o->relax_steps);
+    if (!(o->damping < 1) || isnan(o->damping))
+        return femdem__fail(err, FEMDEM_ERR_BAD_ARG, "rve.damping = %g: must be < 1 (negative keeps the cell's)", o->damping);
+    return FEMDEM_OK;
+}
+
+/* ---- the cells as a material ---- */
+
+FEMDEM_API void femdem_cells_free(femdem_cells *fc)
+{
+    if (!fc) return;
+    if (fc->storage)
+        for (int k = 0; k < 2 * fc->n_points; k++) rve_cell_free(&fc->storage[k]);
+    free(fc->storage);
+    free(fc->committed);
+    free(fc->trial);
+    free(fc->status);
+    free(fc->message);
+    free(fc->dem_steps);
+    memset(fc, 0, sizeof *fc);
+}
+
+FEMDEM_API femdem_status femdem_cells_init(femdem_cells *fc, int n_points, const rve_cell *prototype,
+                                           const double *cohesion_factor, const femdem_rve_options *opt,
+                                           femdem_error *err)
+{
+    if (!fc || !prototype || !opt) return femdem__fail(err, FEMDEM_ERR_BAD_ARG, "cells, prototype and options must be set");
+    if (n_points < 1) return femdem__fail(err, FEMDEM_ERR_BAD_ARG, "n_points = %d: must be >= 1", n_points);
+    femdem_status fs = femdem__check_options(opt, err);
+    if (fs) return fs;
+    if (cohesion_factor)
+        for (int g = 0; g < n_points; g++)
+            if (!(isfinite(cohesion_factor[g]) && cohesion_factor[g] >= 0))
+                return femdem__fail(err, FEMDEM_ERR_BAD_ARG, "cohesion_factor[%d] = %g: must be finite and >= 0", g,
+                                    cohesion_factor[g]);
+    femdem_cells t;
+    memset(&t, 0, sizeof t);
+    t.n_points = n_points;
+    t.opt = *opt;
+    t.storage = (rve_cell *)calloc(2 * (size_t)n_points, sizeof(rve_cell));
+    t.committed = (rve_cell **)calloc((size_t)n_points, sizeof(rve_cell *));
+    t.trial = (rve_cell **)calloc((size_t)n_points, sizeof(rve_cell *));
+    t.status = (int *)calloc((size_t)n_points, sizeof(int));
+    t.message = (char (*)[256])calloc((size_t)n_points, 256);
+    t.dem_steps = (long long *)calloc((size_t)n_points, sizeof(long long));
+    if (!t.storage || !t.committed || !t.trial || !t.status || !t.message || !t.dem_steps) {
+        femdem_cells_free(&t);
+        return femdem__fail(err, FEMDEM_ERR_NO_MEMORY, "cells for %d points", n_points);
+    }
+    for (int g = 0; g < n_points; g++) {
+        t.committed[g] = &t.storage[2 * g];
+        t.trial[g] = &t.storage[2 * g + 1];
+        rve_error re;
+        rve_status st = rve_cell_copy(t.committed[g], prototype, &re);
+        if (!st && cohesion_factor && cohesion_factor[g] != 1.0)
+            st = rve_cell_scale_cohesion(t.committed[g], cohesion_factor[g], &re);
+        if (!st && opt->damping >= 0) st = rve_cell_set_damping(t.committed[g], opt->damping, &re);
+        if (!st) st = rve_cell_copy(t.trial[g], t.committed[g], &re);
+        if (st) {
+            femdem_cells_free(&t);
+            return femdem__fail(err, st == RVE_ERR_NO_MEMORY ? FEMDEM_ERR_NO_MEMORY : FEMDEM_ERR_CELL,
+                                "cell of Gauss point %d: %s", g, re.message);
+        }
+    }
+    *fc = t;
+    return FEMDEM_OK;
+}
+
+static upfem_status femdem__cells_trial(void *user, int n, const double *grad_du, double dt, double *stress,
+                                        double *tangent, double *porosity, upfem_error *err)
+{
+    femdem_cells *fc = (femdem_cells *)user;
+    if (n != fc->n_points) {
+        if (err) {
+            err->code = UPFEM_ERR_MATERIAL;
+            snprintf(err->message, sizeof err->message, "cells: %d points, asked for %d", fc->n_points, n);
+        }
+        return UPFEM_ERR_MATERIAL;
+    }
+    double t0 = femdem__now();
+    const femdem_rve_options *opt = &fc->opt;
+    /* each point writes only its own slots; the order of evaluation cannot change a bit */
+#ifdef _OPENMP
+#pragma omp parallel for schedule(dynamic)
+#endif
+    for (int g = 0; g < n; g++) {
+        rve_error re;
+        re.message[0] = 0;
+        const double *dH = grad_du + 4 * g;
+        rve_status st = rve_cell_copy(fc->trial[g], fc->committed[g], &re);
+        /* no time and no deformation (the model's initial read-out): nothing to step */
+        int still = dt == 0 && dH[0] == 0 && dH[1] == 0 && dH[2] == 0 && dH[3] == 0;
+        int steps = still ? 0 : femdem_rve_steps(opt, dH);
+        if (!st && steps) st = rve_cell_deform(fc->trial[g], dH, steps, &re);
+        if (!st && !still && opt->relax_steps > 0) {
+            const double zero[4] = { 0, 0, 0, 0 };
+            st = rve_cell_deform(fc->trial[g], zero, opt->relax_steps, &re);
+        }
+        fc->status[g] = (int)st;
+        fc->dem_steps[g] = still ? 0 : steps + opt->relax_steps;
+        if (st) {
+            snprintf(fc->message[g], sizeof fc->message[g], "%s", re.message);
+            continue;
+        }
+        rve_cell_stress(fc->trial[g], stress + 4 * g);
+        rve_cell_tangent(fc->trial[g], tangent + 16 * g);
+        porosity[g] = rve_cell_porosity(fc->trial[g]);
+    }
+    fc->time_dem += femdem__now() - t0;
+    for (int g = 0; g < n; g++) fc->total_dem_steps += fc->dem_steps[g];
+    for (int g = 0; g < n; g++)
+        if (fc->status[g]) {
+            fc->trial_valid = 0;
+            if (err) {
+                err->code = UPFEM_ERR_MATERIAL;
+                snprintf(err->message, sizeof err->message, "Gauss point %d (element %d): %s: %s", g, g / 4,
+                         rve_status_name((rve_status)fc->status[g]), fc->message[g]);
+            }
+            return UPFEM_ERR_MATERIAL;
+        }
+    fc->trial_valid = 1;
+    return UPFEM_OK;
+}
+
+static upfem_status femdem__cells_commit(void *user, int n, upfem_error *err)
+{
+    femdem_cells *fc = (femdem_cells *)user;
+    if (n != fc->n_points || !fc->trial_valid) {
+        if (err) {
+            err->code = UPFEM_ERR_MATERIAL;
+            snprintf(err->message, sizeof err->message, "cells: commit without a complete trial");
+        }
+        return UPFEM_ERR_MATERIAL;
+    }
+    /* the last trial becomes the committed state: swap, no copy */
+    for (int g = 0; g < n; g++) {
+        rve_cell *c = fc->committed[g];
+        fc->committed[g] = fc->trial[g];
+        fc->trial[g] = c;
+    }
+    fc->trial_valid = 0;
+    return UPFEM_OK;
+}
+
+FEMDEM_API upfem_material femdem_cells_material(femdem_cells *fc)
+{
+    upfem_material m = { femdem__cells_trial, femdem__cells_commit, fc };
+    return m;
+}
+
+FEMDEM_API void femdem_decompose(const double F[4], double *eta, double *v0, double *v1, double *gamma)
+{
+    /* F = R (C + S) with C + S = [[v0, gamma], [0, v1]] upper triangular: a QR
+       factorisation whose first column keeps the lateral (x) fibre's direction */
+    double a = atan2(F[2], F[0]);
+    double c = cos(a), s = sin(a);
+    *eta = a;
+    *v0 = c * F[0] + s * F[2];
+    *gamma = c * F[1] + s * F[3];
+    *v1 = -s * F[1] + c * F[3];
+}
+
+/* ---- the scene ---- */
+
+FEMDEM_API void femdem_scene_default(femdem_scene *sc)
+{
+    memset(sc, 0, sizeof *sc);
+    sc->width = 0.05;
+    sc->height = 0.10;
+    sc->nx = 12;
+    sc->ny = 20;
+    sc->sigma3 = 30e6;
+    sc->condition = FEMDEM_DRY;
+    sc->platens = FEMDEM_SMOOTH;
+    sc->strain_rate = 1e-5;
+    sc->dt = 10.0;
+    sc->final_strain = 0.02;
+    sc->weak_points = 1;
+    sc->weak_factor = 0.8;
+    sc->weak_xy[0] = sc->width / 3;
+    sc->weak_xy[1] = sc->height / 2;
+    sc->weak_xy[2] = 2 * sc->width / 3;
+    sc->weak_xy[3] = sc->height / 2;
+    sc->fluid_bulk_modulus = 2.2e9;
+    sc->fluid_viscosity = 8.9e-4;
+    sc->grain_diameter = 0.5e-3;
+    sc->tortuosity = 2.5;
+    rve_params_default(&sc->cell);
+    femdem_rve_options_default(&sc->rve);
+    sc->tol_force = 1e-4;
+    sc->tol_flow = 1e-6;
+    sc->max_iterations = 12;
+    sc->max_cuts = 2;
+    sc->accept_unconverged = 1;
+    sc->checkpoint_every = 10;
+    sc->plots = 1;
+    sc->n_history = 2;
+    sc->history_points[0] = -1;
+    sc->history_points[1] = -1;
+}
+
+FEMDEM_API femdem_status femdem_scene_check(const femdem_scene *sc, femdem_error *err)
+{
+    if (!sc) return femdem__fail(err, FEMDEM_ERR_BAD_ARG, "scene is NULL");
+#define FEMDEM__REQ(cond, ...) if (!(cond)) return femdem__fail(err, FEMDEM_ERR_BAD_ARG, __VA_ARGS__)
+    FEMDEM__REQ(isfinite(sc->width) && sc->width > 0 && isfinite(sc->height) && sc->height > 0,
+                "width = %g, height = %g m: must be finite and > 0", sc->width, sc->height);
+    FEMDEM__REQ(sc->nx >= 1 && sc->ny >= 1 && sc->nx <= 1000 && sc->ny <= 1000, "mesh %dx%d: each in [1, 1000]", sc->nx, sc->ny);
+    FEMDEM__REQ(isfinite(sc->sigma3) && sc->sigma3 >= 0, "sigma3 = %g Pa: must be finite and >= 0", sc->sigma3);
+    FEMDEM__REQ(sc->condition >= FEMDEM_DRY && sc->condition <= FEMDEM_UNDRAINED, "condition = %d: dry, drained or undrained",
+                (int)sc->condition);
+    FEMDEM__REQ(sc->platens == FEMDEM_SMOOTH || sc->platens == FEMDEM_ROUGH, "platens = %d: smooth or rough", (int)sc->platens);
+    FEMDEM__REQ(isfinite(sc->strain_rate) && sc->strain_rate > 0, "strain_rate = %g 1/s: must be finite and > 0", sc->strain_rate);
+    FEMDEM__REQ(isfinite(sc->dt) && sc->dt > 0, "dt = %g s: must be finite and > 0", sc->dt);
+    FEMDEM__REQ(isfinite(sc->final_strain) && sc->final_strain > 0 && sc->final_strain < 0.5,
+                "final_strain = %g: must be in (0, 0.5)", sc->final_strain);
+    FEMDEM__REQ(sc->final_strain / (sc->strain_rate * sc->dt) < 1e7, "final_strain / (strain_rate dt) = %g steps: too many",
+                sc->final_strain / (sc->strain_rate * sc->dt));
+    FEMDEM__REQ(sc->weak_points == 0 || sc->weak_points == 1, "weak_points = %d: 0 or 1", sc->weak_points);
+    FEMDEM__REQ(isfinite(sc->weak_factor) && sc->weak_factor >= 0, "weak_factor = %g: must be finite and >= 0", sc->weak_factor);
+    for (int k = 0; k < 4; k++) FEMDEM__REQ(isfinite(sc->weak_xy[k]), "weak_xy[%d] = %g: must be finite", k, sc->weak_xy[k]);
+    FEMDEM__REQ(sc->fluid_bulk_modulus > 0 && !isnan(sc->fluid_bulk_modulus), "fluid_bulk_modulus = %g Pa: must be > 0",
+                sc->fluid_bulk_modulus);
+    FEMDEM__REQ(isfinite(sc->fluid_viscosity) && sc->fluid_viscosity > 0, "fluid_viscosity = %g Pa s: must be > 0",
+                sc->fluid_viscosity);
+    FEMDEM__REQ(isfinite(sc->grain_diameter) && sc->grain_diameter > 0, "grain_diameter = %g m: must be > 0", sc->grain_diameter);
+    FEMDEM__REQ(isfinite(sc->tortuosity) && sc->tortuosity > 0, "tortuosity = %g: must be > 0", sc->tortuosity);
+    FEMDEM__REQ(isfinite(sc->tol_force) && sc->tol_force > 0 && isfinite(sc->tol_flow) && sc->tol_flow > 0,
+                "tol_force = %g, tol_flow = %g: must be > 0", sc->tol_force, sc->tol_flow);
+    FEMDEM__REQ(sc->max_iterations >= 1 && sc->max_cuts >= 0 && sc->max_cuts <= 30, "max_iterations = %d, max_cuts = %d",
+                sc->max_iterations, sc->max_cuts);
+    FEMDEM__REQ(sc->accept_unconverged == 0 || sc->accept_unconverged == 1, "accept_unconverged = %d: 0 or 1",
+                sc->accept_unconverged);
+    FEMDEM__REQ(sc->n_snapshots >= 0 && sc->n_snapshots <= FEMDEM_MAX_SNAPSHOTS, "n_snapshots = %d: in [0, %d]", sc->n_snapshots,
+                FEMDEM_MAX_SNAPSHOTS);
+    for (int k = 0; k < sc->n_snapshots; k++)
+        FEMDEM__REQ(isfinite(sc->snapshot_strain[k]) && sc->snapshot_strain[k] >= 0, "snapshot_strain[%d] = %g", k,
+                    sc->snapshot_strain[k]);
+    FEMDEM__REQ(sc->n_history >= 0 && sc->n_history <= FEMDEM_MAX_HISTORY, "n_history = %d: in [0, %d]", sc->n_history,
+                FEMDEM_MAX_HISTORY);
+    for (int k = 0; k < sc->n_history; k++)
+        FEMDEM__REQ(sc->history_points[k] >= -1 && sc->history_points[k] < 4 * sc->nx * sc->ny,
+                    "history_points[%d] = %d: not a Gauss point", k, sc->history_points[k]);
+    FEMDEM__REQ(sc->checkpoint_every >= 0, "checkpoint_every = %d: must be >= 0", sc->checkpoint_every);
+    femdem_status st = femdem__check_options(&sc->rve, err);
+    if (st) return st;
+    rve_error re;
+    if (!sc->cell_file && rve_params_check(&sc->cell, &re)) return femdem__fail(err, FEMDEM_ERR_BAD_ARG, "cell: %s", re.message);
+#undef FEMDEM__REQ
+    return FEMDEM_OK;
+}
+
+static void femdem__say(const femdem_sim *sim, const char *fmt, ...)
+{
+    if (sim->scene.quiet) return;
+    char buf[600];
+    va_list ap;
+    va_start(ap, fmt);
+    vsnprintf(buf, sizeof buf, fmt, ap);
+    va_end(ap);
+    if (sim->log) sim->log(sim->log_user, buf);
+    else fprintf(stderr, "%s\n", buf);
+}
+
+static int femdem__mkdir_p(const char *dir)
+{
+    char buf[4096];
+    size_t len = strlen(dir);
+    if (len == 0 || len >= sizeof buf) return -1;
+    memcpy(buf, dir, len + 1);
+    for (size_t i = 1; i <= len; i++)
+        if (buf[i] == '/' || buf[i] == 0) {
+            char c = buf[i];
+            buf[i] = 0;
+            if (mkdir(buf, 0777) != 0 && errno != EEXIST) return -1;
+            buf[i] = c;
+        }
+    return 0;
+}
+
+static int femdem__path(char *out, size_t cap, const femdem_sim *sim, const char *name)
+{
+    return snprintf(out, cap, "%s/%s", sim->scene.out_dir, name) >= (int)cap ? -1 : 0;
+}
+
+FEMDEM_API void femdem_sim_free(femdem_sim *sim)
+{
+    if (!sim) return;
+    femdem_cells_free(&sim->cells);
+    upfem_model_free(&sim->model);
+    upfem_mesh_free(&sim->mesh);
+    free(sim->broken_prev);
+    free(sim->eps_v_prev);
+    free(sim->deps_v);
+    free(sim->records);
+    memset(sim, 0, sizeof *sim);
+}
+
+static int femdem__nearest_point(const upfem_model *m, double x, double y)
+{
+    int best = 0;
+    double bd = INFINITY;
+    for (int g = 0; g < m->n_points; g++) {
+        double d = hypot(m->point_xy[2 * g] - x, m->point_xy[2 * g + 1] - y);
+        if (d < bd) { bd = d; best = g; }
+    }
+    return best;
+}
+
+/* Boundary conditions of the biaxial test (paper Fig. 2a). */
+static femdem_status femdem__boundary(femdem_sim *sim, femdem_error *err)
+{
+    const femdem_scene *sc = &sim->scene;
+    upfem_model *m = &sim->model;
+    const upfem_mesh *mesh = &sim->mesh;
+    double W = sc->width, H = sc->height, tol = 1e-9 * (W < H ? W : H);
+    upfem_error ue;
+    upfem_status st = UPFEM_OK;
+    int *nodes = (int *)calloc((size_t)mesh->n_nodes, sizeof(int));
+    int *edges = (int *)calloc(4 * (size_t)mesh->n_elems, sizeof(int));
+    if (!nodes || !edges) {
+        free(nodes);
+        free(edges);
+        return femdem__fail(err, FEMDEM_ERR_NO_MEMORY, "boundary conditions");
+    }
+    /* bottom: u_y = 0; smooth: the bottom centre also u_x = 0; rough: u_x = 0 */
+    int n = upfem_mesh_nodes_where(mesh, 1, 0.0, tol, nodes, mesh->n_nodes);
+    if (!st) st = upfem_model_fix_nodes(m, n, nodes, 1, 0.0, &ue);
+    for (int i = 0; i < n && !st; i++) {
+        double x = mesh->xy[2 * nodes[i]];
+        if (sc->platens == FEMDEM_ROUGH || fabs(x - W / 2) < tol) st = upfem_model_fix(m, nodes[i], 0, 0.0, &ue);
+        if (!st && sc->condition == FEMDEM_DRAINED && m->has_dof[3 * nodes[i] + 2]) st = upfem_model_fix(m, nodes[i], 2, 0.0, &ue);
+    }
+    /* top: a rigid platen moved down; rough: no lateral displacement */
+    n = upfem_mesh_nodes_where(mesh, 1, H, tol, nodes, mesh->n_nodes);
+    if (!st) st = upfem_model_add_tie(m, n, nodes, 1, &sim->tie, &ue);
+    if (!st) st = upfem_model_set_tie_displacement(m, sim->tie, 0.0, &ue);
+    for (int i = 0; i < n && !st; i++) {
+        if (sc->platens == FEMDEM_ROUGH) st = upfem_model_fix(m, nodes[i], 0, 0.0, &ue);
+        if (!st && sc->condition == FEMDEM_DRAINED && m->has_dof[3 * nodes[i] + 2]) st = upfem_model_fix(m, nodes[i], 2, 0.0, &ue);
+    }
+    /* sides: confining pressure, impervious */
+    for (int side = 0; side < 2 && !st; side++) {
+        int ne = upfem_mesh_edges_where(mesh, 0, side ? W : 0.0, tol, edges, 4 * mesh->n_elems);
+        if (sc->sigma3 > 0) st = upfem_model_add_pressure(m, ne, edges, sc->sigma3, NULL, &ue);
+    }
+    free(nodes);
+    free(edges);
+    if (st) return femdem__fail(err, FEMDEM_ERR_SOLVER, "boundary conditions: %s", ue.message);
+    /* the initial side pressure is in place from the start: the cells carry it already */
+    for (int l = 0; l < m->n_loads; l++) m->loads[l].committed = m->loads[l].target;
+    return FEMDEM_OK;
+}
+
+FEMDEM_API void femdem_sim_measures(const femdem_sim *sim, int g, femdem_point_measures *o)
+{
+    const upfem_model *m = &sim->model;
+    memset(o, 0, sizeof *o);
+    if (g < 0 || g >= m->n_points) return;
+    rve_info in;
+    rve_cell_info(sim->cells.committed[g], &in);
+    o->x = m->point_xy[2 * g];
+    o->y = m->point_xy[2 * g + 1];
+    o->N_l = in.n_initial_contacts > 0 ? (double)in.n_broken / in.n_initial_contacts : 0;
+    /* the one place where signs turn to the paper's compression-positive convention */
+    const double *Hg = m->grad_u + 4 * g, *s = m->stress + 4 * g;
+    double e11 = -Hg[0], e22 = -Hg[3], e12 = -0.5 * (Hg[1] + Hg[2]);
+    o->eps_v = e11 + e22;
+    o->eps_q = sqrt((e11 - e22) * (e11 - e22) + 4 * e12 * e12);
+    o->theta = in.mean_rotation;
+    double s11 = -s[0], s22 = -s[3], s12 = -0.5 * (s[1] + s[2]);
+    o->q = sqrt((s11 - s22) * (s11 - s22) + 4 * s12 * s12);
+    o->p_eff = 0.5 * (s11 + s22);
+    o->p = upfem_model_point_pressure(m, g);
+    o->dp = o->p - sim->records[sim->step].p_mean;
+    double v[2];
+    upfem_model_point_flux(m, g, v);
+    o->vx = v[0];
+    o->vy = v[1];
+    o->deps_v = sim->deps_v[g];
+    o->porosity = m->porosity[g];
+    femdem_decompose(in.F, &o->eta, &o->v0, &o->v1, &o->gamma);
+}
+
+/* Global measures of the committed state into records[step]. */
+static void femdem__record(femdem_sim *sim, int step)
+{
+    const femdem_scene *sc = &sim->scene;
+    const upfem_model *m = &sim->model;
+    const upfem_mesh *mesh = &sim->mesh;
+    femdem_record *r = &sim->records[step];
+    double W = sc->width, H = sc->height, tol = 1e-9 * (W < H ? W : H);
+    r->step = step;
+    r->eps1 = -upfem_model_tie_value(m, sim->tie) / H;
+    /* mean pressure over the specimen and over the loaded faces (edge integrals) */
+    double pa = 0, area = 0;
+    for (int g = 0; g < m->n_points; g++) {
+        pa += m->point_w[g] * upfem_model_point_pressure(m, g);
+        area += m->point_w[g];
+    }
+    r->p_mean = m->par.dry ? 0 : pa / area;
+    double p_top = 0, p_side = 0, l_top = 0, l_side = 0;
+    if (!m->par.dry)
+        for (int e = 0; e < mesh->n_elems; e++)
+            for (int s = 0; s < 4; s++) {
+                int a = mesh->conn[8 * e + s], b = mesh->conn[8 * e + (s + 1) % 4];
+                double ya = mesh->xy[2 * a + 1], yb = mesh->xy[2 * b + 1], xa = mesh->xy[2 * a], xb = mesh->xy[2 * b];
+                double len = hypot(xb - xa, yb - ya), pm = 0.5 * (m->p[a] + m->p[b]);
+                if (fabs(ya - H) < tol && fabs(yb - H) < tol) { p_top += pm * len; l_top += len; }
+                if ((fabs(xa) < tol && fabs(xb) < tol) || (fabs(xa - W) < tol && fabs(xb - W) < tol)) {
+                    p_side += pm * len;
+                    l_side += len;
+                }
+            }
+    double sigma1_total = -upfem_model_tie_reaction(m, sim->tie) / (W * m->par.thickness);
+    r->sigma1_eff = sigma1_total - (l_top > 0 ? p_top / l_top : 0);
+    r->sigma3_eff = sc->sigma3 - (l_side > 0 ? p_side / l_side : 0);
+    long long broken = 0;
+    for (int g = 0; g < m->n_points; g++) {
+        rve_info in;
+        rve_cell_info(sim->cells.committed[g], &in);
+        broken += in.n_broken - sim->broken_prev[g];
+        sim->broken_prev[g] = in.n_broken;
+        const double *Hg = m->grad_u + 4 * g;
+        double ev = -(Hg[0] + Hg[3]);
+        sim->deps_v[g] = ev - sim->eps_v_prev[g];
+        sim->eps_v_prev[g] = ev;
+    }
+    r->N_g = sim->total_initial_contacts > 0 ? (double)broken / sim->total_initial_contacts : 0;
+    r->newton_iters = step ? m->last.iterations : 0;
+    r->converged = m->last.converged;
+    r->res_force = m->last.res_force;
+    r->res_flow = m->last.res_flow;
+    r->cuts = m->last.cuts;
+    r->time_dem = m->last.time_material;
+    r->time_assembly = m->last.time_assembly;
+    r->time_solve = m->last.time_solve;
+    r->wall_s = sim->wall_used + (femdem__now() - sim->wall_start);
+}
+
+static femdem_status femdem__restore_checkpoint(femdem_sim *sim, const char *path, femdem_error *err);
+
+/* After a resume: drop the history rows that the killed run wrote past the checkpoint. */
+static femdem_status femdem__trim_history(const femdem_sim *sim, femdem_error *err)
+{
+    if (!sim->scene.out_dir || sim->scene.n_history == 0) return FEMDEM_OK;
+    char path[4200], tmp[4300], line[1024];
+    femdem__path(path, sizeof path, sim, "history.csv");
+    snprintf(tmp, sizeof tmp, "%s.tmp", path);
+    FILE *in = fopen(path, "r");
+    if (!in) return FEMDEM_OK;
+    FILE *out = fopen(tmp, "w");
+    if (!out) {
+        fclose(in);
+        return femdem__fail(err, FEMDEM_ERR_IO, "cannot write '%s'", tmp);
+    }
+    int first = 1;
+    while (fgets(line, sizeof line, in)) {
+        if (first || atoi(line) <= sim->step) fputs(line, out);
+        first = 0;
+    }
+    fclose(in);
+    if (fclose(out) || rename(tmp, path)) return femdem__fail(err, FEMDEM_ERR_IO, "error writing '%s'", path);
+    return FEMDEM_OK;
+}
+
+FEMDEM_API femdem_status femdem_sim_init(femdem_sim *sim, const femdem_scene *sc, const char *resume_file,
+                                         femdem_error *err)
+{
+    if (!sim) return femdem__fail(err, FEMDEM_ERR_BAD_ARG, "sim is NULL");
+    femdem_status fs = femdem_scene_check(sc, err);
+    if (fs) return fs;
+    femdem_sim s;
+    memset(&s, 0, sizeof s);
+    s.scene = *sc;
+    s.wall_start = femdem__now();
+    s.weak[0] = s.weak[1] = -1;
+    double n_steps = sc->final_strain / (sc->strain_rate * sc->dt);
+    s.n_steps = (int)ceil(n_steps - 1e-9);
+    upfem_error ue;
+    rve_error re;
+    rve_cell proto;
+    memset(&proto, 0, sizeof proto);
+    double *factor = NULL;
+    if (upfem_mesh_rectangle(&s.mesh, sc->width, sc->height, sc->nx, sc->ny, &ue)) {
+        fs = femdem__fail(err, FEMDEM_ERR_BAD_ARG, "mesh: %s", ue.message);
+        goto fail;
+    }
+    if (sc->out_dir && femdem__mkdir_p(sc->out_dir)) {
+        fs = femdem__fail(err, FEMDEM_ERR_IO, "cannot create output folder '%s'", sc->out_dir);
+        goto fail;
+    }
+    /* the packing: loaded, taken from a checkpoint, or prepared at the scene's confinement */
+    if (!resume_file) {
+        rve_status rs;
+        if (sc->cell_file) {
+            rs = rve_cell_load_file(&proto, sc->cell_file, &re);
+        } else {
+            rve_params p = sc->cell;
+            p.confinement = sc->sigma3;
+            femdem__say(&s, "femdem: preparing the packing at %g MPa", sc->sigma3 / 1e6);
+            rs = rve_cell_prepare(&proto, &p, &re);
+        }
+        if (rs) {
+            fs = femdem__fail(err, FEMDEM_ERR_CELL, "packing: %s", re.message);
+            goto fail;
+        }
+        if (sc->out_dir && !sc->cell_file) {
+            char path[4200];
+            if (!femdem__path(path, sizeof path, &s, "cell.rve")) rve_cell_save_file(&proto, path, NULL);
+        }
+    }
+    int np = 4 * s.mesh.n_elems;
+    factor = (double *)calloc((size_t)np, sizeof(double));
+    s.broken_prev = (int *)calloc((size_t)np, sizeof(int));
+    s.eps_v_prev = (double *)calloc((size_t)np, sizeof(double));
+    s.deps_v = (double *)calloc((size_t)np, sizeof(double));
+    s.records = (femdem_record *)calloc((size_t)s.n_steps + 1, sizeof(femdem_record));
+    if (!factor || !s.broken_prev || !s.eps_v_prev || !s.deps_v || !s.records) {
+        fs = femdem__fail(err, FEMDEM_ERR_NO_MEMORY, "scene arrays");
+        goto fail;
+    }
+    /* weak points: the Gauss points nearest to the two chosen positions */
+    for (int g = 0; g < np; g++) factor[g] = 1.0;
+    if (sc->weak_points) {
+        /* point positions before the model exists: same rule as the model's */
+        upfem_params tmp;
+        upfem_params_default(&tmp);
+        tmp.dry = 1;
+        upfem_elastic el;
+        memset(&el, 0, sizeof el);
+        upfem_model probe;
+        memset(&probe, 0, sizeof probe);
+        if (upfem_elastic_init(&el, np, 1e9, 0.2, 0.3, NULL, &ue) ||
+            upfem_model_init(&probe, &s.mesh, &tmp, upfem_elastic_material(&el), &ue)) {
+            upfem_elastic_free(&el);
+            fs = femdem__fail(err, FEMDEM_ERR_SOLVER, "%s", ue.message);
+            goto fail;
+        }
+        for (int k = 0; k < 2; k++) {
+            s.weak[k] = femdem__nearest_point(&probe, sc->weak_xy[2 * k], sc->weak_xy[2 * k + 1]);
+            factor[s.weak[k]] = sc->weak_factor;
+        }
+        upfem_model_free(&probe);
+        upfem_elastic_free(&el);
+    }
+    if (!resume_file) {
+        fs = femdem_cells_init(&s.cells, np, &proto, factor, &sc->rve, err);
+        if (fs) goto fail;
+    }
+    rve_cell_free(&proto);
+    free(factor);
+    factor = NULL;
+    if (resume_file) {
+        fs = femdem__restore_checkpoint(&s, resume_file, err); /* cells, model state, records */
+        if (fs) goto fail;
+    } else {
+        upfem_params par;
+        upfem_params_default(&par);
+        par.dry = sc->condition == FEMDEM_DRY;
+        par.fluid_bulk_modulus = sc->fluid_bulk_modulus;
+        par.fluid_viscosity = sc->fluid_viscosity;
+        par.permeability_fn = upfem_kozeny_carman_fn;
+        par.tol_force = sc->tol_force;
+        par.tol_flow = sc->tol_flow;
+        par.max_iterations = sc->max_iterations;
+        par.max_cuts = sc->max_cuts;
+        par.accept_unconverged = sc->accept_unconverged;
+        par.thickness = 1.0;
+        s.kc[0] = sc->grain_diameter;
+        s.kc[1] = sc->tortuosity;
+        /* the model is built in place in *sim below, since it points at sim->kc */
+        *sim = s;
+        memset(&s, 0, sizeof s);
+        par.permeability_user = sim->kc;
+        if (upfem_model_init(&sim->model, &sim->mesh, &par, femdem_cells_material(&sim->cells), &ue)) {
+            fs = femdem__fail(err, FEMDEM_ERR_SOLVER, "model: %s", ue.message);
+            femdem_sim_free(sim);
+            return fs;
+        }
+        fs = femdem__boundary(sim, err);
+        if (fs) {
+            femdem_sim_free(sim);
+            return fs;
+        }
+        for (int g = 0; g < np; g++) {
+            rve_info in;
+            rve_cell_info(sim->cells.committed[g], &in);
+            sim->total_initial_contacts += in.n_initial_contacts;
+            sim->broken_prev[g] = in.n_broken;
+        }
+        sim->model.mesh = &sim->mesh;
+        upfem_model_update_reactions(&sim->model);
+        femdem__record(sim, 0);
+        sim->records[0].converged = 1;
+        return FEMDEM_OK;
+    }
+    *sim = s;
+    sim->model.mesh = &sim->mesh;
+    sim->model.par.permeability_user = sim->kc;
+    sim->model.mat = femdem_cells_material(&sim->cells);
+    fs = femdem__trim_history(sim, err);
+    if (fs) femdem_sim_free(sim);
+    return fs;
+fail:
+    rve_cell_free(&proto);
+    free(factor);
+    femdem_sim_free(&s);
+    return fs;
+}
+
+static void femdem__progress(const femdem_sim *sim)
+{
+    const femdem_record *r = &sim->records[sim->step];
+    double peak = 0;
+    int at = 0;
+    for (int k = 0; k <= sim->step; k++)
+        if (sim->records[k].sigma1_eff > peak) { peak = sim->records[k].sigma1_eff; at = k; }
+    const char *stage = at == sim->step ? "rising" : "post-peak";
+    double per = sim->step > 0 ? r->wall_s / sim->step : 0;
+    double eta = per * (sim->n_steps - sim->step);
+    char note[96] = "";
+    if (!r->converged) snprintf(note, sizeof note, " NOT CONVERGED (force res %.1e)", r->res_force);
+    else if (r->cuts) snprintf(note, sizeof note, " (%d cuts)", r->cuts);
+    femdem__say(sim, "step %d/%d  eps1 %.3f %%  sigma1' %.2f MPa  p %.3f MPa  N_g %.2e  %s  iters %d%s  ETA %.0f s",
+                sim->step, sim->n_steps, 100 * r->eps1, r->sigma1_eff / 1e6, r->p_mean / 1e6, r->N_g, stage,
+                r->newton_iters, note, eta);
+}
+
+static femdem_status femdem__write_history(const femdem_sim *sim, femdem_error *err);
+
+FEMDEM_API femdem_status femdem_sim_step(femdem_sim *sim, femdem_error *err)
+{
+    if (!sim || !sim->records) return femdem__fail(err, FEMDEM_ERR_BAD_ARG, "sim not initialised");
+    if (sim->step >= sim->n_steps) return femdem__fail(err, FEMDEM_ERR_BAD_ARG, "the scene is complete (%d steps)", sim->n_steps);
+    const femdem_scene *sc = &sim->scene;
+    int k = sim->step + 1;
+    double eps = k == sim->n_steps ? sc->final_strain : k * sc->strain_rate * sc->dt;
+    upfem_error ue;
+    if (upfem_model_set_tie_displacement(&sim->model, sim->tie, -eps * sc->height, &ue))
+        return femdem__fail(err, FEMDEM_ERR_SOLVER, "%s", ue.message);
+    double dt = k == sim->n_steps ? (sc->final_strain / sc->strain_rate - (k - 1) * sc->dt) : sc->dt;
+    if (upfem_model_step(&sim->model, dt, &ue)) {
+        return femdem__fail(err, ue.code == UPFEM_ERR_MATERIAL ? FEMDEM_ERR_CELL : FEMDEM_ERR_SOLVER,
+                            "load step %d (eps1 = %.4f %%): %s", k, 100 * eps, ue.message);
+    }
+    sim->step = k;
+    femdem__record(sim, k);
+    femdem__progress(sim);
+    femdem_status fs = FEMDEM_OK;
+    if (sc->out_dir) {
+        while (sim->next_snapshot < sc->n_snapshots && sim->records[k].eps1 >= sc->snapshot_strain[sim->next_snapshot] - 1e-12) {
+            char tag[64];
+            snprintf(tag, sizeof tag, "eps%.4f", 100 * sc->snapshot_strain[sim->next_snapshot]);
+            fs = femdem_sim_snapshot(sim, tag, err);
+            if (fs) return fs;
+            sim->next_snapshot++;
+        }
+        fs = femdem_sim_write_global(sim, err);
+        if (!fs) fs = femdem__write_history(sim, err);
+        if (!fs && sc->checkpoint_every > 0 && (k % sc->checkpoint_every == 0 || k == sim->n_steps)) {
+            char path[4200];
+            if (femdem__path(path, sizeof path, sim, "checkpoint.bin")) return femdem__fail(err, FEMDEM_ERR_IO, "path too long");
+            fs = femdem_sim_checkpoint(sim, path, err);
+        }
+    }
+    return fs;
+}
+
+FEMDEM_API femdem_status femdem_sim_run(femdem_sim *sim, femdem_error *err)
+{
+    while (sim->step < sim->n_steps) {
+        femdem_status fs = femdem_sim_step(sim, err);
+        if (fs) return fs;
+    }
+    if (sim->scene.out_dir && sim->scene.plots) return femdem_sim_plot(sim, err);
+    return FEMDEM_OK;
+}
+
+/* ---- files ---- */
+
+FEMDEM_API femdem_status femdem_sim_write_global(const femdem_sim *sim, femdem_error *err)
+{
+    if (!sim->scene.out_dir) return FEMDEM_OK;
+    char path[4200], tmp[4300];
+    femdem__path(path, sizeof path, sim, "global.csv");
+    snprintf(tmp, sizeof tmp, "%s.tmp", path);
+    FILE *f = fopen(tmp, "w");
+    if (!f) return femdem__fail(err, FEMDEM_ERR_IO, "cannot write '%s'", tmp);
+    fprintf(f, "step,eps1,sigma1_eff,sigma3_eff,p_mean,N_g,newton_iters,converged,wall_s\n");
+    for (int k = 0; k <= sim->step; k++) {
+        const femdem_record *r = &sim->records[k];
+        fprintf(f, "%d,%.8g,%.8g,%.8g,%.8g,%.6g,%d,%d,%.3f\n", r->step, r->eps1, r->sigma1_eff, r->sigma3_eff, r->p_mean,
+                r->N_g, r->newton_iters, r->converged, r->wall_s);
+    }
+    if (fclose(f) || rename(tmp, path)) return femdem__fail(err, FEMDEM_ERR_IO, "error writing '%s'", path);
+    femdem__path(path, sizeof path, sim, "steps.csv");
+    snprintf(tmp, sizeof tmp, "%s.tmp", path);
+    f = fopen(tmp, "w");
+    if (!f) return femdem__fail(err, FEMDEM_ERR_IO, "cannot write '%s'", tmp);
+    fprintf(f, "step,eps1,res_force,res_flow,cuts,dem_s,assembly_s,solve_s\n");
+    for (int k = 1; k <= sim->step; k++) {
+        const femdem_record *r = &sim->records[k];
+        fprintf(f, "%d,%.8g,%.3g,%.3g,%d,%.4f,%.4f,%.4f\n", r->step, r->eps1, r->res_force, r->res_flow, r->cuts, r->time_dem,
+                r->time_assembly, r->time_solve);
+    }
+    if (fclose(f) || rename(tmp, path)) return femdem__fail(err, FEMDEM_ERR_IO, "error writing '%s'", path);
+    return FEMDEM_OK;
+}
+
+static int femdem__history_point(const femdem_sim *sim, int k)
+{
+    int g = sim->scene.history_points[k];
+    if (g == -1) {
+        /* the -1 entries name the weak points in turn */
+        int n_before = 0;
+        for (int j = 0; j < k; j++) n_before += sim->scene.history_points[j] == -1;
+        g = n_before < 2 ? sim->weak[n_before] : -1;
+    }
+    return g;
+}
+
+/* Appends this step's rows for the chosen points (rewritten whole after a resume). */
+static femdem_status femdem__write_history(const femdem_sim *sim, femdem_error *err)
+{
+    if (!sim->scene.out_dir || sim->scene.n_history == 0) return FEMDEM_OK;
+    char path[4200];
+    femdem__path(path, sizeof path, sim, "history.csv");
+    FILE *f = fopen(path, sim->step <= 1 ? "w" : "a");
+    if (!f) return femdem__fail(err, FEMDEM_ERR_IO, "cannot write '%s'", path);
+    if (sim->step <= 1) fprintf(f, "step,eps1,point,x,y,eps_q,eps_v,ratio,q,p_eff,p,N_l,theta,eta,v0,v1,gamma\n");
+    for (int k = 0; k < sim->scene.n_history; k++) {
+        int g = femdem__history_point(sim, k);
+        if (g < 0) continue;
+        femdem_point_measures o;
+        femdem_sim_measures(sim, g, &o);
+        fprintf(f, "%d,%.8g,%d,%.6g,%.6g,%.6g,%.6g,%.6g,%.6g,%.6g,%.6g,%.6g,%.6g,%.6g,%.8g,%.8g,%.6g\n", sim->step,
+                sim->records[sim->step].eps1, g, o.x, o.y, o.eps_q, o.eps_v, fabs(o.eps_v) > 0 ? o.eps_q / fabs(o.eps_v) : 0,
+                o.q, o.p_eff, o.p, o.N_l, o.theta, o.eta, o.v0, o.v1, o.gamma);
+    }
+    if (fclose(f)) return femdem__fail(err, FEMDEM_ERR_IO, "error writing '%s'", path);
+    return FEMDEM_OK;
+}
+
+#define FEMDEM__N_FIELDS 15
+static const char *femdem__field_names[FEMDEM__N_FIELDS] = { "N_l", "eps_q", "eps_v", "theta", "p", "dp", "vx", "vy",
+                                                             "deps_v", "q", "p_eff", "eta", "v0", "v1", "gamma" };
+
+FEMDEM_API femdem_status femdem_sim_snapshot(femdem_sim *sim, const char *tag, femdem_error *err)
+{
+    if (!sim->scene.out_dir) return FEMDEM_OK;
+    int np = sim->model.n_points;
+    double *vals = (double *)malloc(sizeof(double) * (size_t)np * FEMDEM__N_FIELDS);
+    if (!vals) return femdem__fail(err, FEMDEM_ERR_NO_MEMORY, "snapshot");
+    for (int g = 0; g < np; g++) {
+        femdem_point_measures o;
+        femdem_sim_measures(sim, g, &o);
+        double v[FEMDEM__N_FIELDS] = { o.N_l, o.eps_q, o.eps_v, o.theta, o.p, o.dp, o.vx, o.vy, o.deps_v, o.q, o.p_eff,
+                                       o.eta, o.v0, o.v1, o.gamma };
+        for (int k = 0; k < FEMDEM__N_FIELDS; k++) vals[(size_t)k * np + g] = v[k];
+    }
+    upfem_field fields[FEMDEM__N_FIELDS];
+    for (int k = 0; k < FEMDEM__N_FIELDS; k++) {
+        fields[k].name = femdem__field_names[k];
+        fields[k].n_comp = 1;
+        fields[k].values = vals + (size_t)k * np;
+    }
+    char name[128], path[4200];
+    upfem_error ue;
+    femdem_status fs = FEMDEM_OK;
+    snprintf(name, sizeof name, "snap_%s.vtk", tag);
+    femdem__path(path, sizeof path, sim, name);
+    if (upfem_write_vtk(&sim->model, path, FEMDEM__N_FIELDS, fields, &ue)) fs = femdem__fail(err, FEMDEM_ERR_IO, "%s", ue.message);
+    snprintf(name, sizeof name, "snap_%s.csv", tag);
+    femdem__path(path, sizeof path, sim, name);
+    if (!fs && upfem_write_points_csv(&sim->model, path, FEMDEM__N_FIELDS, fields, &ue))
+        fs = femdem__fail(err, FEMDEM_ERR_IO, "%s", ue.message);
+    /* quadrant polygons on the deformed mesh, for the contour maps */
+    snprintf(name, sizeof name, "snap_%s.quads", tag);
+    femdem__path(path, sizeof path, sim, name);
+    FILE *f = fs ? NULL : fopen(path, "w");
+    if (!fs && !f) fs = femdem__fail(err, FEMDEM_ERR_IO, "cannot write '%s'", path);
+    if (f) {
+        const upfem_mesh *mesh = &sim->mesh;
+        const double *u = sim->model.u;
+        fprintf(f, "# x y then the fields %s", femdem__field_names[0]);
+        for (int k = 1; k < FEMDEM__N_FIELDS; k++) fprintf(f, " %s", femdem__field_names[k]);
+        fprintf(f, "; each Gauss-point quadrant is a 2x2 block for gnuplot's pm3d\n");
+        for (int e = 0; e < mesh->n_elems; e++) {
+            const int *c = mesh->conn + 8 * e;
+            double cx = 0, cy = 0;
+            /* element centre of the Q8 map: -1/4 of the corners + 1/2 of the mid-sides */
+            for (int a = 0; a < 8; a++) {
+                double w = a < 4 ? -0.25 : 0.5;
+                cx += w * (mesh->xy[2 * c[a]] + u[2 * c[a]]);
+                cy += w * (mesh->xy[2 * c[a] + 1] + u[2 * c[a] + 1]);
+            }
+            for (int q = 0; q < 4; q++) {
+                int g = 4 * e + q;
+                int ids[4] = { c[q], c[4 + q], -1, c[4 + (q + 3) % 4] };
+                double px[4], py[4];
+                for (int k = 0; k < 4; k++) {
+                    if (ids[k] < 0) { px[k] = cx; py[k] = cy; }
+                    else { px[k] = mesh->xy[2 * ids[k]] + u[2 * ids[k]]; py[k] = mesh->xy[2 * ids[k] + 1] + u[2 * ids[k] + 1]; }
+                }
+                /* rows: (0, 1) then (3, 2) so the block is a grid */
+                const int order[2][2] = { { 0, 1 }, { 3, 2 } };
+                for (int r = 0; r < 2; r++) {
+                    for (int cc = 0; cc < 2; cc++) {
+                        int k = order[r][cc];
+                        fprintf(f, "%.8g %.8g", px[k], py[k]);
+                        for (int j = 0; j < FEMDEM__N_FIELDS; j++) fprintf(f, " %.6g", vals[(size_t)j * np + g]);
+                        fprintf(f, "\n");
+                    }
+                    fprintf(f, "\n");
+                }
+                fprintf(f, "\n");
+            }
+        }
+        if (fclose(f)) fs = femdem__fail(err, FEMDEM_ERR_IO, "error writing '%s'", path);
+    }
+    free(vals);
+    return fs;
+}
+
+/* ---- checkpoint ---- */
+
+#define FEMDEM__MAGIC 0x4b434446u /* "FDCK" */
+#define FEMDEM__CKPT_VERSION 1u
+
+static uint64_t femdem__fnv(uint64_t h, const void *data, size_t n)
+{
+    const unsigned char *p = (const unsigned char *)data;
+    for (size_t i = 0; i < n; i++) { h ^= p[i]; h *= 1099511628211ull; }
+    return h;
+}
+
+/* The scene's numbers that must match between the run that wrote a checkpoint and the
+   one that resumes it (file names and output options may differ). */
+static uint64_t femdem__scene_key(const femdem_scene *sc)
+{
+    double v[] = { sc->width, sc->height, (double)sc->nx, (double)sc->ny, sc->sigma3, (double)sc->condition,
+                   (double)sc->platens, sc->strain_rate, sc->dt, sc->final_strain, (double)sc->weak_points, sc->weak_factor,
+                   sc->weak_xy[0], sc->weak_xy[1], sc->weak_xy[2], sc->weak_xy[3], sc->fluid_bulk_modulus,
+                   sc->fluid_viscosity, sc->grain_diameter, sc->tortuosity, sc->rve.strain_per_step,
+                   (double)sc->rve.min_steps, (double)sc->rve.max_steps, (double)sc->rve.relax_steps, sc->rve.damping,
+                   sc->tol_force, sc->tol_flow, (double)sc->max_iterations, (double)sc->max_cuts,
+                   (double)sc->accept_unconverged };
+    return femdem__fnv(1469598103934665603ull, v, sizeof v);
+}
+
+typedef struct femdem__writer {
+    FILE *f;
+    uint64_t h;
+    int bad;
+} femdem__writer;
+
+static void femdem__put(femdem__writer *w, const void *p, size_t n)
+{
+    if (w->bad) return;
+    if (n && fwrite(p, 1, n, w->f) != n) w->bad = 1;
+    w->h = femdem__fnv(w->h, p, n);
+}
+
+FEMDEM_API femdem_status femdem_sim_checkpoint(const femdem_sim *sim, const char *path, femdem_error *err)
+{
+    char tmp[4300];
+    if (snprintf(tmp, sizeof tmp, "%s.tmp", path) >= (int)sizeof tmp) return femdem__fail(err, FEMDEM_ERR_IO, "path too long");
+    FILE *f = fopen(tmp, "wb");
+    if (!f) return femdem__fail(err, FEMDEM_ERR_IO, "cannot write '%s'", tmp);
+    femdem__writer w = { f, 1469598103934665603ull, 0 };
+    uint32_t hdr[4] = { FEMDEM__MAGIC, FEMDEM__CKPT_VERSION, (uint32_t)sim->model.n_points, (uint32_t)sim->n_steps };
+    uint64_t key = femdem__scene_key(&sim->scene);
+    femdem__put(&w, hdr, sizeof hdr);
+    femdem__put(&w, &key, sizeof key);
+    int ints[4] = { sim->step, sim->next_snapshot, sim->total_initial_contacts, 0 };
+    double wall = sim->wall_used + (femdem__now() - sim->wall_start);
+    femdem__put(&w, ints, sizeof ints);
+    femdem__put(&w, &wall, sizeof wall);
+    size_t np = (size_t)sim->model.n_points;
+    femdem__put(&w, sim->broken_prev, sizeof(int) * np);
+    femdem__put(&w, sim->eps_v_prev, sizeof(double) * np);
+    femdem__put(&w, sim->deps_v, sizeof(double) * np);
+    femdem__put(&w, sim->records, sizeof(femdem_record) * ((size_t)sim->n_steps + 1));
+    size_t msize = upfem_model_state_size(&sim->model);
+    void *mbuf = malloc(msize);
+    if (!mbuf) { fclose(f); remove(tmp); return femdem__fail(err, FEMDEM_ERR_NO_MEMORY, "checkpoint"); }
+    upfem_model_save(&sim->model, mbuf, msize, NULL);
+    uint64_t ms = msize;
+    femdem__put(&w, &ms, sizeof ms);
+    femdem__put(&w, mbuf, msize);
+    free(mbuf);
+    size_t cap = 0;
+    void *cbuf = NULL;
+    for (size_t g = 0; g < np && !w.bad; g++) {
+        size_t need = rve_cell_state_size(sim->cells.committed[g]);
+        if (need > cap) {
+            free(cbuf);
+            cap = need;
+            cbuf = malloc(cap);
+            if (!cbuf) { w.bad = 1; break; }
+        }
+        size_t got = 0;
+        if (rve_cell_save(sim->cells.committed[g], cbuf, cap, &got, NULL)) { w.bad = 1; break; }
+        uint64_t gs = got;
+        femdem__put(&w, &gs, sizeof gs);
+        femdem__put(&w, cbuf, got);
+    }
+    free(cbuf);
+    uint64_t h = w.h;
+    if (!w.bad && fwrite(&h, sizeof h, 1, f) != 1) w.bad = 1;
+    if (fclose(f) || w.bad || rename(tmp, path)) {
+        remove(tmp);
+        return femdem__fail(err, FEMDEM_ERR_IO, "error writing checkpoint '%s'", path);
+    }
+    return FEMDEM_OK;
+}
+
+static int femdem__get(FILE *f, uint64_t *h, void *p, size_t n)
+{
+    if (n && fread(p, 1, n, f) != n) return -1;
+    *h = femdem__fnv(*h, p, n);
+    return 0;
+}
+
+/* Reads a checkpoint into s (mesh already built): cells, records, per-point arrays and
+   the model (built here from the scene, then its state restored). */
+static femdem_status femdem__restore_checkpoint(femdem_sim *s, const char *path, femdem_error *err)
+{
+    FILE *f = fopen(path, "rb");
+    if (!f) return femdem__fail(err, FEMDEM_ERR_IO, "cannot open checkpoint '%s'", path);
+    femdem_status fs = FEMDEM_OK;
+    uint64_t h = 1469598103934665603ull;
+    uint32_t hdr[4];
+    uint64_t key;
+    void *buf = NULL;
+    int np = 4 * s->mesh.n_elems;
+    if (femdem__get(f, &h, hdr, sizeof hdr) || hdr[0] != FEMDEM__MAGIC) {
+        fs = femdem__fail(err, FEMDEM_ERR_BAD_FILE, "'%s' is not a femdem checkpoint", path);
+        goto done;
+    }
+    if (hdr[1] != FEMDEM__CKPT_VERSION) {
+        fs = femdem__fail(err, FEMDEM_ERR_BAD_FILE, "'%s': checkpoint version %u, this code reads %u", path, hdr[1], FEMDEM__CKPT_VERSION);
+        goto done;
+    }
+    if (femdem__get(f, &h, &key, sizeof key) || key != femdem__scene_key(&s->scene) || hdr[2] != (uint32_t)np ||
+        hdr[3] != (uint32_t)s->n_steps) {
+        fs = femdem__fail(err, FEMDEM_ERR_BAD_FILE, "'%s' was written by another scene", path);
+        goto done;
+    }
+    int ints[4];
+    double wall;
+    if (femdem__get(f, &h, ints, sizeof ints) || femdem__get(f, &h, &wall, sizeof wall) ||
+        femdem__get(f, &h, s->broken_prev, sizeof(int) * (size_t)np) ||
+        femdem__get(f, &h, s->eps_v_prev, sizeof(double) * (size_t)np) ||
+        femdem__get(f, &h, s->deps_v, sizeof(double) * (size_t)np) ||
+        femdem__get(f, &h, s->records, sizeof(femdem_record) * ((size_t)s->n_steps + 1))) {
+        fs = femdem__fail(err, FEMDEM_ERR_BAD_FILE, "'%s' is truncated", path);
+        goto done;
+    }
+    if (ints[0] < 0 || ints[0] > s->n_steps || ints[1] < 0 || ints[1] > FEMDEM_MAX_SNAPSHOTS) {
+        fs = femdem__fail(err, FEMDEM_ERR_BAD_FILE, "'%s': bad step counters", path);
+        goto done;
+    }
+    s->step = ints[0];
+    s->next_snapshot = ints[1];
+    s->total_initial_contacts = ints[2];
+    s->wall_used = wall;
+    uint64_t ms;
+    if (femdem__get(f, &h, &ms, sizeof ms) || ms > ((uint64_t)1 << 34)) {
+        fs = femdem__fail(err, FEMDEM_ERR_BAD_FILE, "'%s' is truncated", path);
+        goto done;
+    }
+    void *mbuf = malloc((size_t)ms + 1);
+    if (!mbuf) { fs = femdem__fail(err, FEMDEM_ERR_NO_MEMORY, "checkpoint"); goto done; }
+    if (femdem__get(f, &h, mbuf, (size_t)ms)) {
+        free(mbuf);
+        fs = femdem__fail(err, FEMDEM_ERR_BAD_FILE, "'%s' is truncated", path);
+        goto done;
+    }
+    /* cells: committed images; the prototype for the trial cells is each committed one */
+    femdem_cells *fc = &s->cells;
+    memset(fc, 0, sizeof *fc);
+    fc->n_points = np;
+    fc->opt = s->scene.rve;
+    fc->storage = (rve_cell *)calloc(2 * (size_t)np, sizeof(rve_cell));
+    fc->committed = (rve_cell **)calloc((size_t)np, sizeof(rve_cell *));
+    fc->trial = (rve_cell **)calloc((size_t)np, sizeof(rve_cell *));
+    fc->status = (int *)calloc((size_t)np, sizeof(int));
+    fc->message = (char (*)[256])calloc((size_t)np, 256);
+    fc->dem_steps = (long long *)calloc((size_t)np, sizeof(long long));
+    if (!fc->storage || !fc->committed || !fc->trial || !fc->status || !fc->message || !fc->dem_steps) {
+        free(mbuf);
+        fs = femdem__fail(err, FEMDEM_ERR_NO_MEMORY, "cells");
+        goto done;
+    }
+    size_t cap = 0;
+    for (int g = 0; g < np && !fs; g++) {
+        fc->committed[g] = &fc->storage[2 * g];
+        fc->trial[g] = &fc->storage[2 * g + 1];
+        uint64_t gs;
+        if (femdem__get(f, &h, &gs, sizeof gs) || gs > ((uint64_t)1 << 32)) {
+            fs = femdem__fail(err, FEMDEM_ERR_BAD_FILE, "'%s' is truncated", path);
+            break;
+        }
+        if (gs > cap) {
+            free(buf);
+            cap = (size_t)gs;
+            buf = malloc(cap);
+            if (!buf) { fs = femdem__fail(err, FEMDEM_ERR_NO_MEMORY, "checkpoint"); break; }
+        }
+        rve_error re;
+        if (femdem__get(f, &h, buf, (size_t)gs)) fs = femdem__fail(err, FEMDEM_ERR_BAD_FILE, "'%s' is truncated", path);
+        else if (rve_cell_restore(fc->committed[g], buf, (size_t)gs, &re) || rve_cell_copy(fc->trial[g], fc->committed[g], &re))
+            fs = femdem__fail(err, FEMDEM_ERR_BAD_FILE, "'%s': cell %d: %s", path, g, re.message);
+    }
+    uint64_t want = h, got_h;
+    if (!fs && (fread(&got_h, sizeof got_h, 1, f) != 1 || got_h != want))
+        fs = femdem__fail(err, FEMDEM_ERR_BAD_FILE, "'%s': checksum mismatch (damaged)", path);
+    if (!fs) {
+        /* the model from the scene, then its saved state */
+        const femdem_scene *sc = &s->scene;
+        upfem_params par;
+        upfem_params_default(&par);
+        par.dry = sc->condition == FEMDEM_DRY;
+        par.fluid_bulk_modulus = sc->fluid_bulk_modulus;
+        par.fluid_viscosity = sc->fluid_viscosity;
+        par.permeability_fn = upfem_kozeny_carman_fn;
+        par.permeability_user = s->kc;
+        s->kc[0] = sc->grain_diameter;
+        s->kc[1] = sc->tortuosity;
+        par.tol_force = sc->tol_force;
+        par.tol_flow = sc->tol_flow;
+        par.max_iterations = sc->max_iterations;
+        par.max_cuts = sc->max_cuts;
+        par.accept_unconverged = sc->accept_unconverged;
+        upfem_error ue;
+        if (upfem_model_init(&s->model, &s->mesh, &par, femdem_cells_material(fc), &ue))
+            fs = femdem__fail(err, FEMDEM_ERR_SOLVER, "model: %s", ue.message);
+        if (!fs) fs = femdem__boundary(s, err);
+        if (!fs && upfem_model_restore(&s->model, mbuf, (size_t)ms, &ue))
+            fs = femdem__fail(err, FEMDEM_ERR_BAD_FILE, "'%s': %s", path, ue.message);
+    }
+    free(mbuf);
+done:
+    free(buf);
+    fclose(f);
+    return fs;
+}
+
+/* ---- pictures ---- */
+
+static int femdem__have_gnuplot(void)
+{
+    return system("command -v gnuplot >/dev/null 2>&1") == 0;
+}
+
+FEMDEM_API femdem_status femdem_sim_plot(const femdem_sim *sim, femdem_error *err)
+{
+    if (!sim->scene.out_dir || !femdem__have_gnuplot()) return FEMDEM_OK;
+    char gp[4200], path[4200];
+    femdem__path(gp, sizeof gp, sim, "plots.gp");
+    FILE *f = fopen(gp, "w");
+    if (!f) return femdem__fail(err, FEMDEM_ERR_IO, "cannot write '%s'", gp);
+    const char *dir = sim->scene.out_dir;
+    int wet = sim->scene.condition != FEMDEM_DRY;
+    fprintf(f, "set terminal pngcairo size 900,%d font ',10'\nset datafile separator ','\n", wet ? 900 : 700);
+    fprintf(f, "set output '%s/global.png'\nset multiplot layout %d,1\nset grid\nset key top right\n", dir, wet ? 3 : 2);
+    fprintf(f, "set xlabel 'axial strain eps_1 (%%)'\n");
+    fprintf(f, "set ylabel \"sigma_1' (MPa)\"\nplot '%s/global.csv' using ($2*100):($3/1e6) every ::1 with lines lw 2 title \"sigma_1'\"\n", dir);
+    fprintf(f, "set ylabel 'N^g'\nplot '%s/global.csv' using ($2*100):6 every ::1 with impulses title 'N^g'\n", dir);
+    if (wet) fprintf(f, "set ylabel 'p (MPa)'\nplot '%s/global.csv' using ($2*100):($5/1e6) every ::1 with lines lw 2 title 'mean p'\n", dir);
+    fprintf(f, "unset multiplot\nset datafile separator whitespace\nunset grid\nunset xlabel\nunset ylabel\n");
+    /* contour maps of the snapshots */
+    static const char *maps[4] = { "N_l", "eps_q", "eps_v", "theta" };
+    static const int cols[4] = { 3, 4, 5, 6 };
+    for (int k = 0; k < sim->next_snapshot; k++) {
+        char tag[64];
+        snprintf(tag, sizeof tag, "eps%.4f", 100 * sim->scene.snapshot_strain[k]);
+        double aspect = sim->scene.height / sim->scene.width;
+        fprintf(f, "set output '%s/map_%s.png'\nset terminal pngcairo size 1200,%d font ',10'\n", dir, tag,
+                (int)(300 * aspect) + 120);
+        fprintf(f, "set multiplot layout 1,4 title 'axial strain %s %%'\nset pm3d map corners2color c1\nset size ratio -1\n"
+                   "unset key\nset palette rgbformulae 33,13,10\nunset xtics\nunset ytics\n", tag + 3);
+        for (int j = 0; j < 4; j++)
+            fprintf(f, "set title '%s'\nsplot '%s/snap_%s.quads' using 1:2:%d with pm3d\n", maps[j], dir, tag, cols[j]);
+        fprintf(f, "unset multiplot\nset xtics\nset ytics\nunset pm3d\nset size noratio\n");
+        if (wet) {
+            fprintf(f, "set output '%s/flux_%s.png'\nset terminal pngcairo size 600,%d font ',10'\n", dir, tag, (int)(500 * aspect) / 2 + 150);
+            fprintf(f, "set title 'dp (colour) and Darcy flux (arrows), axial strain %s %%'\nset size ratio -1\nset pm3d map corners2color c1\n"
+                       "set palette rgbformulae 33,13,10\nunset key\n", tag + 3);
+            /* arrows at the Gauss points, scaled to half an element at the largest flux */
+            double vmax = 0;
+            for (int g = 0; g < sim->model.n_points; g++) {
+                double v[2];
+                upfem_model_point_flux(&sim->model, g, v);
+                if (hypot(v[0], v[1]) > vmax) vmax = hypot(v[0], v[1]);
+            }
+            double scale = vmax > 0 ? 0.5 * sim->scene.width / sim->scene.nx / vmax : 0;
+            snprintf(path, sizeof path, "%s/snap_%s.csv", dir, tag);
+            fprintf(f, "set datafile separator ','\nset table '%s/flux_%s.dat'\nplot '%s' using 3:4:($12*%.17g):($13*%.17g) every ::1 with vectors\n"
+                       "unset table\nset datafile separator whitespace\n", dir, tag, path, scale, scale);
+            fprintf(f, "splot '%s/snap_%s.quads' using 1:2:8 with pm3d, '%s/flux_%s.dat' using 1:2:(0):3:4:(0) with vectors lc rgb 'black' head filled size screen 0.008,20\n",
+                    dir, tag, dir, tag);
+            fprintf(f, "unset pm3d\nset size noratio\n");
+        }
+    }
+    fclose(f);
+    char cmd[4400];
+    snprintf(cmd, sizeof cmd, "gnuplot '%s' 2>/dev/null", gp);
+    if (system(cmd) != 0) return femdem__fail(err, FEMDEM_ERR_IO, "gnuplot failed on '%s'", gp);
+    (void)path;
+    return FEMDEM_OK;
+}
+
+#endif /* FEMDEM_IMPLEMENTATION_DONE */
+#endif /* FEMDEM_IMPLEMENTATION */
+
+/* MIT License. Copyright (c) 2026 the femdem authors. See up_fem.h for the full text. */

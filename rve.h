@@ -2,7 +2,9 @@
 
    A periodic cell of bonded discs (the micro scale of a hierarchical FEMxDEM model,
    paper Section 2.2, Tables 1-2) that a caller deforms through its displacement
-   gradient and reads back as stress, tangent, porosity and damage measures.
+   gradient and reads back as stress, tangent, porosity and damage measures. One cell
+   sits at every Gauss point of femdem.h; it is small (about 170 kB of state for 750
+   discs), serial, copyable and deterministic.
 
    Usage
      In exactly one C file:   #define RVE_IMPLEMENTATION
@@ -15,27 +17,76 @@
    Conventions
      SI units (m, kg, s, Pa, N, N/m); angles in radians. 2D, x-y plane; indices 0-based.
      2x2 tensors are row-major: a[0]=a11, a[1]=a12, a[2]=a21, a[3]=a22.
-     Stress is TENSION-POSITIVE (continuum mechanics). The Love-Weber stress is
+     Stress is TENSION-POSITIVE (continuum mechanics), and so are strain and H. The
+     Love-Weber stress is
         sigma_ab = -(1/V) sum_contacts f_a l_b,   then symmetrised,
      with l the branch vector from disc i to disc j (periodic image included), f the
      force that i exerts on j, and V = A t the cell area times the out-of-plane
      thickness t. A compressive contact therefore contributes negative sigma.
      Displacement gradient H_ij = d u_i / d X_j relative to the cell's reference
      configuration (the cell matrix h_ref when the cell was prepared, imported or
-     re-referenced): h = (I + H) h_ref, F = I + H. The tangent is
+     re-referenced): h = (I + H) h_ref, F = I + H. An increment dH is applied linearly
+     in H over the chosen number of DEM steps; in each step every disc follows the
+     homogeneous map h_new h_old^-1 (its spin turns the discs too) plus its own
+     fluctuation velocity. The tangent is
         D[4*(2i+j) + (2k+l)] = d sigma_ij / d H_kl   (16 doubles, sigma symmetrised).
      Thickness t: discs are cylinders of length t. Mass m = rho pi r^2 t, rotational
-     inertia m r^2 / 2, and the stress divides the summed contact moments by A t.
-     The contact law itself (Table 1) is per contact, independent of t; so the cell's
-     stiffness and strength in Pa scale as 1/t (E t and UCS t, in N/m, are invariant).
+     inertia m r^2 / 2, and the stress divides the summed contact moments by A t. The
+     contact law (Table 1) is per contact and does not involve t, so stresses scale as
+     1/t: E t and UCS t (N/m) are properties of the packing, and t is the one knob that
+     sets E. The per-step dynamics do not depend on t either (m and dt^2 both scale
+     with t), so a run at strain per step s gives sigma t independent of t.
 
    Contact law (paper Table 1)
      k_n = E_c 2 r1 r2 / (r1 + r2), k_t = nu_c k_n. Normal force from the overlap,
-     F_n = k_n (r1 + r2 - d) (compression positive internally). Incremental shear force
-     F_t kept as a scalar along t = perp(n), so it turns with the contact frame.
+     F_n = k_n (r1 + r2 - d) (compression positive in rve_pair). Incremental shear
+     force F_t kept as a scalar along t = perp(n), so it turns with the contact frame;
+     its increment is t . (relative displacement of the contact points) with lever arms
+     to the middle of the overlap, so a rigid rotation shears nothing.
      Bond (until broken): tension allowed; breaks when -F_n > c min(r)^2 or
      |F_t| > c min(r)^2 + F_n tan(phi). Broken or never-bonded contacts are Coulomb,
-     |F_t| <= F_n tan(phi), no tension, removed when the discs part.
+     |F_t| <= F_n tan(phi), no tension, removed when the discs part. Contacts appear
+     when discs touch (never bonded then). No rolling resistance.
+
+   Dynamics
+     Leapfrog (explicit, half-step velocities) of the fluctuation velocities with local
+     non-viscous damping (each force component scaled by 1 - damping sign(f v));
+     dt = dt_safety sqrt(m_min / k_n,max), k_n,max = E_c r_max (the stiffest possible
+     contact), fixed for the cell's life. Default dt_safety 0.3: stable for the
+     six-neighbour lattice and the packings (energy test: no drift over 1e4 steps).
+     density_scaling multiplies every mass and inertia; with a fixed strain per step
+     it changes nothing (see Thickness), it only stretches simulated time.
+     Neighbours: a Verlet list (r_i + r_j + skin) built with a cell list in reduced
+     coordinates, rebuilt when fluctuation travel or the cell's own strain since the
+     last build could close the skin. Pairs are kept sorted by (i, j); forces are summed
+     in that order, so results do not depend on when rebuilds happen.
+     Blow-up: a non-finite stress or velocity, an overlap above overlap_limit (r1 + r2),
+     or an inverted cell returns RVE_ERR_DIVERGED with the step and the quantity.
+
+   Packing (rve_cell_prepare, deterministic from params.seed)
+     n_particles discs with radii uniform in [radius_min, radius_max] and n_large discs
+     of large_factor times the mean radius, placed at random in a square periodic gas;
+     frictionless (packing_friction) compaction by the stress servo to packing_pressure
+     until the unbalanced force is below 0.05; bonds on every contact; removal of the
+     large discs and of the rattlers (no contact); isotropic confinement to
+     params.confinement; reference state set. The geometry up to the removal is built at
+     a fixed 10 mm thickness so that a seed gives the same packing whatever t is.
+     Default (seed 5, 800 + 16 discs): 752 discs, porosity 0.323 at 40 MPa, coordination
+     3.66, about 2 s. With t = 7.35 mm its unconfined compression gives E = 11.1 GPa
+     (Table 2: 11.0) and UCS = 40 MPa (Table 2: 24.9). UCS is a prediction, not tuned:
+     a bond fails at a contact strain near c / (2 E_c) = 3.6e-3, which fixes
+     UCS / E near 3.6e-3 whatever t is; the paper's 2.3e-3 must come from a detail it
+     does not state. Seeds scatter: E t over seeds 1-8 ranges 4.4e7-9.4e7 N/m (median
+     8.2e7); seed 5, the default, gives 8.16e7 and porosity 0.323.
+
+   Tangent
+     rve_cell_tangent is the affine contact tangent: the exact derivative of the Love-
+     Weber stress when all discs follow an affine motion (with its spin) and every
+     contact responds with its springs k_n, k_t (bonded, frictional and sliding alike,
+     tangential direction perp(n)), including the geometric terms of the present forces
+     (turning frame, stretched branch vector, changed volume). It matches a finite
+     difference of the stress to 1e-8 when no contact slides. It is stiffer than the
+     relaxed response of the cell: about 2.2x for the default cell's Young's modulus.
 
    Errors
      Every call that can fail returns rve_status (RVE_OK = 0) and fills the optional
@@ -47,10 +98,14 @@
    Memory
      rve_cell is a plain struct the caller owns. rve_cell_prepare / _init_discs /
      _import / _copy / _restore allocate its arrays (RVE_MALLOC) once; stepping
-     allocates nothing, except that the contact array grows between two steps when a
+     allocates nothing, except that the pair list grows between two steps when a
      neighbour-list rebuild needs more room (high-water mark in rve_info). rve_cell_free
      releases everything and is harmless on a zeroed struct. Zero the struct
-     (rve_cell c = {0};) before its first use.
+     (rve_cell c = {0};) before its first use. About 0.35 MB per 750-disc cell.
+     Pointer arguments are borrowed for the call (arrays are copied into the cell); the
+     log callback and its user pointer are kept by the cell but are not part of images.
+     Save/restore images (Newton rollback, checkpoints, files) carry a magic word,
+     version, sizes and a checksum; anything else is RVE_ERR_BAD_FILE.
 
    Threads
      No global state. One cell is used by one thread at a time; different cells may be
@@ -62,14 +117,19 @@
                          malloc/free)
      RVE_ASSERT(x)       internal invariant check (default assert; off under NDEBUG)
 
-   Example
+   Example (femdem's use: one committed image per Gauss point, trial from it)
      rve_params p; rve_params_default(&p);
      rve_cell c = {0}; rve_error e;
      if (rve_cell_prepare(&c, &p, &e)) { fprintf(stderr, "%s\n", e.message); return 1; }
+     size_t n; rve_cell_save(&c, NULL, 0, &n, NULL);
+     void *committed = malloc(n); rve_cell_save(&c, committed, n, &n, NULL);
      double dH[4] = {0, 0, 0, -1e-4};                // 0.01 % axial compression
+     rve_cell_restore(&c, committed, n, &e);          // Newton trial from the commit
      rve_cell_deform(&c, dH, rve_steps_for_increment(dH), &e);
-     rve_info in; rve_cell_info(&c, &in);             // in.stress[3] < 0: compression
-     rve_cell_free(&c);
+     double sig[4], D[16]; rve_cell_stress(&c, sig); rve_cell_tangent(&c, D);
+     rve_cell_save(&c, committed, n, &n, NULL);       // converged: commit (size may change:
+                                                      // query rve_cell_state_size first)
+     rve_cell_free(&c); free(committed);
 */
 #ifndef RVE_H_INCLUDED
 #define RVE_H_INCLUDED
@@ -83,7 +143,11 @@
 #include <stdint.h>
 
 #ifdef RVE_STATIC
+#if defined(__GNUC__) || defined(__clang__)
+#define RVE_API static __attribute__((unused)) /* a user calls only some of them */
+#else
 #define RVE_API static
+#endif
 #else
 #define RVE_API extern
 #endif
@@ -130,23 +194,28 @@ typedef struct rve_params {
     double stiffness_ratio;   /* nu_c = k_t / k_n (1.0), >= 0 */
     double cohesion;          /* Pa, c (6.8e9): bond limits c min(r)^2, >= 0 (0 = no bonds) */
     double cohesion_factor;   /* multiplies c for a weak cell (1; paper's weak points 0.8), >= 0 */
-    double thickness;         /* m, out-of-plane length t of the discs (see Conventions), > 0 */
+    double thickness;         /* m, out-of-plane length t of the discs (7.35e-3: gives the default
+                                 cell E = 11.0 GPa of Table 2; see Conventions), > 0 */
     /* dynamics */
-    double damping;           /* local non-viscous damping coefficient, [0, 1) (0 = none) */
-    double dt_safety;         /* dt = dt_safety sqrt(m_min / k_n,max), (0, 1] */
+    double damping;           /* local non-viscous damping coefficient, [0, 1) (0.2; 0 = none) */
+    double dt_safety;         /* dt = dt_safety sqrt(m_min / k_n,max), (0, 1] (0.3) */
     double density_scaling;   /* factor >= 1 on all masses and inertias (1 = real inertia) */
     double skin;              /* m, neighbour-list skin (0 = 0.1 radius_max), >= 0 */
-    double overlap_limit;     /* overlap / (r1 + r2) above which the cell counts as blown up */
+    double overlap_limit;     /* overlap / (r1 + r2) above which the cell counts as blown up (0.1) */
     /* packing recipe (rve_cell_prepare) */
-    uint64_t seed;            /* random seed: same seed, same bytes */
-    int n_particles;          /* standard discs inserted before rattler removal, >= 2 */
-    int n_large;              /* pre-inserted large discs, removed after bonding, >= 0 */
-    double large_factor;      /* large radius / mean standard radius, >= 1 */
-    double packing_friction;  /* rad, friction while compacting (0: frictionless) */
-    double packing_pressure;  /* Pa, isotropic pressure of the frictionless compaction, > 0 */
-    double confinement;       /* Pa, final isotropic pressure (compression positive), >= 0 */
-    double gas_porosity;      /* porosity of the random initial gas, (0.45, 0.95) */
-    int max_steps;            /* step budget of each preparation stage, > 0 */
+    uint64_t seed;            /* random seed: same seed, same bytes (5: porosity 0.323, 752 discs) */
+    int n_particles;          /* standard discs inserted before rattler removal, >= 2 (800: about
+                                 750 remain) */
+    int n_large;              /* pre-inserted large discs, removed after bonding, >= 0 (16) */
+    double large_factor;      /* large radius / mean standard radius, >= 1 (3) */
+    double packing_friction;  /* rad, friction while compacting (0: frictionless; with 35 deg the
+                                 bonded network comes out nearly floppy) */
+    double packing_pressure;  /* Pa, isotropic pressure of the compaction (1e6, at the fixed 10 mm
+                                 packing thickness), > 0 */
+    double confinement;       /* Pa, final isotropic pressure, compression positive (40e6, Fig. 2b;
+                                 0 = none), >= 0 */
+    double gas_porosity;      /* porosity of the random initial gas, (0.45, 0.95) (0.6) */
+    int max_steps;            /* step budget of each preparation stage, > 0 (400000) */
     rve_log_fn log;           /* progress messages, may be NULL (borrowed) */
     void *log_user;           /* passed to log (borrowed) */
 } rve_params;
@@ -182,7 +251,7 @@ typedef struct rve_core {
     double sigma_raw[4];      /* Pa, unsymmetrised Love-Weber stress of the last step */
     double solid_area;        /* m^2, sum of pi r^2 */
     double rmax;              /* m, largest radius present */
-    double max_overlap;       /* largest overlap / (r1 + r2) of the last step */
+    double max_overlap;       /* m, largest overlap beyond overlap_limit (r1 + r2) of the last step; <= 0 when none */
     double kn_max;            /* N/m, stiffest possible contact (time step) */
     double time;              /* s, simulated time since the reference state */
     long long steps;          /* DEM steps since the reference state */
@@ -225,7 +294,8 @@ typedef struct rve_info {
     double F[4];              /* deformation gradient I + H */
     double porosity;          /* areal porosity 1 - sum(pi r^2) / A */
     double coordination;      /* 2 contacts / discs */
-    double mean_rotation;     /* rad, mean disc rotation since the reference state */
+    double mean_rotation;     /* rad, mean disc rotation since the reference state (the
+                                 continuum spin of the imposed H included) */
     double mean_abs_rotation; /* rad, mean |rotation| */
     double unbalanced;        /* mean |resultant on a disc| / mean |contact force| */
     double kinetic_energy;    /* J, fluctuation kinetic energy (translation + rotation) */
@@ -273,7 +343,9 @@ RVE_API rve_status rve_cell_init_discs(rve_cell *cell, const rve_params *p, cons
    thickness > 0 overrides the file's thickness. */
 RVE_API rve_status rve_cell_import(rve_cell *cell, const rve_params *p, const char *path,
                                    double thickness, rve_error *err);
-/* Deep copy of src into dst (dst freed first when it held a cell). */
+/* Deep copy of src into dst. When dst already holds a cell with the same number of discs
+   and room for src's pairs, its arrays are reused (no allocation: a Newton trial copied
+   from the committed cell costs one memcpy); otherwise dst is reallocated. */
 RVE_API rve_status rve_cell_copy(rve_cell *dst, const rve_cell *src, rve_error *err);
 RVE_API void rve_cell_free(rve_cell *cell);
 
@@ -293,6 +365,13 @@ RVE_API void rve_cell_set_at_rest(rve_cell *cell);
 RVE_API void rve_cell_set_reference(rve_cell *cell);
 /* Change the damping coefficient, [0, 1). */
 RVE_API rve_status rve_cell_set_damping(rve_cell *cell, double damping, rve_error *err);
+/* Weak cell: multiply the cohesion factor (and every bond strength c min(r)^2) by
+   factor, e.g. 0.8 for the paper's weak points. Bonds above their new strength break
+   at the next step. */
+RVE_API rve_status rve_cell_scale_cohesion(rve_cell *cell, double factor, rve_error *err);
+/* Step with H held until the unbalanced-force ratio is below tol (checked every 100
+   steps), at most max_steps. RVE_ERR_NOT_CONVERGED when the budget runs out. */
+RVE_API rve_status rve_cell_relax(rve_cell *cell, double tol, int max_steps, rve_error *err);
 
 /* ---- query ------------------------------------------------------------------------- */
 RVE_API void rve_cell_info(const rve_cell *cell, rve_info *out);
@@ -354,6 +433,7 @@ RVE_API rve_status rve_cell_load_file(rve_cell *cell, const char *path, rve_erro
 #define RVE__PI 3.14159265358979323846
 #define RVE__MAGIC 0x3145565244454d46ull /* "FMDERVE1" little-endian */
 #define RVE__IMAGE_VERSION 1u
+#define RVE__PREP_THICKNESS 1e-2 /* m, thickness of the packing stages of rve_cell_prepare */
 
 static const char *const rve__status_names[] = {
 #define RVE__NAME(name, text) #name ": " text,
@@ -437,14 +517,14 @@ RVE_API void rve_params_default(rve_params *p)
     p->stiffness_ratio = 1.0;
     p->cohesion = 6.8e9;
     p->cohesion_factor = 1.0;
-    p->thickness = 8.0e-3;
+    p->thickness = 7.35e-3;
     p->damping = 0.2;
     p->dt_safety = 0.3;
     p->density_scaling = 1.0;
     p->skin = 0.0;
     p->overlap_limit = 0.1;
-    p->seed = 1;
-    p->n_particles = 788;
+    p->seed = 5;
+    p->n_particles = 800;
     p->n_large = 16;
     p->large_factor = 3.0;
     p->packing_friction = 0.0;
@@ -733,6 +813,9 @@ static rve_status rve__rebuild(rve_cell *c, rve_error *err)
         }
     }
     if (extra) qsort(c->pair_tmp, (size_t)m, sizeof(rve_pair), rve__pair_cmp);
+#ifndef NDEBUG
+    for (int k = 1; k < m; k++) RVE_ASSERT(rve__pair_cmp(&c->pair_tmp[k - 1], &c->pair_tmp[k]) < 0);
+#endif
     rve_pair *t = c->pair; c->pair = c->pair_tmp; c->pair_tmp = t;
     c->s.n_pairs = m;
     if (m > c->s.pair_high) c->s.pair_high = m;
@@ -770,7 +853,8 @@ static void rve__forces(rve_cell *c, const double A[4], double wa)
     const double *h = c->s.h, dt = c->s.dt, tanphi = c->s.tanphi;
     const double *x = c->x, *y = c->y, *r = c->r, *vx = c->vx, *vy = c->vy, *om = c->om;
     double *fx = c->fx, *fy = c->fy, *tq = c->tq;
-    double s0 = 0, s1 = 0, s2 = 0, s3 = 0, ovmax = 0;
+    const double olim = c->s.params.overlap_limit;
+    double s0 = 0, s1 = 0, s2 = 0, s3 = 0, ovmax = -INFINITY;
     int broken = 0;
     memset(fx, 0, sizeof(double) * (size_t)n);
     memset(fy, 0, sizeof(double) * (size_t)n);
@@ -818,8 +902,8 @@ static void rve__forces(rve_cell *c, const double A[4], double wa)
         fxi -= fjx; fyi -= fjy; tqi -= ai * fs;
         fx[j] += fjx; fy[j] += fjy; tq[j] -= aj * fs;
         s0 -= fjx * lx; s1 -= fjx * ly; s2 -= fjy * lx; s3 -= fjy * ly;
-        const double ovr = ov / R;
-        if (ovr > ovmax) ovmax = ovr;
+        const double ovx = ov - olim * R; /* no division in the hot loop */
+        if (ovx > ovmax) ovmax = ovx;
     }
     if (np > 0) { fx[icur] += fxi; fy[icur] += fyi; tq[icur] += tqi; }
     const double V = fabs(rve__det2(h)) * c->s.params.thickness;
@@ -876,6 +960,19 @@ static void rve__servo_stiffness(const rve_cell *c, double K[4])
     }
     double V = fabs(rve__det2(h)) * c->s.params.thickness;
     K[0] = k0 / V; K[3] = k3 / V; K[1] = K[2] = 2.0 * k1 / V;
+}
+
+/* Largest overlap / (r1 + r2) over the contacts (from F_n = k_n overlap). */
+static double rve__max_overlap(const rve_cell *c)
+{
+    double m = 0;
+    for (int k = 0; k < c->s.n_pairs; k++) {
+        const rve_pair *q = &c->pair[k];
+        if (!q->state || !(q->kn > 0)) continue;
+        double o = q->fn / q->kn / (c->r[q->i] + c->r[q->j]);
+        if (o > m) m = o;
+    }
+    return m;
 }
 
 typedef struct rve__drive {
@@ -953,8 +1050,8 @@ static rve_status rve__run(rve_cell *c, const rve__drive *dv, int n_steps, rve_e
         const double *sg = c->s.sigma_raw;
         if (!isfinite(vs) || !isfinite(sg[0] + sg[1] + sg[2] + sg[3]))
             return rve__fail(err, RVE_ERR_DIVERGED, "step %lld: non-finite %s", c->s.steps, isfinite(vs) ? "stress" : "disc velocity");
-        if (c->s.max_overlap > c->s.params.overlap_limit)
-            return rve__fail(err, RVE_ERR_DIVERGED, "step %lld: overlap %.3g of r1 + r2 exceeds params.overlap_limit = %.3g", c->s.steps, c->s.max_overlap, c->s.params.overlap_limit);
+        if (c->s.max_overlap > 0)
+            return rve__fail(err, RVE_ERR_DIVERGED, "step %lld: overlap %.3g of r1 + r2 exceeds params.overlap_limit = %.3g", c->s.steps, rve__max_overlap(c), c->s.params.overlap_limit);
     }
     return RVE_OK;
 }
@@ -1042,6 +1139,33 @@ RVE_API rve_status rve_cell_set_damping(rve_cell *cell, double damping, rve_erro
     return RVE_OK;
 }
 
+RVE_API rve_status rve_cell_scale_cohesion(rve_cell *cell, double factor, rve_error *err)
+{
+    rve_status st = rve__check_cell(cell, err);
+    if (st) return st;
+    RVE__REQ(isfinite(factor) && factor >= 0, "cohesion scale factor = %g: must be finite and >= 0", factor);
+    cell->s.params.cohesion_factor *= factor;
+    for (int k = 0; k < cell->s.n_pairs; k++) rve__pair_constants(cell, &cell->pair[k]);
+    return RVE_OK;
+}
+
+RVE_API rve_status rve_cell_relax(rve_cell *cell, double tol, int max_steps, rve_error *err)
+{
+    rve_status st = rve__check_cell(cell, err);
+    if (st) return st;
+    RVE__REQ(isfinite(tol) && tol > 0, "relax: tol = %g: must be finite and > 0", tol);
+    RVE__REQ(max_steps >= 0, "relax: max_steps = %d: must be >= 0", max_steps);
+    const double zero[4] = { 0, 0, 0, 0 };
+    for (int done = 0; done < max_steps; done += 100) {
+        int m = max_steps - done < 100 ? max_steps - done : 100;
+        if ((st = rve_cell_deform(cell, zero, m, err))) return st;
+        rve_info in;
+        rve_cell_info(cell, &in);
+        if (in.unbalanced < tol) return RVE_OK;
+    }
+    return rve__fail(err, RVE_ERR_NOT_CONVERGED, "relax: unbalanced force above %g after %d steps", tol, max_steps);
+}
+
 /* ---- queries ------------------------------------------------------------------------- */
 RVE_API void rve_cell_stress(const rve_cell *cell, double sigma[4])
 {
@@ -1079,7 +1203,7 @@ RVE_API void rve_cell_info(const rve_cell *cell, rve_info *out)
     out->kinetic_energy = ke;
     out->unbalanced = (fcon > 0 && out->n_contacts > 0) ? (fres / c->s.n) / (fcon / out->n_contacts) : 0;
     out->dt = c->s.dt;
-    out->max_overlap = c->s.max_overlap;
+    out->max_overlap = rve__max_overlap(c);
     out->n_broken = c->s.n_broken;
     out->n_initial_contacts = c->s.n_initial_contacts;
     out->n_pairs = c->s.n_pairs;
@@ -1094,7 +1218,7 @@ RVE_API void rve_cell_tangent(const rve_cell *cell, double D[16])
 {
     const rve_cell *c = cell;
     const double *h = c->s.h;
-    double DG[16] = { 0 }, sig[4];
+    double DG[16] = { 0 };
     const double V = fabs(rve__det2(h)) * c->s.params.thickness;
     for (int k = 0; k < c->s.n_pairs; k++) {
         const rve_pair *q = &c->pair[k];
@@ -1125,7 +1249,6 @@ RVE_API void rve_cell_tangent(const rve_cell *cell, double D[16])
         DG[4 * ab + 0] -= c->s.sigma_raw[ab];
         DG[4 * ab + 3] -= c->s.sigma_raw[ab];
     }
-    (void)sig;
     /* symmetrise in (a, b) and chain G = dH F^-1: d/dH_km = sum_l d/dG_kl Finv_ml */
     double F[4] = { 1 + c->s.H[0], c->s.H[1], c->s.H[2], 1 + c->s.H[3] }, Fi[4];
     rve__inv2(F, Fi);
@@ -1249,7 +1372,12 @@ static rve_status rve__setup(rve_cell *t, const rve_params *p, const double h[4]
     }
     t->s.n_pairs = u;
     rve_status st = rve__rebuild(t, err);
-    if (st) return st == RVE_ERR_DIVERGED ? rve__fail(err, RVE_ERR_BAD_ARG, "%s", err ? err->message : "cell too small") : st;
+    if (st == RVE_ERR_DIVERGED) {
+        /* at construction a too-small cell is the caller's argument, not a blow-up */
+        if (err) err->code = RVE_ERR_BAD_ARG;
+        return RVE_ERR_BAD_ARG;
+    }
+    if (st) return st;
     rve__refresh(t);
     rve_cell_set_reference(t);
     return RVE_OK;
@@ -1297,9 +1425,19 @@ RVE_API rve_status rve_cell_copy(rve_cell *dst, const rve_cell *src, rve_error *
     RVE__REQ(dst && src, "copy: NULL pointer");
     if (dst == src) return RVE_OK;
     if ((st = rve__check_cell(src, err))) return st;
+    if (dst->block && dst->s.n == src->s.n && dst->pair_cap >= src->s.n_pairs) {
+        dst->s = src->s;
+        memcpy(dst->block, src->block, sizeof(double) * RVE__DISC_ARRAYS * (size_t)src->s.n);
+        memcpy(dst->pair, src->pair, sizeof(rve_pair) * (size_t)src->s.n_pairs);
+        dst->log = src->log;
+        dst->log_user = src->log_user;
+        return RVE_OK;
+    }
     rve_cell t;
     memset(&t, 0, sizeof t);
-    if ((st = rve__alloc(&t, src->s.n, src->pair_cap, err))) return st;
+    /* room for a quarter more pairs; the list grows between steps if it needs more */
+    int cap = src->s.n_pairs + src->s.n_pairs / 4 + 16;
+    if ((st = rve__alloc(&t, src->s.n, cap, err))) return st;
     t.s = src->s;
     memcpy(t.block, src->block, sizeof(double) * RVE__DISC_ARRAYS * (size_t)src->s.n);
     memcpy(t.pair, src->pair, sizeof(rve_pair) * (size_t)src->s.n_pairs);
@@ -1397,7 +1535,14 @@ RVE_API rve_status rve_cell_restore(rve_cell *cell, const void *buf, size_t size
     memcpy(&core, b + sizeof hd, sizeof core);
     if (core.n != hd.n || core.n_pairs != hd.n_pairs) return rve__fail(err, RVE_ERR_BAD_FILE, "image: core sizes disagree with the header");
     rve_status st;
-    if ((st = rve_params_check(&core.params, err))) return rve__fail(err, RVE_ERR_BAD_FILE, "image: stored parameters invalid (%s)", err ? err->message : "");
+    if ((st = rve_params_check(&core.params, err))) {
+        if (err) {
+            char m[256];
+            memcpy(m, err->message, sizeof m);
+            rve__fail(err, RVE_ERR_BAD_FILE, "image: stored parameters invalid (%.200s)", m);
+        }
+        return RVE_ERR_BAD_FILE;
+    }
     const unsigned char *disc = b + sizeof hd + sizeof core;
     const unsigned char *pairs = disc + sizeof(double) * RVE__DISC_ARRAYS * (size_t)hd.n;
     if (cell->block && cell->s.n == hd.n && cell->pair_cap >= hd.n_pairs) {
@@ -1668,6 +1813,9 @@ RVE_API rve_status rve_cell_prepare(rve_cell *cell, const rve_params *p, rve_err
     rve_params q = *p;
     q.radius_max = rl > p->radius_max ? rl : p->radius_max;
     q.damping = p->damping > 0.5 ? p->damping : 0.5; /* faster settling while preparing */
+    /* the geometry (gas, compaction, bonding, removal) is built at a fixed thickness so
+       that a seed gives the same packing whatever t is; t enters at the confinement */
+    q.thickness = RVE__PREP_THICKNESS;
     st = rve__setup(&t, &q, h, n, x, y, r, 0, NULL, NULL, NULL, tan(p->packing_friction), err);
     RVE_FREE(buf);
     if (st) { rve_cell_free(&t); return st; }
@@ -1706,6 +1854,8 @@ RVE_API rve_status rve_cell_prepare(rve_cell *cell, const rve_params *p, rve_err
     RVE_FREE(cnt);
     if (st) { rve_cell_free(&t); return st; }
     t.s.params.radius_max = p->radius_max;
+    t.s.params.thickness = p->thickness;
+    rve__masses(&t);
     rve__log(&t, "prepare: removed %d large discs and %d rattlers, %d discs left, porosity %.4f", nl, n_rattlers, t.s.n, rve_cell_porosity(&t));
     /* 4. isotropic confinement of the bonded skeleton */
     rve__refresh(&t);
@@ -1714,7 +1864,12 @@ RVE_API rve_status rve_cell_prepare(rve_cell *cell, const rve_params *p, rve_err
     if (st) { rve_cell_free(&t); return st; }
     t.s.params.damping = p->damping;
     rve_cell_set_reference(&t);
-    rve__commit(cell, &t);
+    rve_cell out;
+    memset(&out, 0, sizeof out);
+    st = rve_cell_copy(&out, &t, err); /* compact arrays for the final size */
+    rve_cell_free(&t);
+    if (st) return st;
+    rve__commit(cell, &out);
     return RVE_OK;
 }
 

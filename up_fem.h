@@ -162,6 +162,11 @@ typedef struct upfem_params {
     double tol_flow;        /* relative flow residual, > 0; default 1e-8 */
     double tol_correction;  /* relative last correction per field, 0 = not checked; default 0 */
     int max_cuts;           /* step halvings before giving up, >= 0; default 6 */
+    int accept_unconverged; /* 1: a sub-step still unconverged after max_cuts halvings is
+                               committed at its best iterate (smallest residual) and
+                               counted in step_info.unconverged, instead of an error; for
+                               materials whose response is not smooth (a DEM cell whose
+                               bonds break). Default 0 */
     upfem_log_fn log;       /* progress messages, or NULL for silence */
     void *log_user;
 } upfem_params;
@@ -172,6 +177,7 @@ typedef struct upfem_step_info {
     int iterations;         /* Newton iterations over all tries and sub-steps */
     int substeps;           /* sub-steps committed */
     int cuts;               /* halvings made */
+    int unconverged;        /* sub-steps committed unconverged (accept_unconverged) */
     double res_force;       /* last relative force residual */
     double res_flow;        /* last relative flow residual (0 when dry) */
     double corr_u, corr_p;  /* last relative corrections */
@@ -225,7 +231,7 @@ typedef struct upfem_model {
     upfem_step_info last;
     /* scratch, sized at init or at renumbering */
     double *u_trial, *p_trial, *u_start, *p_start;
-    double *stress_trial, *tangent_trial, *porosity_trial, *grad_du, *presc;
+    double *stress_trial, *tangent_trial, *porosity_trial, *grad_du, *presc, *u_best, *p_best;
     double *res, *res_terms, *ext, *sol, *mat_a;
     int *ipiv;
     size_t mat_size;
@@ -326,6 +332,9 @@ UP_FEM_API void upfem_model_point_flux(const upfem_model *model, int point, doub
 UP_FEM_API double upfem_model_point_permeability(const upfem_model *model, int point);
 /* Internal minus external force on a dof (the reaction where it is prescribed), N. */
 UP_FEM_API double upfem_model_reaction(const upfem_model *model, int node, int comp);
+/* Recompute the reactions of the committed state under the present loads (they are
+   otherwise those of the last Newton iteration); e.g. after changing loads or restoring. */
+UP_FEM_API void upfem_model_update_reactions(upfem_model *model);
 /* Sum of the reactions of a tie's members (N); for a force-loaded tie this is ~0. */
 UP_FEM_API double upfem_model_tie_reaction(const upfem_model *model, int tie_id);
 UP_FEM_API double upfem_model_tie_value(const upfem_model *model, int tie_id);
@@ -768,6 +777,8 @@ UP_FEM_API upfem_status upfem_params_check(const upfem_params *par, upfem_error 
     UP_FEM__REQ(isfinite(par->tol_correction) && par->tol_correction >= 0, "tol_correction",
                 par->tol_correction, "must be >= 0");
     UP_FEM__REQ(par->max_cuts >= 0 && par->max_cuts <= 30, "max_cuts", par->max_cuts, "must be in [0, 30]");
+    UP_FEM__REQ(par->accept_unconverged == 0 || par->accept_unconverged == 1, "accept_unconverged",
+                par->accept_unconverged, "must be 0 or 1");
 #undef UP_FEM__REQ
     return UPFEM_OK;
 }
@@ -880,6 +891,7 @@ UP_FEM_API void upfem_model_free(upfem_model *m)
                       m->point_w, m->point_N, m->point_dN, m->point_Np, m->point_dNp, m->target,
                       m->f_reaction, m->u_trial, m->p_trial, m->u_start, m->p_start,
                       m->stress_trial, m->tangent_trial, m->porosity_trial, m->grad_du, m->presc,
+                      m->u_best, m->p_best,
                       m->res, m->res_terms,
                       m->ext, m->sol, m->mat_a };
     for (size_t i = 0; i < sizeof dbl / sizeof dbl[0]; i++) UP_FEM_FREE(dbl[i]);
@@ -1077,6 +1089,8 @@ UP_FEM_API upfem_status upfem_model_init(upfem_model *model, const upfem_mesh *m
     UP_FEM__ALLOC(m.tangent, 16 * (size_t)np, double);
     UP_FEM__ALLOC(m.tangent_trial, 16 * (size_t)np, double);
     UP_FEM__ALLOC(m.presc, n3, double);
+    UP_FEM__ALLOC(m.u_best, 2 * (size_t)nn, double);
+    UP_FEM__ALLOC(m.p_best, nn, double);
     UP_FEM__ALLOC(m.point_xy, 2 * (size_t)np, double);
     UP_FEM__ALLOC(m.point_w, np, double);
     UP_FEM__ALLOC(m.point_N, 8 * (size_t)np, double);
@@ -1472,9 +1486,8 @@ static void upfem__external(upfem_model *m, double f, double *ext)
    R + K presc: the predictor that spreads a prescribed boundary motion over the mesh
    before any material point sees it. */
 static void upfem__assemble(upfem_model *m, double dt, const double *stress, const double *tangent,
-                            const double *presc)
+                            const double *presc, int want_matrix)
 {
-    const int want_matrix = 1;
     const upfem_mesh *mesh = m->mesh;
     const upfem_params *par = &m->par;
     size_t n3 = 3 * (size_t)m->n_nodes;
@@ -1559,7 +1572,7 @@ static void upfem__assemble(upfem_model *m, double dt, const double *stress, con
                     r2[16 + b] += w * Np[b] * S * adpg;
                     r3[16 + b] += w * dt * kap * aflow;
                 }
-                if (want_matrix) {
+                if (want_matrix || presc) {
                     for (int a = 0; a < 8; a++)
                         for (int i = 0; i < 2; i++)
                             for (int b = 0; b < 4; b++) {
@@ -1573,7 +1586,7 @@ static void upfem__assemble(upfem_model *m, double dt, const double *stress, con
                                                         theta * dt * kap * (dNp[2 * b] * dNp[2 * c] + dNp[2 * b + 1] * dNp[2 * c + 1]));
                 }
             }
-            if (want_matrix) {
+            if (want_matrix || presc) {
                 /* K[(a,i),(b,k)] = w dN_a,j D[ij,kl] dN_b,l */
                 for (int a = 0; a < 8; a++)
                     for (int i = 0; i < 2; i++) {
@@ -1783,9 +1796,10 @@ static void upfem__update(upfem_model *m, double *cu, double *cp)
 /* Newton iterations from the committed state to the fraction f1 of the step. The first
    solve is a predictor with the committed tangent and the prescribed increments; every
    later iteration evaluates the material at the trial state. */
-static upfem_status upfem__substep(upfem_model *m, double f1, double dt_sub, upfem_step_info *info,
-                                   upfem_error *err)
+static upfem_status upfem__substep(upfem_model *m, double f1, double dt_sub, int final_try,
+                                   upfem_step_info *info, upfem_error *err)
 {
+    double best = INFINITY;
     const upfem_params *par = &m->par;
     size_t nn = (size_t)m->n_nodes;
     memcpy(m->u_trial, m->u, sizeof(double) * 2 * nn);
@@ -1807,7 +1821,7 @@ static upfem_status upfem__substep(upfem_model *m, double f1, double dt_sub, upf
     /* predictor */
     double t0 = upfem__now();
     memset(m->grad_du, 0, sizeof(double) * 4 * (size_t)m->n_points);
-    upfem__assemble(m, dt_sub, m->stress, m->tangent, m->presc);
+    upfem__assemble(m, dt_sub, m->stress, m->tangent, m->presc, 1);
     double t1 = upfem__now();
     info->time_assembly += t1 - t0;
     upfem_status st = upfem__solve(m, err);
@@ -1827,7 +1841,7 @@ static upfem_status upfem__substep(upfem_model *m, double f1, double dt_sub, upf
         if (st) return st;
         t1 = upfem__now();
         info->time_material += t1 - t0;
-        upfem__assemble(m, dt_sub, m->stress_trial, m->tangent_trial, NULL);
+        upfem__assemble(m, dt_sub, m->stress_trial, m->tangent_trial, NULL, 1);
         double t2 = upfem__now();
         info->time_assembly += t2 - t1;
         double rf, rp;
@@ -1839,10 +1853,31 @@ static upfem_status upfem__substep(upfem_model *m, double f1, double dt_sub, upf
         if (ok && par->tol_correction > 0)
             ok = info->corr_u <= par->tol_correction && info->corr_p <= par->tol_correction;
         if (ok) return UPFEM_OK;
-        if (it >= par->max_iterations)
+        double score = fmax(rf / par->tol_force, rp / par->tol_flow);
+        if (final_try && par->accept_unconverged && score < best) {
+            best = score;
+            memcpy(m->u_best, m->u_trial, sizeof(double) * 2 * nn);
+            memcpy(m->p_best, m->p_trial, sizeof(double) * nn);
+        }
+        if (it >= par->max_iterations) {
+            if (final_try && par->accept_unconverged && isfinite(best)) {
+                /* back to the best iterate, evaluated again so the material holds it */
+                memcpy(m->u_trial, m->u_best, sizeof(double) * 2 * nn);
+                memcpy(m->p_trial, m->p_best, sizeof(double) * nn);
+                upfem__grad_du(m);
+                st = m->mat.trial(m->mat.user, m->n_points, m->grad_du, dt_sub, m->stress_trial, m->tangent_trial,
+                                  m->porosity_trial, err);
+                if (!st) st = upfem__check_material_output(m, m->stress_trial, m->tangent_trial, m->porosity_trial, err);
+                if (st) return st;
+                upfem__assemble(m, dt_sub, m->stress_trial, m->tangent_trial, NULL, 0);
+                upfem__residual_norms(m, &info->res_force, &info->res_flow);
+                info->unconverged++;
+                return UPFEM_OK;
+            }
             return upfem__fail(err, UPFEM_ERR_NOT_CONVERGED,
                                "%d iterations: force residual %.3g (tol %.3g), flow residual %.3g (tol %.3g)",
                                it, rf, par->tol_force, rp, par->tol_flow);
+        }
         st = upfem__solve(m, err);
         info->time_solve += upfem__now() - t2;
         if (st) return st;
@@ -1869,6 +1904,25 @@ static upfem_status upfem__commit(upfem_model *m, double f1, upfem_error *err)
     memcpy(m->porosity, m->porosity_trial, sizeof(double) * np);
     (void)f1;
     return UPFEM_OK;
+}
+
+/* Internal minus external force of the committed state on every dof. */
+static void upfem__reactions(upfem_model *m)
+{
+    size_t nn = (size_t)m->n_nodes, n3 = 3 * nn;
+    memcpy(m->u_trial, m->u, sizeof(double) * 2 * nn);
+    memcpy(m->p_trial, m->p, sizeof(double) * nn);
+    memset(m->grad_du, 0, sizeof(double) * 4 * (size_t)m->n_points);
+    upfem__external(m, 0.0, m->ext);
+    for (int t = 0; t < m->n_ties; t++)
+        if (!m->ties[t].fixed) m->ext[m->ties[t].members[0]] += m->ties[t].force_committed;
+    upfem__assemble(m, 0.0, m->stress, m->tangent, NULL, 0);
+    for (size_t d = 0; d < n3; d++) m->f_reaction[d] = m->res[d] - (d % 3 == 2 ? 0.0 : m->ext[d]);
+}
+
+UP_FEM_API void upfem_model_update_reactions(upfem_model *m)
+{
+    if (m && m->u) upfem__reactions(m);
 }
 
 UP_FEM_API upfem_status upfem_model_step(upfem_model *m, double dt, upfem_error *err)
@@ -1909,7 +1963,7 @@ UP_FEM_API upfem_status upfem_model_step(upfem_model *m, double dt, upfem_error 
         memcpy(m->u_start, m->u, sizeof(double) * 2 * nn);
         memcpy(m->p_start, m->p, sizeof(double) * nn);
         memset(&sub_err, 0, sizeof sub_err);
-        st = upfem__substep(m, frac, dt * (f1 - f0), &info, &sub_err);
+        st = upfem__substep(m, frac, dt * (f1 - f0), info.cuts >= m->par.max_cuts, &info, &sub_err);
         if (st == UPFEM_OK) st = upfem__commit(m, f1, &sub_err);
         if (st == UPFEM_OK) {
             m->time += dt * (f1 - f0);
@@ -1929,15 +1983,16 @@ UP_FEM_API upfem_status upfem_model_step(upfem_model *m, double dt, upfem_error 
     for (int t = 0; t < m->n_ties; t++)
         m->ties[t].force_committed = f_start_tie[t] + f0 * (m->ties[t].force - f_start_tie[t]);
     UP_FEM_FREE(p_start_load);
-    info.converged = st == UPFEM_OK;
+    info.converged = st == UPFEM_OK && info.unconverged == 0;
     m->last = info;
     if (st) {
         return upfem__fail(err, st, "step %d (t = %g s, reached %.4g of it, %d cuts): %s", m->step_count + 1,
                            m->time, f0, info.cuts, sub_err.message);
     }
     m->step_count++;
-    upfem__log(m, "step %d: t = %g s, %d iterations, %d sub-steps, force res %.2e, flow res %.2e",
-               m->step_count, m->time, info.iterations, info.substeps, info.res_force, info.res_flow);
+    upfem__log(m, "step %d: t = %g s, %d iterations, %d sub-steps, force res %.2e, flow res %.2e%s",
+               m->step_count, m->time, info.iterations, info.substeps, info.res_force, info.res_flow,
+               info.unconverged ? " (accepted unconverged)" : "");
     return UPFEM_OK;
 }
 
@@ -2265,6 +2320,7 @@ UP_FEM_API upfem_status upfem_model_restore(upfem_model *m, const void *buf, siz
 #undef UP_FEM__GET
     memcpy(m->fixed, p, 3 * nn);
     m->numbering_dirty = 1;
+    upfem__reactions(m);
     return UPFEM_OK;
 }
 

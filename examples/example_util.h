@@ -23,7 +23,7 @@ typedef struct ex_option {
     double lo, hi;     /* accepted range for numbers (inclusive) */
 } ex_option;
 
-static int ex_parse_double(const char *s, double lo, double hi, double *out)
+static inline int ex_parse_double(const char *s, double lo, double hi, double *out)
 {
     if (!s || !*s) return -1;
     char *end = NULL;
@@ -34,7 +34,7 @@ static int ex_parse_double(const char *s, double lo, double hi, double *out)
     return 0;
 }
 
-static int ex_parse_int(const char *s, double lo, double hi, int *out)
+static inline int ex_parse_int(const char *s, double lo, double hi, int *out)
 {
     if (!s || !*s) return -1;
     char *end = NULL;
@@ -45,7 +45,7 @@ static int ex_parse_int(const char *s, double lo, double hi, int *out)
     return 0;
 }
 
-static void ex_usage(FILE *f, const char *usage, const ex_option *opts, int n)
+static inline void ex_usage(FILE *f, const char *usage, const ex_option *opts, int n)
 {
     fprintf(f, "%s\noptions:\n", usage);
     for (int i = 0; i < n; i++) {
@@ -65,7 +65,7 @@ static void ex_usage(FILE *f, const char *usage, const ex_option *opts, int n)
 }
 
 /* Returns 0 to go on, 1 when --help was shown, -1 on a bad flag (message on stderr). */
-static int ex_parse(int argc, char **argv, const ex_option *opts, int n, const char *usage)
+static inline int ex_parse(int argc, char **argv, const ex_option *opts, int n, const char *usage)
 {
     for (int a = 1; a < argc; a++) {
         const char *arg = argv[a];
@@ -104,7 +104,7 @@ static int ex_parse(int argc, char **argv, const ex_option *opts, int n, const c
 }
 
 /* mkdir -p; returns 0 on success. */
-static int ex_mkdir_p(const char *dir)
+static inline int ex_mkdir_p(const char *dir)
 {
     char buf[4096];
     size_t len = strlen(dir);
@@ -121,13 +121,13 @@ static int ex_mkdir_p(const char *dir)
     return 0;
 }
 
-static int ex_have_gnuplot(void)
+static inline int ex_have_gnuplot(void)
 {
     return system("command -v gnuplot >/dev/null 2>&1") == 0;
 }
 
 /* Runs gnuplot on a script file; returns 0 when it succeeded. */
-static int ex_gnuplot(const char *script)
+static inline int ex_gnuplot(const char *script)
 {
     char cmd[4300];
     if (snprintf(cmd, sizeof cmd, "gnuplot '%s'", script) >= (int)sizeof cmd) return -1;

@@ -10,9 +10,13 @@
    Compile: cc -O2 -std=c11 -ffp-contract=off -fopenmp -I. examples/rve_ucs.c -llapacke -lm -o build/rve_ucs
    Run:     ./build/rve_ucs [--csv FILE] [--seed N] [--thickness T] [--strain-per-step S]
                             [--import FILE] [--load FILE] [--save FILE] [--max-strain E]
+                            [--particles N (standard discs inserted before rattler removal)]
+                            [--chains FILE (force network of the initial, confined cell)]
             about 5-10 s with the defaults (preparation included).
    Writes:  FILE of --csv: first line "# particles=N thickness=T seed=S", then the columns
-            eps1,sigma1,sigma3,porosity,broken (compression positive, Pa); FILE of --save.
+            eps1,sigma1,sigma3,porosity,broken (compression positive, Pa); FILE of --save;
+            FILE of --chains: x0,y0,x1,y1,fn,bonded per contact (m, N tension positive), the
+            paper's Fig. 2b network.
 */
 #define _POSIX_C_SOURCE 200809L
 #define RVE_IMPLEMENTATION
@@ -34,7 +38,8 @@ static double now(void)
 static void usage(void)
 {
     fprintf(stderr, "usage: rve_ucs [--csv FILE] [--seed N] [--thickness T] [--strain-per-step S]\n"
-                    "               [--import FILE] [--load FILE] [--save FILE] [--max-strain E]\n");
+                    "               [--import FILE] [--load FILE] [--save FILE] [--max-strain E]\n"
+                    "               [--particles N] [--chains FILE]\n");
 }
 
 /* Servo both normal stresses to -p (shear strain held) until within tol Pa, quietly. */
@@ -58,9 +63,10 @@ static int hold_isotropic(rve_cell *c, double p, double tol, double rate)
 
 int main(int argc, char **argv)
 {
-    const char *csv = NULL, *import = NULL, *load = NULL, *save = NULL;
+    const char *csv = NULL, *import = NULL, *load = NULL, *save = NULL, *chains = NULL;
     double thickness = 0, sps = 2e-7, max_strain = 0.02;
     long long seed = -1;
+    int particles = 0;
     for (int a = 1; a < argc; a++) {
         const char *o = argv[a], *v = a + 1 < argc ? argv[a + 1] : NULL;
         if (!v) { usage(); return 2; }
@@ -72,6 +78,8 @@ int main(int argc, char **argv)
         else if (!strcmp(o, "--load")) load = v;
         else if (!strcmp(o, "--save")) save = v;
         else if (!strcmp(o, "--max-strain")) max_strain = atof(v);
+        else if (!strcmp(o, "--particles")) particles = atoi(v);
+        else if (!strcmp(o, "--chains")) chains = v;
         else { usage(); return 2; }
         a++;
     }
@@ -83,6 +91,7 @@ int main(int argc, char **argv)
     rve_params_default(&p);
     if (seed >= 0) p.seed = (uint64_t)seed;
     if (thickness > 0) p.thickness = thickness;
+    if (particles > 0) p.n_particles = particles;
     rve_cell c = { 0 };
     rve_error e;
     double t0 = now();
@@ -104,6 +113,18 @@ int main(int argc, char **argv)
     printf("cell: %s, %d discs, porosity %.4f, coordination %.3f, thickness %.4g m, stress %.3g %.3g MPa (%.1f s)\n",
            origin, in.n_discs, in.porosity, in.coordination, t, in.stress[0] * 1e-6, in.stress[3] * 1e-6, t_prep);
     double porosity0 = in.porosity, z0 = in.coordination;
+    if (chains) {
+        int nc = rve_cell_force_chains(&c, NULL, 0);
+        rve_chain *ch = malloc(sizeof(rve_chain) * (size_t)(nc > 0 ? nc : 1));
+        FILE *g = fopen(chains, "w");
+        if (!ch || !g) { fprintf(stderr, "rve_ucs: cannot write %s\n", chains); return 1; }
+        rve_cell_force_chains(&c, ch, nc);
+        fprintf(g, "x0,y0,x1,y1,fn,bonded\n");
+        for (int k = 0; k < nc; k++)
+            fprintf(g, "%.8g,%.8g,%.8g,%.8g,%.8g,%d\n", ch[k].x0, ch[k].y0, ch[k].x1, ch[k].y1, ch[k].fn, ch[k].bonded);
+        fclose(g);
+        free(ch);
+    }
     int n0 = in.n_discs;
 
     /* unload to zero stress, then compress axially with sigma11 = 0 */
@@ -113,6 +134,11 @@ int main(int argc, char **argv)
     printf("unloaded: stress %.3g %.3g kPa, porosity %.4f, coordination %.3f, %d bonds\n",
            in.stress[0] * 1e-3, in.stress[3] * 1e-3, in.porosity, in.coordination, in.n_bonds);
 
+    /* the affine contact tangent's uniaxial-stress modulus, for comparison with the
+       relaxed response measured below (sigma11 = 0 eliminates H11) */
+    double D[16];
+    rve_cell_tangent(&c, D);
+    double E_affine = D[15] - D[12] * D[3] / D[0];
     FILE *f = NULL;
     if (csv) {
         f = fopen(csv, "w");
@@ -139,7 +165,7 @@ int main(int argc, char **argv)
         if (rve_cell_deform_mixed(&c, &ctl, chunk, &e)) { fprintf(stderr, "rve_ucs: %s\n", e.message); return 1; }
         steps += chunk;
         rve_cell_info(&c, &in);
-        double eps = -(in.F[3] - 1), sig = -in.stress[3];
+        double eps = -(in.F[3] - 1) + 0.0, sig = -in.stress[3];
         e1[m] = eps; s1[m] = sig;
         if (sig > peak) { peak = sig; peak_eps = eps; peak_k = m; peak_broken = in.n_broken; }
         m++;
@@ -160,6 +186,10 @@ int main(int argc, char **argv)
            peak * 1e-6, 100 * peak_eps, E * 1e-9, nfit, peak / E);
     printf("E t = %.4g N/m, UCS t = %.4g N/m; paper: UCS 24.9 MPa, E 11.0 GPa (UCS/E = %.3g)\n",
            E * t, peak * t, 24.9 / 11000.0);
+    printf("UCS is a prediction (t was chosen for E only): bonds fail near the contact strain c/(2 E_c) = %.3g,\n"
+           "which sets UCS/E whatever t is, so UCS cannot follow 24.9 MPa without another micro-parameter\n",
+           c.s.params.cohesion * c.s.params.cohesion_factor / (2 * c.s.params.contact_modulus));
+    printf("affine tangent at the start: E %.4g GPa, %.2f times the measured E\n", E_affine * 1e-9, E_affine / E);
     printf("porosity %.4f, coordination %.3f, %d discs, broken bonds at the peak %d of %d\n",
            porosity0, z0, n0, peak_broken, in.n_initial_contacts);
     printf("strain per step %.3g: %lld steps in %.2f s (%.1f us/step); total run %.1f s\n",

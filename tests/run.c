@@ -12,10 +12,14 @@
 #include <string.h>
 #include <time.h>
 #include <unistd.h>
+#ifdef _OPENMP
+#include <omp.h>
+#endif
 #include "check.h"
 
 #include "test_upfem.c"
 #include "test_rve.c"
+#include "test_femdem.c"
 
 static double run__now(void)
 {
@@ -26,7 +30,7 @@ static double run__now(void)
 
 int main(int argc, char **argv)
 {
-    const test_case *suites[] = { upfem_tests, rve_tests };
+    const test_case *suites[] = { upfem_tests, rve_tests, femdem_tests };
     const char *filter = argc > 1 ? argv[1] : NULL;
     int passed = 0, failed = 0;
     for (size_t s = 0; s < sizeof suites / sizeof suites[0]; s++) {

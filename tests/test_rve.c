@@ -489,11 +489,19 @@ static int test_rve_prepare_small(void)
 static int test_rve_tangent_fd(void)
 {
     rve_cell c = { 0 }, w = { 0 };
-    /* no confinement stage: every contact is an intact bond, none slides (a sliding
-       contact's finite difference follows F_n tan(phi), the tangent keeps k_t) */
-    CHECK(!rvet_small_cell(&c, 3, 60, 0));
+    /* no sliding contact wanted (a sliding contact's finite difference follows
+       F_n tan(phi) while the tangent keeps k_t): bonds everywhere after the preparation,
+       and a friction angle that new contacts cannot exceed */
+    rve_params p;
+    rve_params_default(&p);
+    p.seed = 3;
+    p.n_particles = 60;
+    p.n_large = 2;
+    p.confinement = 20e6;
+    p.friction = 1.5;
+    CHECK(rve_cell_prepare(&c, &p, NULL) == RVE_OK);
     /* a loaded, sheared state with a non-trivial F */
-    double pre[4] = { 2e-5, 1e-5, -3e-5, -6e-5 };
+    double pre[4] = { 2e-4, 1e-4, -3e-4, -6e-4 };
     CHECK(rve_cell_deform(&c, pre, 200, NULL) == RVE_OK);
     rve_cell_set_at_rest(&c);
     double D[16], Dfd[16], hstep = 1e-8, dmax = 0, emax = 0;
@@ -627,6 +635,15 @@ static int test_rve_save_restore(void)
     CHECK(back && n3 == n && memcmp(back, img, n) == 0);
     CHECK(rve_cell_deform(&c, dH, 300, NULL) == RVE_OK);
     CHECK(rve_cell_deform(&d, dH, 300, NULL) == RVE_OK);
+    /* a copy into a cell of the same size reuses its arrays */
+    rve_cell g = { 0 };
+    CHECK(rve_cell_copy(&g, &d, NULL) == RVE_OK);
+    double *blk = g.block;
+    rve_pair *pr = g.pair;
+    CHECK(rve_cell_copy(&g, &c, NULL) == RVE_OK);
+    CHECK(g.block == blk && g.pair == pr);
+    CHECK(rvet_same(&g, &c));
+    rve_cell_free(&g);
     unsigned char *again = rvet_image(&c, &n3);
     CHECK(again && n3 == n2 && memcmp(again, after, n2) == 0);
     CHECK(rvet_same(&c, &d));
@@ -693,6 +710,122 @@ static int test_rve_threads(void)
     return 0;
 }
 
+/* A copy starts with a tight pair list; strong compression makes it grow between steps,
+   with the same bytes of state as the original's roomier list. */
+static int test_rve_pair_growth(void)
+{
+    /* a square array of separated discs (no pair in range), squeezed until neighbours touch */
+    enum { G = 8 };
+    double x[G * G], y[G * G], r[G * G], s = 0.8e-3, h[4] = { G * s, 0, 0, G * s };
+    for (int k = 0; k < G * G; k++) { x[k] = (k % G + 0.5) * s; y[k] = (k / G + 0.5) * s; r[k] = 0.25e-3; }
+    rve_params p;
+    rve_params_default(&p);
+    rve_cell a = { 0 }, b = { 0 };
+    CHECK(rve_cell_init_discs(&a, &p, h, G * G, x, y, r, 0, NULL, NULL, NULL, NULL) == RVE_OK);
+    CHECK(a.s.n_pairs == 0);
+    CHECK(rve_cell_copy(&b, &a, NULL) == RVE_OK);
+    int cap0 = b.pair_cap;
+    double dH[4] = { -0.39, 0, 0, -0.39 }; /* spacing 0.49 mm < 2 r: every neighbour touches */
+    CHECK(rve_cell_deform(&a, dH, 3000, NULL) == RVE_OK);
+    CHECK(rve_cell_deform(&b, dH, 3000, NULL) == RVE_OK);
+    rve_info in;
+    rve_cell_info(&b, &in);
+    NOTE("pair list capacity %d -> %d (%d pairs, high-water %d), %d contacts", cap0, b.pair_cap, in.n_pairs, in.pair_high, in.n_contacts);
+    CHECK(in.n_pairs >= 2 * G * G);
+    CHECK(b.pair_cap > cap0);
+    CHECK(rvet_same(&a, &b));
+    rve_cell_free(&a);
+    rve_cell_free(&b);
+    return 0;
+}
+
+/* Stress scales as 1/t and the per-step dynamics do not depend on t (m and dt^2 scale
+   together), so sigma t of a deformed cell is the same for two thicknesses. */
+static int test_rve_thickness_scaling(void)
+{
+    rve_cell a = { 0 }, b = { 0 };
+    CHECK(!rvet_small_cell(&a, 6, 60, 10e6));
+    size_t n = 0;
+    unsigned char *img = rvet_image(&a, &n);
+    CHECK(img);
+    /* the same packing at twice the thickness, through the exchange of discs */
+    int nd = a.s.n, *ci = malloc(sizeof(int) * 3 * (size_t)a.s.n_pairs), m = 0;
+    CHECK(ci);
+    rve_params p = a.s.params, p2 = a.s.params;
+    p2.thickness = 2 * p.thickness;
+    rve_cell src = { 0 };
+    CHECK(rve_cell_restore(&src, img, n, NULL) == RVE_OK);
+    int np = src.s.n_pairs;
+    m = 0;
+    for (int k = 0; k < np; k++)
+        if (src.pair[k].state) { ci[m] = src.pair[k].i; ci[np + m] = src.pair[k].j; ci[2 * np + m] = src.pair[k].state == 2; m++; }
+    CHECK(rve_cell_init_discs(&a, &p, src.s.h, nd, src.x, src.y, src.r, m, ci, ci + np, ci + 2 * np, NULL) == RVE_OK);
+    CHECK(rve_cell_init_discs(&b, &p2, src.s.h, nd, src.x, src.y, src.r, m, ci, ci + np, ci + 2 * np, NULL) == RVE_OK);
+    CHECK_REL(b.s.dt, a.s.dt * sqrt(2.0), 1e-14);
+    double dH[4] = { 2e-5, 1e-5, 0, -1e-4 }, sa[4], sb[4];
+    CHECK(rve_cell_deform(&a, dH, 1000, NULL) == RVE_OK);
+    CHECK(rve_cell_deform(&b, dH, 1000, NULL) == RVE_OK);
+    rve_cell_stress(&a, sa);
+    rve_cell_stress(&b, sb);
+    NOTE("sigma22 t: %.12g N/m (t) and %.12g N/m (2t)", sa[3] * p.thickness, sb[3] * p2.thickness);
+    for (int k = 0; k < 4; k++) CHECK_NEAR(sb[k] * p2.thickness, sa[k] * p.thickness, 1e-8 * fabs(sa[3] * p.thickness));
+    free(ci);
+    free(img);
+    rve_cell_free(&a);
+    rve_cell_free(&b);
+    rve_cell_free(&src);
+    return 0;
+}
+
+/* Blow-up detection: excessive overlap and non-finite values are a status with a message;
+   a weak cell scales its bond strengths; force chains list every contact. */
+static int test_rve_diverged_and_queries(void)
+{
+    rve_params p;
+    rve_params_default(&p);
+    rve_cell c = { 0 };
+    rve_error e;
+    rve_info in;
+    CHECK(!rvet_two_discs(&c, &p, 0.25e-3, 0.25e-3, 0.49e-3, 1, 1));
+    rve_chain ch[4];
+    CHECK(rve_cell_force_chains(&c, ch, 4) == 1);
+    CHECK_NEAR(ch[0].x1 - ch[0].x0, 0.49e-3, 1e-15);
+    CHECK(ch[0].bonded == 1 && ch[0].fn < 0);
+    double fmax = c.pair[0].fmax;
+    CHECK(rve_cell_scale_cohesion(&c, 0.8, &e) == RVE_OK);
+    CHECK_REL(c.pair[0].fmax, 0.8 * fmax, 1e-15);
+    CHECK(rve_cell_scale_cohesion(&c, 0.5, &e) == RVE_OK);
+    CHECK_REL(c.pair[0].fmax, 0.4 * fmax, 1e-15);
+    CHECK_REL(c.s.params.cohesion_factor, 0.4, 1e-15);
+    CHECK(rve_cell_scale_cohesion(&c, NAN, &e) == RVE_ERR_BAD_ARG);
+    CHECK(rve_cell_validate(&c, &e) == RVE_OK);
+    /* squeeze the pair by 30 % in one step: overlap beyond params.overlap_limit */
+    double dH[4] = { -0.3, 0, 0, 0 };
+    CHECK(rve_cell_deform(&c, dH, 1, &e) == RVE_ERR_DIVERGED);
+    NOTE("%s", e.message);
+    CHECK(strstr(e.message, "overlap"));
+    /* a NaN velocity is caught at the step where it appears */
+    CHECK(!rvet_two_discs(&c, &p, 0.25e-3, 0.25e-3, 0.49e-3, 1, 1));
+    c.vx[0] = NAN;
+    double zero[4] = { 0, 0, 0, 0 };
+    CHECK(rve_cell_deform(&c, zero, 5, &e) == RVE_ERR_DIVERGED);
+    NOTE("%s", e.message);
+    CHECK(rve_cell_validate(&c, &e) != RVE_OK);
+    NOTE("validate: %s", e.message);
+    /* relax brings a suddenly strained packing back to equilibrium */
+    CHECK(!rvet_small_cell(&c, 6, 60, 10e6));
+    double jolt[4] = { 0, 0, 0, -2e-4 };
+    CHECK(rve_cell_deform(&c, jolt, 2, &e) == RVE_OK);
+    rve_cell_info(&c, &in);
+    double ub0 = in.unbalanced;
+    CHECK(rve_cell_relax(&c, 1e-3, 200000, &e) == RVE_OK);
+    rve_cell_info(&c, &in);
+    NOTE("relaxed: unbalanced %.2g -> %.2g, kinetic energy %.3g J, %lld steps", ub0, in.unbalanced, in.kinetic_energy, in.steps);
+    CHECK(in.unbalanced < 1e-3);
+    rve_cell_free(&c);
+    return 0;
+}
+
 /* ---- errors --------------------------------------------------------------------------- */
 
 static int test_rve_bad_input(void)
@@ -731,11 +864,33 @@ static int test_rve_bad_input(void)
     q.n_particles = 0;
     CHECK(rve_cell_prepare(&c, &q, &e) == RVE_ERR_BAD_ARG);
     RVET_UNCHANGED();
+    /* a cell narrower than twice the contact range of its discs */
+    double hs[4] = { 0.8e-3, 0, 0, 0.8e-3 }, xs[1] = { 0.4e-3 }, rs[1] = { 0.25e-3 };
+    CHECK(rve_cell_init_discs(&c, &p, hs, 1, xs, xs, rs, 0, NULL, NULL, NULL, &e) == RVE_ERR_BAD_ARG);
+    NOTE("%s", e.message);
+    RVET_UNCHANGED();
+    /* an exchange file with a contact to a disc that does not exist */
+    const char *xpath = "build/test_rve_bad_exchange.txt";
+    FILE *xf = fopen(xpath, "w");
+    CHECK(xf);
+    fprintf(xf, "# two discs\ncell 0.01 0 0 0.01\nthickness 0.01\ndiscs 2\n0.001 0.001 0.0002\n0.0015 0.001 0.0003\ncontacts 1\n0 2 1\n");
+    fclose(xf);
+    CHECK(rve_cell_import(&c, &p, xpath, 0, &e) == RVE_ERR_BAD_FILE);
+    NOTE("%s", e.message);
+    remove(xpath);
+    RVET_UNCHANGED();
     /* NaN position, NaN increment */
     double xn[1] = { NAN };
     CHECK(rve_cell_init_discs(&c, &p, h, 1, xn, x, r, 0, NULL, NULL, NULL, &e) == RVE_ERR_BAD_ARG);
     double dH[4] = { 0, NAN, 0, 0 };
     CHECK(rve_cell_deform(&c, dH, 10, &e) == RVE_ERR_BAD_ARG);
+    NOTE("%s", e.message);
+    RVET_UNCHANGED();
+    /* mixed control with only one shear component servo-driven */
+    rve_control ctl;
+    memset(&ctl, 0, sizeof ctl);
+    ctl.servo[1] = 1;
+    CHECK(rve_cell_deform_mixed(&c, &ctl, 10, &e) == RVE_ERR_BAD_ARG);
     NOTE("%s", e.message);
     RVET_UNCHANGED();
     /* a foreign file, a damaged image, a truncated image */
@@ -805,6 +960,21 @@ static int test_rve_import(void)
     CHECK(rve_cell_validate(&c, NULL) == RVE_OK);
     CHECK(rve_cell_import(&c, &p, "data/yade_cell_751.txt", 8e-3, &e) == RVE_OK);
     CHECK_NEAR(c.s.params.thickness, 8e-3, 1e-15);
+    /* the peer's frictional cell at 100 kPa isotropic (its file's header: E = 6e8 Pa,
+       k_t = 0.8 k_n, friction 0.5 rad, no cohesion): the same contact law, Love-Weber
+       stress and thickness convention must give back its 100 kPa from the overlaps */
+    p.contact_modulus = 6e8;
+    p.stiffness_ratio = 0.8;
+    p.friction = 0.5;
+    p.cohesion = 0;
+    CHECK(rve_cell_import(&c, &p, "data/yade_cell_400.txt", 0, &e) == RVE_OK);
+    rve_cell_info(&c, &in);
+    NOTE("peer cell of 400 discs: %d contacts, stress %.5g %.5g %.5g kPa (peer: -100 kPa isotropic)",
+         in.n_contacts, in.stress[0] * 1e-3, in.stress[1] * 1e-3, in.stress[3] * 1e-3);
+    CHECK(in.n_discs == 400 && in.n_contacts == 832 && in.n_bonds == 0);
+    CHECK_REL(in.stress[0], -100e3, 0.005);
+    CHECK_REL(in.stress[3], -100e3, 0.005);
+    CHECK_NEAR(in.stress[1], 0, 0.01 * 100e3);
     rve_cell_free(&c);
     return 0;
 }
@@ -824,6 +994,9 @@ static const test_case rve_tests[] = {
     { "rve_servo", test_rve_servo },
     { "rve_save_restore", test_rve_save_restore },
     { "rve_threads", test_rve_threads },
+    { "rve_pair_growth", test_rve_pair_growth },
+    { "rve_thickness_scaling", test_rve_thickness_scaling },
+    { "rve_diverged_and_queries", test_rve_diverged_and_queries },
     { "rve_bad_input", test_rve_bad_input },
     { "rve_steps_rule", test_rve_steps_rule },
     { "rve_import", test_rve_import },

@@ -630,6 +630,76 @@ static int test_upfem_writers(void)
     return 0;
 }
 
+
+/* A material whose compressive stress jumps up by 0.5 MPa where the axial strain passes
+   -1e-3: a load between E 1e-3 and E 1e-3 + 0.5 MPa has no equilibrium, so Newton cannot
+   reach the tolerance. */
+typedef struct jumpy {
+    upfem_elastic el;
+    double threshold;
+} jumpy;
+
+static upfem_status jumpy_trial(void *user, int n, const double *grad_du, double dt, double *stress, double *tangent,
+                                double *porosity, upfem_error *err)
+{
+    jumpy *j = (jumpy *)user;
+    upfem_status st = upfem_elastic_material(&j->el).trial(&j->el, n, grad_du, dt, stress, tangent, porosity, err);
+    for (int g = 0; g < n && !st; g++)
+        if (j->el.strain_trial[4 * g + 3] < -j->threshold) stress[4 * g + 3] -= 0.5e6;
+    return st;
+}
+
+static upfem_status jumpy_commit(void *user, int n, upfem_error *err)
+{
+    jumpy *j = (jumpy *)user;
+    return upfem_elastic_material(&j->el).commit(&j->el, n, err);
+}
+
+static int test_upfem_accept_unconverged(void)
+{
+    for (int accept = 0; accept <= 1; accept++) {
+        upfem_mesh mesh = { 0 };
+        CHECK(upfem_mesh_rectangle(&mesh, 1.0, 1.0, 1, 1, NULL) == UPFEM_OK);
+        upfem_params par;
+        upfem_params_default(&par);
+        par.dry = 1;
+        par.max_cuts = 2;
+        par.max_iterations = 8;
+        par.accept_unconverged = accept;
+        jumpy j = { { 0 }, 1e-3 };
+        CHECK(upfem_elastic_init(&j.el, 4, 1e9, 0.0, 0.3, NULL, NULL) == UPFEM_OK);
+        upfem_material mat = { jumpy_trial, jumpy_commit, &j };
+        upfem_model m = { 0 };
+        CHECK(upfem_model_init(&m, &mesh, &par, mat, NULL) == UPFEM_OK);
+        int nodes[8];
+        int n = upfem_mesh_nodes_where(&mesh, 1, 0.0, 1e-12, nodes, 8);
+        CHECK(upfem_model_fix_nodes(&m, n, nodes, 1, 0.0, NULL) == UPFEM_OK);
+        CHECK(upfem_model_fix(&m, nodes[0], 0, 0.0, NULL) == UPFEM_OK);
+        n = upfem_mesh_nodes_where(&mesh, 1, 1.0, 1e-12, nodes, 8);
+        int tie;
+        CHECK(upfem_model_add_tie(&m, n, nodes, 1, &tie, NULL) == UPFEM_OK);
+        CHECK(upfem_model_set_tie_force(&m, tie, -1.25e6, NULL) == UPFEM_OK);
+        upfem_error err;
+        upfem_status st = upfem_model_step(&m, 1.0, &err);
+        if (!accept) {
+            NOTE("without acceptance: %s: %s", upfem_status_name(st), err.message);
+            CHECK(st == UPFEM_ERR_NOT_CONVERGED);
+            CHECK(m.step_count == 0);
+        } else {
+            NOTE("with acceptance: %s, converged %d, %d unconverged sub-steps, force residual %.3g", upfem_status_name(st),
+                 m.last.converged, m.last.unconverged, m.last.res_force);
+            CHECK(st == UPFEM_OK);
+            CHECK(m.last.converged == 0 && m.last.unconverged > 0);
+            CHECK(m.last.res_force > par.tol_force);
+            CHECK(m.step_count == 1);
+        }
+        upfem_model_free(&m);
+        upfem_elastic_free(&j.el);
+        upfem_mesh_free(&mesh);
+    }
+    return 0;
+}
+
 static const test_case upfem_tests[] = {
     { "upfem_patch", test_upfem_patch },
     { "upfem_terzaghi", test_upfem_terzaghi },
@@ -641,6 +711,7 @@ static const test_case upfem_tests[] = {
     { "upfem_rigid_platen_stress", test_upfem_rigid_platen_stress },
     { "upfem_gravity_hydrostatic", test_upfem_gravity_hydrostatic },
     { "upfem_step_cutting", test_upfem_step_cutting },
+    { "upfem_accept_unconverged", test_upfem_accept_unconverged },
     { "upfem_checkpoint", test_upfem_checkpoint },
     { "upfem_bad_input", test_upfem_bad_input },
     { "upfem_writers", test_upfem_writers },

@@ -1,0 +1,142 @@
+/* bench/rve.c: speed of the bonded DEM cell (make bench builds build/bench_rve).
+
+   Prepares the default cell (paper recipe, about 750 discs), then times DEM steps under
+   quasi-static axial compression (2e-7 strain per step, lateral stress held by the servo
+   as in an element test): microseconds per step, disc-steps and contact-updates per
+   second on one thread, then the same work on several cells across 2 OpenMP threads
+   (the way femdem.h runs its Gauss points), with the bytes of each cell compared with a
+   serial run. Also the preparation time and the memory per cell.
+
+   Compile: cc -O2 -std=c11 -ffp-contract=off -fopenmp -I. bench/rve.c -llapacke -lm -o build/bench_rve
+   Run:     ./build/bench_rve [steps per cell, default 20000]   about 15 s. Writes nothing.
+*/
+#define _POSIX_C_SOURCE 200809L
+#define RVE_IMPLEMENTATION
+#include "rve.h"
+
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <time.h>
+#ifdef _OPENMP
+#include <omp.h>
+#endif
+
+static double now(void)
+{
+    struct timespec ts;
+    clock_gettime(CLOCK_MONOTONIC, &ts);
+    return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
+}
+
+/* n_steps of compression in chunks; returns the sum over steps of the contact count. */
+static double run(rve_cell *c, int n_steps, int *bad)
+{
+    rve_control ctl;
+    memset(&ctl, 0, sizeof ctl);
+    ctl.servo[0] = 1;
+    ctl.stress[0] = -10e6;
+    ctl.max_rate = 1e-6;
+    const int chunk = 500;
+    ctl.dH[3] = -2e-7 * chunk;
+    double contact_steps = 0;
+    for (int k = 0; k < n_steps; k += chunk) {
+        int m = n_steps - k < chunk ? n_steps - k : chunk;
+        ctl.dH[3] = -2e-7 * m;
+        if (rve_cell_deform_mixed(c, &ctl, m, NULL) != RVE_OK) *bad = 1;
+        rve_info in;
+        rve_cell_info(c, &in);
+        contact_steps += (double)in.n_contacts * m;
+    }
+    return contact_steps;
+}
+
+static int same_bytes(const rve_cell *a, const rve_cell *b)
+{
+    size_t na = rve_cell_state_size(a), nb = rve_cell_state_size(b);
+    unsigned char *ia = malloc(na), *ib = malloc(nb);
+    int same = ia && ib && na == nb && !rve_cell_save(a, ia, na, NULL, NULL) &&
+               !rve_cell_save(b, ib, nb, NULL, NULL) && !memcmp(ia, ib, na);
+    free(ia);
+    free(ib);
+    return same;
+}
+
+int main(int argc, char **argv)
+{
+    int steps = argc > 1 ? atoi(argv[1]) : 20000;
+    if (steps < 500) steps = 500;
+    rve_params p;
+    rve_params_default(&p);
+    rve_cell base = { 0 };
+    rve_error e;
+    double t0 = now();
+    if (rve_cell_prepare(&base, &p, &e)) { fprintf(stderr, "bench_rve: %s\n", e.message); return 1; }
+    double t_prep = now() - t0;
+    /* bring it to the element-test state: sigma3 = 10 MPa */
+    rve_control iso;
+    memset(&iso, 0, sizeof iso);
+    iso.servo[0] = iso.servo[3] = 1;
+    iso.stress[0] = iso.stress[3] = -10e6;
+    iso.max_rate = 2e-5;
+    if (rve_cell_deform_mixed(&base, &iso, 5000, &e)) { fprintf(stderr, "bench_rve: %s\n", e.message); return 1; }
+    rve_info in;
+    rve_cell_info(&base, &in);
+    printf("cell: %d discs, %d contacts, porosity %.4f, seed %llu; preparation %.2f s\n",
+           in.n_discs, in.n_contacts, in.porosity, (unsigned long long)p.seed, t_prep);
+    size_t mem = sizeof(rve_cell) + sizeof(double) * 12 * (size_t)base.s.n +
+                 2 * sizeof(rve_pair) * (size_t)base.pair_cap + sizeof(int) * ((size_t)base.bin_cap + (size_t)base.s.n);
+    printf("memory per cell: %zu bytes allocated, state image %zu bytes; pairs %d (high-water %d, capacity %d)\n",
+           mem, rve_cell_state_size(&base), in.n_pairs, in.pair_high, base.pair_cap);
+
+    /* one thread, one cell */
+    rve_cell c = { 0 };
+    int bad = 0;
+    if (rve_cell_copy(&c, &base, &e)) return 1;
+    run(&c, 1000, &bad); /* warm-up */
+    double t1 = now();
+    double cs = run(&c, steps, &bad);
+    double dt1 = now() - t1;
+    int n = base.s.n;
+    printf("1 thread : %8.2f us/step  %8.3g disc-steps/s  %8.3g contact-updates/s  (%d steps)\n",
+           1e6 * dt1 / steps, (double)n * steps / dt1, cs / dt1, steps);
+    rve_cell_free(&c);
+
+    /* several cells across 2 threads, compared with the same cells run serially */
+    enum { NC = 4 };
+    rve_cell par[NC], ser[NC];
+    memset(par, 0, sizeof par);
+    memset(ser, 0, sizeof ser);
+    for (int k = 0; k < NC; k++)
+        if (rve_cell_copy(&par[k], &base, &e) || rve_cell_copy(&ser[k], &base, &e)) return 1;
+    double csum[NC];
+    int threads = 1;
+    double t2 = now();
+#ifdef _OPENMP
+#pragma omp parallel for schedule(dynamic) num_threads(2)
+#endif
+    for (int k = 0; k < NC; k++) {
+        int b = 0;
+        csum[k] = run(&par[k], steps, &b);
+        if (b) bad = 1;
+#ifdef _OPENMP
+        if (omp_get_thread_num() == 1) threads = 2;
+#endif
+    }
+    double dt2 = now() - t2;
+    double ctot = 0;
+    for (int k = 0; k < NC; k++) ctot += csum[k];
+    double t3 = now();
+    for (int k = 0; k < NC; k++) run(&ser[k], steps, &bad);
+    double dt3 = now() - t3;
+    int same = 1;
+    for (int k = 0; k < NC; k++) same &= same_bytes(&par[k], &ser[k]);
+    printf("%d threads: %8.2f us/step  %8.3g disc-steps/s  %8.3g contact-updates/s  (%d cells x %d steps)\n",
+           threads, 1e6 * dt2 / ((double)NC * steps), (double)n * NC * steps / dt2, ctot / dt2, NC, steps);
+    printf("serial   : %8.2f us/step for the same %d cells; speed-up on %d threads %.2f; bytes identical: %s\n",
+           1e6 * dt3 / ((double)NC * steps), NC, threads, dt3 / dt2, same ? "yes" : "NO");
+    for (int k = 0; k < NC; k++) { rve_cell_free(&par[k]); rve_cell_free(&ser[k]); }
+    rve_cell_free(&base);
+    if (bad || !same) { fprintf(stderr, "bench_rve: a run failed or differed\n"); return 1; }
+    return 0;
+}

@@ -1,0 +1,487 @@
+/* Tests of femdem.h: the coupling against elastic and undrained solutions, the dry scene's
+   unknowns, thread-count determinism, resume after a kill, bad input. Small meshes and
+   small cells, so the whole file runs in seconds. */
+
+/* One small prepared packing for all the tests (prepared once per run, saved to a file
+   that is removed at exit). */
+static char fdt_cell_path[64];
+
+static void fdt_remove_cell(void)
+{
+    if (fdt_cell_path[0]) remove(fdt_cell_path);
+}
+
+static const char *fdt_cell_file(void)
+{
+    char *path = fdt_cell_path;
+    if (path[0]) return path;
+    rve_params p;
+    rve_params_default(&p);
+    p.n_particles = 120;
+    p.n_large = 2;
+    p.seed = 11;
+    p.confinement = 30e6;
+    rve_cell c = { 0 };
+    rve_error e;
+    if (rve_cell_prepare(&c, &p, &e)) { printf("    prepare: %s\n", e.message); return NULL; }
+    snprintf(path, sizeof fdt_cell_path, "/tmp/femdem_test_cell_%d.rve", (int)getpid());
+    if (rve_cell_save_file(&c, path, &e)) { printf("    save: %s\n", e.message); path[0] = 0; }
+    else atexit(fdt_remove_cell);
+    rve_cell_free(&c);
+    return path[0] ? path : NULL;
+}
+
+static void fdt_scene(femdem_scene *sc, const char *cell)
+{
+    femdem_scene_default(sc);
+    sc->nx = 2;
+    sc->ny = 3;
+    sc->cell_file = cell;
+    sc->quiet = 1;
+    sc->plots = 0;
+    sc->n_snapshots = 0;
+    sc->n_history = 0;
+    sc->checkpoint_every = 0;
+}
+
+static int test_femdem_dry_has_no_pressure(void)
+{
+    const char *cell = fdt_cell_file();
+    CHECK(cell != NULL);
+    femdem_scene sc;
+    fdt_scene(&sc, cell);
+    sc.final_strain = 1e-4;
+    for (int wet = 0; wet <= 1; wet++) {
+        sc.condition = wet ? FEMDEM_UNDRAINED : FEMDEM_DRY;
+        femdem_sim sim;
+        femdem_error err;
+        CHECK(femdem_sim_init(&sim, &sc, NULL, &err) == FEMDEM_OK);
+        CHECK(femdem_sim_step(&sim, &err) == FEMDEM_OK);
+        int n_p = 0, n_u = 0;
+        for (int i = 0; i < sim.mesh.n_nodes; i++) {
+            n_p += sim.model.has_dof[3 * i + 2];
+            n_u += sim.model.eq[3 * i] >= 0;
+            n_u += sim.model.eq[3 * i + 1] >= 0;
+        }
+        NOTE("%s: %d pressure unknowns, %d equations (%d displacement, the tie counted once)", wet ? "undrained" : "dry",
+             n_p, sim.model.n_eq, n_u);
+        if (!wet) {
+            CHECK(n_p == 0);
+            CHECK(sim.model.par.dry == 1);
+            CHECK(sim.records[1].p_mean == 0);
+        } else {
+            CHECK(n_p == (sc.nx + 1) * (sc.ny + 1));
+        }
+        femdem_sim_free(&sim);
+    }
+    return 0;
+}
+
+/* A linear material with the cell's own measured response: sigma = sigma0 + D : sym(H)
+   + W sigma0 - sigma0 W, W = skew(H): the cell's prestress turns with it (objectivity),
+   which matters here because a small cell's prestress has a deviatoric part. */
+typedef struct fdt_linear {
+    int n;
+    double D[16], s0[4], porosity;
+    double *H, *H_trial;
+} fdt_linear;
+
+/* Stress and tangent of the linear model at the total displacement gradient H. */
+static void fdt_linear_eval(const fdt_linear *l, const double H[4], double stress[4], double tangent[16])
+{
+    double e[4] = { H[0], 0.5 * (H[1] + H[2]), 0.5 * (H[1] + H[2]), H[3] };
+    double W[4] = { 0, 0.5 * (H[1] - H[2]), 0.5 * (H[2] - H[1]), 0 };
+    const double *s0 = l->s0;
+    for (int ij = 0; ij < 4; ij++) {
+        int i = ij / 2, j = ij % 2;
+        double s = s0[ij];
+        for (int kl = 0; kl < 4; kl++) s += l->D[4 * ij + kl] * e[kl];
+        for (int k = 0; k < 2; k++) s += W[2 * i + k] * s0[2 * k + j] - s0[2 * i + k] * W[2 * k + j];
+        stress[ij] = s;
+        for (int kl = 0; kl < 4; kl++) {
+            int k = kl / 2, m = kl % 2;
+            tangent[4 * ij + kl] = l->D[4 * ij + kl] + 0.5 * ((i == k) * s0[2 * m + j] - (i == m) * s0[2 * k + j] -
+                                                             s0[2 * i + k] * (j == m) + s0[2 * i + m] * (j == k));
+        }
+    }
+}
+
+static upfem_status fdt_linear_trial(void *user, int n, const double *dH, double dt, double *stress, double *tangent,
+                                     double *porosity, upfem_error *err)
+{
+    (void)dt;
+    (void)err;
+    fdt_linear *l = (fdt_linear *)user;
+    for (int g = 0; g < n; g++) {
+        double *H = l->H_trial + 4 * g;
+        for (int k = 0; k < 4; k++) H[k] = l->H[4 * g + k] + dH[4 * g + k];
+        fdt_linear_eval(l, H, stress + 4 * g, tangent + 16 * g);
+        porosity[g] = l->porosity;
+    }
+    return UPFEM_OK;
+}
+
+static upfem_status fdt_linear_commit(void *user, int n, upfem_error *err)
+{
+    (void)err;
+    fdt_linear *l = (fdt_linear *)user;
+    memcpy(l->H, l->H_trial, sizeof(double) * 4 * (size_t)n);
+    return UPFEM_OK;
+}
+
+/* The coupled solver with cells that stay elastic reproduces the elastic solution whose
+   stiffness is the cell's own quasi-static response (rough platens, so the field is not
+   uniform). Both sides relax the cells at fixed shape after each increment: without it a
+   cell's answer depends on its velocities, i.e. on the loading history. */
+#define FDT_RELAX 1500
+static int test_femdem_elastic_solution(void)
+{
+    const char *cell_path = fdt_cell_file();
+    CHECK(cell_path != NULL);
+    rve_cell proto = { 0 };
+    CHECK(rve_cell_load_file(&proto, cell_path, NULL) == RVE_OK);
+    /* the cell's response to increments of 1e-4 (and 3e-4, the range of the run: its own linearity) */
+    double D[2][16], s0[4];
+    rve_cell_stress(&proto, s0);
+    const double amp[2] = { 1e-4, 3e-4 };
+    for (int a = 0; a < 2; a++) {
+        memset(D[a], 0, sizeof D[a]);
+        for (int probe = 0; probe < 3; probe++) {
+            double dH[4] = { 0, 0, 0, 0 };
+            if (probe == 0) dH[0] = -amp[a];
+            if (probe == 1) dH[3] = -amp[a];
+            if (probe == 2) dH[1] = dH[2] = -0.5 * amp[a];
+            rve_cell c = { 0 };
+            CHECK(rve_cell_copy(&c, &proto, NULL) == RVE_OK);
+            femdem_rve_options o;
+            femdem_rve_options_default(&o);
+            const double zero[4] = { 0, 0, 0, 0 };
+            CHECK(rve_cell_deform(&c, dH, femdem_rve_steps(&o, dH), NULL) == RVE_OK);
+            CHECK(rve_cell_deform(&c, zero, FDT_RELAX, NULL) == RVE_OK);
+            double s[4];
+            rve_cell_stress(&c, s);
+            rve_info in;
+            rve_cell_info(&c, &in);
+            CHECK(in.n_broken == 0);
+            int kl[3][2] = { { 0, -1 }, { 3, -1 }, { 1, 2 } };
+            for (int ij = 0; ij < 4; ij++) {
+                double slope = (s[ij] - s0[ij]) / (-amp[a]);
+                if (probe < 2) D[a][4 * ij + kl[probe][0]] = slope;
+                else D[a][4 * ij + 1] = D[a][4 * ij + 2] = slope; /* d sigma / d e12 = 2 slope, shared by 12 and 21 */
+            }
+            rve_cell_free(&c);
+        }
+    }
+    double lin = 0, dnorm = 0;
+    for (int k = 0; k < 16; k++) {
+        lin = fmax(lin, fabs(D[0][k] - D[1][k]));
+        dnorm = fmax(dnorm, fabs(D[0][k]));
+    }
+    lin /= dnorm;
+    /* coupled run */
+    femdem_scene sc;
+    fdt_scene(&sc, cell_path);
+    sc.weak_points = 0;
+    sc.platens = FEMDEM_ROUGH;
+    sc.final_strain = 3e-4;
+    sc.rve.relax_steps = FDT_RELAX;
+    sc.tol_force = 1e-6;
+    sc.max_iterations = 40;
+    sc.accept_unconverged = 0;
+    femdem_sim sim;
+    femdem_error err;
+    CHECK(femdem_sim_init(&sim, &sc, NULL, &err) == FEMDEM_OK);
+    if (femdem_sim_run(&sim, &err)) { printf("    %s\n", err.message); return 1; }
+    /* the same mesh and boundary conditions with the linear material */
+    fdt_linear l;
+    memset(&l, 0, sizeof l);
+    l.n = sim.model.n_points;
+    memcpy(l.D, D[0], sizeof l.D);
+    memcpy(l.s0, s0, sizeof s0);
+    l.porosity = rve_cell_porosity(&proto);
+    l.H = (double *)calloc(8 * (size_t)l.n, sizeof(double));
+    l.H_trial = l.H + 4 * l.n;
+    upfem_material mat = { fdt_linear_trial, fdt_linear_commit, &l };
+    upfem_model m = { 0 };
+    upfem_params par = sim.model.par;
+    par.tol_force = 1e-10;
+    CHECK(upfem_model_init(&m, &sim.mesh, &par, mat, NULL) == UPFEM_OK);
+    int nodes[64], edges[64], tie;
+    int n = upfem_mesh_nodes_where(&sim.mesh, 1, 0.0, 1e-9, nodes, 64);
+    CHECK(upfem_model_fix_nodes(&m, n, nodes, 0, 0.0, NULL) == UPFEM_OK);
+    CHECK(upfem_model_fix_nodes(&m, n, nodes, 1, 0.0, NULL) == UPFEM_OK);
+    n = upfem_mesh_nodes_where(&sim.mesh, 1, sc.height, 1e-9, nodes, 64);
+    CHECK(upfem_model_add_tie(&m, n, nodes, 1, &tie, NULL) == UPFEM_OK);
+    CHECK(upfem_model_fix_nodes(&m, n, nodes, 0, 0.0, NULL) == UPFEM_OK);
+    for (int side = 0; side < 2; side++) {
+        int ne = upfem_mesh_edges_where(&sim.mesh, 0, side ? sc.width : 0.0, 1e-9, edges, 64);
+        CHECK(upfem_model_add_pressure(&m, ne, edges, sc.sigma3, NULL, NULL) == UPFEM_OK);
+        m.loads[side].committed = sc.sigma3;
+    }
+    for (int s = 1; s <= sim.n_steps; s++) {
+        CHECK(upfem_model_set_tie_displacement(&m, tie, -s * sc.strain_rate * sc.dt * sc.height, NULL) == UPFEM_OK);
+        CHECK(upfem_model_step(&m, sc.dt, NULL) == UPFEM_OK);
+    }
+    double F_dem = upfem_model_tie_reaction(&sim.model, sim.tie), F_lin = upfem_model_tie_reaction(&m, tie);
+    double F0 = -sc.sigma3 * sc.width; /* the reaction of the initial state */
+    double du = 0, umax = 0, dux = 0, uxmax = 0;
+    for (int k = 0; k < 2 * sim.mesh.n_nodes; k++) {
+        du = fmax(du, fabs(sim.model.u[k] - m.u[k]));
+        umax = fmax(umax, fabs(m.u[k]));
+        if (k % 2 == 0) {
+            dux = fmax(dux, fabs(sim.model.u[k] - m.u[k]));
+            uxmax = fmax(uxmax, fabs(m.u[k]));
+        }
+    }
+    /* how well the linear model stands for the cells at the strains they saw */
+    double e_cell = 0, ds_max = 0;
+    for (int g = 0; g < sim.model.n_points; g++) {
+        double sl[4], tl[16];
+        fdt_linear_eval(&l, sim.model.grad_u + 4 * g, sl, tl);
+        for (int k = 0; k < 4; k++) {
+            e_cell = fmax(e_cell, fabs(sl[k] - sim.model.stress[4 * g + k]));
+            ds_max = fmax(ds_max, fabs(sim.model.stress[4 * g + k] - s0[k]));
+        }
+    }
+    double rel_F = fabs((F_dem - F0) - (F_lin - F0)) / fabs(F_lin - F0);
+    NOTE("cell linearity (secant at 1e-4 vs 3e-4) %.2f %%; linear model against the cells at the strains they saw: "
+         "%.2f %% of the stress change", 100 * lin, 100 * e_cell / ds_max);
+    NOTE("axial force increment: cells %.6g N, elastic %.6g N (%.2f %%); displacement field difference %.2f %% of "
+         "max |u| (lateral alone %.3g m of %.3g m, %.2f %%)", F_dem - F0, F_lin - F0, 100 * rel_F, 100 * du / umax, dux,
+         uxmax, 100 * dux / uxmax);
+    CHECK(rel_F < 2 * lin + 2 * e_cell / ds_max + 0.005);
+    CHECK(du < (2 * lin + 2 * e_cell / ds_max + 0.005) * umax);
+    upfem_model_free(&m);
+    free(l.H);
+    femdem_sim_free(&sim);
+    rve_cell_free(&proto);
+    return 0;
+}
+
+/* Undrained homogeneous step: the closed-form pore pressure of the volume change the
+   cells allowed, p = -(K_f / n) eps_v (tension-positive eps_v, alpha = 1). */
+static int test_femdem_undrained_pressure(void)
+{
+    const char *cell = fdt_cell_file();
+    CHECK(cell != NULL);
+    femdem_scene sc;
+    fdt_scene(&sc, cell);
+    sc.condition = FEMDEM_UNDRAINED;
+    sc.weak_points = 0;
+    sc.final_strain = 1e-4;
+    sc.tol_force = 1e-8;
+    sc.tol_flow = 1e-10;
+    sc.max_iterations = 60;
+    sc.accept_unconverged = 0;
+    femdem_sim sim;
+    femdem_error err;
+    CHECK(femdem_sim_init(&sim, &sc, NULL, &err) == FEMDEM_OK);
+    double n0 = sim.model.porosity[0];
+    if (femdem_sim_step(&sim, &err)) { printf("    %s\n", err.message); return 1; }
+    double worst = 0, pm = 0;
+    for (int g = 0; g < sim.model.n_points; g++) {
+        const double *H = sim.model.grad_u + 4 * g;
+        double want = -sc.fluid_bulk_modulus / n0 * (H[0] + H[3]);
+        double got = upfem_model_point_pressure(&sim.model, g);
+        worst = fmax(worst, fabs(got - want) / fabs(want));
+        pm += got / sim.model.n_points;
+    }
+    NOTE("undrained: mean p = %.6g Pa after eps1 = 1e-4; max |p - Kf/n eps_v| / p = %.3g", pm, worst);
+    CHECK(pm > 0);
+    CHECK(worst < 1e-6);
+    femdem_sim_free(&sim);
+    return 0;
+}
+
+static int fdt_run_steps(const femdem_scene *sc, int threads, int steps, femdem_sim *sim)
+{
+#ifdef _OPENMP
+    omp_set_num_threads(threads);
+#else
+    (void)threads;
+#endif
+    femdem_error err;
+    if (femdem_sim_init(sim, sc, NULL, &err)) { printf("    %s\n", err.message); return 1; }
+    for (int s = 0; s < steps; s++)
+        if (femdem_sim_step(sim, &err)) { printf("    %s\n", err.message); return 1; }
+    return 0;
+}
+
+static int test_femdem_threads_identical(void)
+{
+    const char *cell = fdt_cell_file();
+    CHECK(cell != NULL);
+    femdem_scene sc;
+    fdt_scene(&sc, cell);
+    sc.condition = FEMDEM_UNDRAINED;
+    sc.final_strain = 6e-4;
+    femdem_sim a, b;
+    CHECK(fdt_run_steps(&sc, 1, 6, &a) == 0);
+    CHECK(fdt_run_steps(&sc, 2, 6, &b) == 0);
+#ifdef _OPENMP
+    omp_set_num_threads(omp_get_num_procs());
+#endif
+    size_t nn = (size_t)a.mesh.n_nodes;
+    CHECK(memcmp(a.model.u, b.model.u, sizeof(double) * 2 * nn) == 0);
+    CHECK(memcmp(a.model.p, b.model.p, sizeof(double) * nn) == 0);
+    CHECK(memcmp(a.model.stress, b.model.stress, sizeof(double) * 4 * (size_t)a.model.n_points) == 0);
+    for (int k = 0; k <= 6; k++) {
+        CHECK(a.records[k].sigma1_eff == b.records[k].sigma1_eff);
+        CHECK(a.records[k].newton_iters == b.records[k].newton_iters);
+    }
+    NOTE("1 and 2 threads: identical bytes after 6 steps (sigma1' = %.9g Pa, p = %.9g Pa)", a.records[6].sigma1_eff,
+         a.records[6].p_mean);
+    femdem_sim_free(&a);
+    femdem_sim_free(&b);
+    return 0;
+}
+
+static int test_femdem_resume(void)
+{
+    const char *cell = fdt_cell_file();
+    CHECK(cell != NULL);
+    char dir_a[] = "/tmp/femdem_resume_a_XXXXXX", dir_b[] = "/tmp/femdem_resume_b_XXXXXX";
+    CHECK(mkdtemp(dir_a) && mkdtemp(dir_b));
+    femdem_scene sc;
+    fdt_scene(&sc, cell);
+    sc.condition = FEMDEM_DRAINED;
+    sc.final_strain = 6e-4;
+    sc.checkpoint_every = 3;
+    sc.n_history = 1;
+    sc.history_points[0] = 5;
+    /* uninterrupted */
+    sc.out_dir = dir_a;
+    femdem_sim a;
+    femdem_error err;
+    CHECK(femdem_sim_init(&a, &sc, NULL, &err) == FEMDEM_OK);
+    CHECK(femdem_sim_run(&a, &err) == FEMDEM_OK);
+    /* killed after step 4 (checkpoint at 3), then resumed */
+    sc.out_dir = dir_b;
+    femdem_sim b;
+    CHECK(femdem_sim_init(&b, &sc, NULL, &err) == FEMDEM_OK);
+    for (int s = 0; s < 4; s++) CHECK(femdem_sim_step(&b, &err) == FEMDEM_OK);
+    femdem_sim_free(&b);
+    char ck[128];
+    snprintf(ck, sizeof ck, "%s/checkpoint.bin", dir_b);
+    if (femdem_sim_init(&b, &sc, ck, &err)) { printf("    %s\n", err.message); return 1; }
+    CHECK(b.step == 3);
+    CHECK(femdem_sim_run(&b, &err) == FEMDEM_OK);
+    size_t nn = (size_t)a.mesh.n_nodes;
+    CHECK(memcmp(a.model.u, b.model.u, sizeof(double) * 2 * nn) == 0);
+    CHECK(memcmp(a.model.p, b.model.p, sizeof(double) * nn) == 0);
+    for (int k = 0; k <= a.n_steps; k++) {
+        CHECK(a.records[k].sigma1_eff == b.records[k].sigma1_eff);
+        CHECK(a.records[k].p_mean == b.records[k].p_mean);
+    }
+    /* the history files agree line by line */
+    char pa[128], pb[128], la[512], lb[512];
+    snprintf(pa, sizeof pa, "%s/history.csv", dir_a);
+    snprintf(pb, sizeof pb, "%s/history.csv", dir_b);
+    FILE *fa = fopen(pa, "r"), *fb = fopen(pb, "r");
+    CHECK(fa && fb);
+    int lines = 0;
+    while (fgets(la, sizeof la, fa)) {
+        CHECK(fgets(lb, sizeof lb, fb) != NULL);
+        CHECK(strcmp(la, lb) == 0);
+        lines++;
+    }
+    CHECK(fgets(lb, sizeof lb, fb) == NULL);
+    fclose(fa);
+    fclose(fb);
+    NOTE("resumed at step 3 of %d: identical u, p, records and %d history lines", a.n_steps, lines);
+    /* a damaged or foreign checkpoint is refused */
+    FILE *f = fopen(ck, "r+b");
+    CHECK(f != NULL);
+    fseek(f, 200, SEEK_SET);
+    int c = fgetc(f);
+    fseek(f, 200, SEEK_SET);
+    fputc(c ^ 0x55, f);
+    fclose(f);
+    femdem_sim d;
+    femdem_status st = femdem_sim_init(&d, &sc, ck, &err);
+    NOTE("damaged: %s", err.message);
+    CHECK(st == FEMDEM_ERR_BAD_FILE);
+    st = femdem_sim_init(&d, &sc, cell, &err);
+    NOTE("foreign: %s", err.message);
+    CHECK(st == FEMDEM_ERR_BAD_FILE);
+    femdem_scene other = sc;
+    other.sigma3 = 31e6;
+    snprintf(pa, sizeof pa, "%s/checkpoint.bin", dir_a);
+    st = femdem_sim_init(&d, &other, pa, &err);
+    NOTE("other scene: %s", err.message);
+    CHECK(st == FEMDEM_ERR_BAD_FILE);
+    femdem_sim_free(&a);
+    femdem_sim_free(&b);
+    char cmd[300];
+    snprintf(cmd, sizeof cmd, "rm -rf '%s' '%s'", dir_a, dir_b);
+    CHECK(system(cmd) == 0);
+    return 0;
+}
+
+static int test_femdem_bad_input(void)
+{
+    femdem_scene sc, keep;
+    femdem_scene_default(&sc);
+    femdem_error err;
+    sc.sigma3 = NAN;
+    CHECK(femdem_scene_check(&sc, &err) == FEMDEM_ERR_BAD_ARG);
+    NOTE("%s", err.message);
+    femdem_scene_default(&sc);
+    sc.dt = -1;
+    CHECK(femdem_scene_check(&sc, &err) == FEMDEM_ERR_BAD_ARG);
+    NOTE("%s", err.message);
+    femdem_scene_default(&sc);
+    sc.nx = 0;
+    keep = sc;
+    femdem_sim sim;
+    memset(&sim, 0x3c, sizeof sim);
+    femdem_sim before = sim;
+    CHECK(femdem_sim_init(&sim, &sc, NULL, &err) == FEMDEM_ERR_BAD_ARG);
+    NOTE("%s", err.message);
+    CHECK(memcmp(&sim, &before, sizeof sim) == 0);
+    CHECK(memcmp(&sc, &keep, sizeof sc) == 0);
+    femdem_scene_default(&sc);
+    sc.rve.strain_per_step = 0;
+    CHECK(femdem_scene_check(&sc, &err) == FEMDEM_ERR_BAD_ARG);
+    NOTE("%s", err.message);
+    femdem_scene_default(&sc);
+    sc.cell_file = "/nonexistent/cell.rve";
+    sc.quiet = 1;
+    CHECK(femdem_sim_init(&sim, &sc, NULL, &err) == FEMDEM_ERR_CELL);
+    NOTE("%s", err.message);
+    CHECK(strcmp(femdem_status_name(FEMDEM_ERR_BAD_FILE), "FEMDEM_ERR_BAD_FILE") == 0);
+    return 0;
+}
+
+static int test_femdem_decompose(void)
+{
+    /* F = R(eta) [[v0, gamma], [0, v1]] rebuilt from the parts, and the pure cases */
+    const double eta = 0.3, v0 = 1.02, v1 = 0.97, gamma = 0.05;
+    double c = cos(eta), s = sin(eta);
+    double F[4] = { c * v0, c * gamma - s * v1, s * v0, s * gamma + c * v1 };
+    double e, a, b, g;
+    femdem_decompose(F, &e, &a, &b, &g);
+    NOTE("decomposition: eta %.15g v0 %.15g v1 %.15g gamma %.15g", e, a, b, g);
+    CHECK_NEAR(e, eta, 1e-14);
+    CHECK_NEAR(a, v0, 1e-14);
+    CHECK_NEAR(b, v1, 1e-14);
+    CHECK_NEAR(g, gamma, 1e-14);
+    double Fs[4] = { 1, 0.1, 0, 1 }; /* simple shear only */
+    femdem_decompose(Fs, &e, &a, &b, &g);
+    CHECK_NEAR(e, 0, 0);
+    CHECK_NEAR(a, 1, 0);
+    CHECK_NEAR(b, 1, 0);
+    CHECK_NEAR(g, 0.1, 1e-16);
+    return 0;
+}
+
+static const test_case femdem_tests[] = {
+    { "femdem_decompose", test_femdem_decompose },
+    { "femdem_dry_has_no_pressure", test_femdem_dry_has_no_pressure },
+    { "femdem_elastic_solution", test_femdem_elastic_solution },
+    { "femdem_undrained_pressure", test_femdem_undrained_pressure },
+    { "femdem_threads_identical", test_femdem_threads_identical },
+    { "femdem_resume", test_femdem_resume },
+    { "femdem_bad_input", test_femdem_bad_input },
+    { 0, 0 }
+};
