@@ -19,7 +19,7 @@ deps:
 
 examples: deps $(EXAMPLES)
 
-build/%: examples/%.c examples/example_util.h $(HEADERS) | build
+build/%: examples/%.c examples/example_util.h examples/scene_flags.h $(HEADERS) | build
 	$(CC) $(CFLAGS) -I. $< -o $@ $(LDLIBS)
 
 build/bench_%: bench/%.c $(HEADERS) | build

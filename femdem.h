@@ -732,7 +732,7 @@ static void femdem__record(femdem_sim *sim, int step)
     femdem_record *r = &sim->records[step];
     double W = sc->width, H = sc->height, tol = 1e-9 * (W < H ? W : H);
     r->step = step;
-    r->eps1 = -upfem_model_tie_value(m, sim->tie) / H;
+    r->eps1 = 0.0 - upfem_model_tie_value(m, sim->tie) / H; /* 0.0 - x: no "-0" in the files */
     /* mean pressure over the specimen and over the loaded faces (edge integrals) */
     double pa = 0, area = 0;
     for (int g = 0; g < m->n_points; g++) {

@@ -58,8 +58,9 @@
      it changes nothing (see Thickness), it only stretches simulated time.
      Neighbours: a Verlet list (r_i + r_j + skin) built with a cell list in reduced
      coordinates, rebuilt when fluctuation travel or the cell's own strain since the
-     last build could close the skin. Pairs are kept sorted by (i, j); forces are summed
-     in that order, so results do not depend on when rebuilds happen.
+     last build could close the skin. Pairs are kept sorted by (i, j) and forces are
+     summed in that order, so every run is reproducible to the bit (gcc and clang, -O2
+     and -O3 -march=native give the same bytes).
      Blow-up: a non-finite stress or velocity, an overlap above overlap_limit (r1 + r2),
      or an inverted cell returns RVE_ERR_DIVERGED with the step and the quantity.
 
@@ -71,13 +72,16 @@
      large discs and of the rattlers (no contact); isotropic confinement to
      params.confinement; reference state set. The geometry up to the removal is built at
      a fixed 10 mm thickness so that a seed gives the same packing whatever t is.
-     Default (seed 5, 800 + 16 discs): 752 discs, porosity 0.323 at 40 MPa, coordination
-     3.66, about 2 s. With t = 7.35 mm its unconfined compression gives E = 11.1 GPa
-     (Table 2: 11.0) and UCS = 40 MPa (Table 2: 24.9). UCS is a prediction, not tuned:
+     Default (seed 6, 800 + 16 discs): 744 discs, porosity 0.326 at 40 MPa, coordination
+     3.71, about 2.5 s. With t = 6.71 mm its unconfined compression gives E = 11.0 GPa
+     (Table 2: 11.0) and UCS = 39.9 MPa (Table 2: 24.9). UCS is a prediction, not tuned:
      a bond fails at a contact strain near c / (2 E_c) = 3.6e-3, which fixes
      UCS / E near 3.6e-3 whatever t is; the paper's 2.3e-3 must come from a detail it
-     does not state. Seeds scatter: E t over seeds 1-8 ranges 4.4e7-9.4e7 N/m (median
-     8.2e7); seed 5, the default, gives 8.16e7 and porosity 0.323.
+     does not state. Seeds scatter: E t over seeds 1-14 spans about 4.4e7-9.5e7 N/m,
+     and some seeds collapse under 40-50 MPa isotropic stress. In a scan of seeds 1-14,
+     seed 6 is the one with porosity within 0.001 of 0.326, 749 +- 10 discs and no bond
+     broken when held at 50 MPa isotropic (the paper's cell stands 40 MPa, Fig. 2b).
+     The packing is chaotic: any change of the arithmetic gives another packing.
 
    Tangent
      rve_cell_tangent is the affine contact tangent: the exact derivative of the Love-
@@ -86,7 +90,7 @@
      tangential direction perp(n)), including the geometric terms of the present forces
      (turning frame, stretched branch vector, changed volume). It matches a finite
      difference of the stress to 1e-8 when no contact slides. It is stiffer than the
-     relaxed response of the cell: about 2.2x for the default cell's Young's modulus.
+     relaxed response of the cell: about 2.5x for the default cell's Young's modulus.
 
    Errors
      Every call that can fail returns rve_status (RVE_OK = 0) and fills the optional
@@ -101,7 +105,8 @@
      allocates nothing, except that the pair list grows between two steps when a
      neighbour-list rebuild needs more room (high-water mark in rve_info). rve_cell_free
      releases everything and is harmless on a zeroed struct. Zero the struct
-     (rve_cell c = {0};) before its first use. About 0.35 MB per 750-disc cell.
+     (rve_cell c = {0};) before its first use, and copy cells with rve_cell_copy (a
+     struct assignment would share the arrays). About 0.35 MB per 750-disc cell.
      Pointer arguments are borrowed for the call (arrays are copied into the cell); the
      log callback and its user pointer are kept by the cell but are not part of images.
      Save/restore images (Newton rollback, checkpoints, files) carry a magic word,
@@ -117,19 +122,17 @@
                          malloc/free)
      RVE_ASSERT(x)       internal invariant check (default assert; off under NDEBUG)
 
-   Example (femdem's use: one committed image per Gauss point, trial from it)
+   Example (femdem's use: a committed and a trial cell per Gauss point)
      rve_params p; rve_params_default(&p);
-     rve_cell c = {0}; rve_error e;
-     if (rve_cell_prepare(&c, &p, &e)) { fprintf(stderr, "%s\n", e.message); return 1; }
-     size_t n; rve_cell_save(&c, NULL, 0, &n, NULL);
-     void *committed = malloc(n); rve_cell_save(&c, committed, n, &n, NULL);
-     double dH[4] = {0, 0, 0, -1e-4};                // 0.01 % axial compression
-     rve_cell_restore(&c, committed, n, &e);          // Newton trial from the commit
-     rve_cell_deform(&c, dH, rve_steps_for_increment(dH), &e);
-     double sig[4], D[16]; rve_cell_stress(&c, sig); rve_cell_tangent(&c, D);
-     rve_cell_save(&c, committed, n, &n, NULL);       // converged: commit (size may change:
-                                                      // query rve_cell_state_size first)
-     rve_cell_free(&c); free(committed);
+     rve_cell committed = {0}, trial = {0}; rve_error e;
+     if (rve_cell_prepare(&committed, &p, &e)) { fprintf(stderr, "%s\n", e.message); return 1; }
+     double dH[4] = {0, 0, 0, -1e-4};                  // 0.01 % axial compression
+     rve_cell_copy(&trial, &committed, &e);             // Newton trial (a memcpy once sized)
+     if (rve_cell_deform(&trial, dH, rve_steps_for_increment(dH), &e)) { ... }
+     double sig[4], D[16]; rve_cell_stress(&trial, sig); rve_cell_tangent(&trial, D);
+     rve_cell_copy(&committed, &trial, &e);             // converged: commit
+     // checkpoints: rve_cell_state_size, rve_cell_save into a buffer of that size
+     rve_cell_free(&trial); rve_cell_free(&committed);
 */
 #ifndef RVE_H_INCLUDED
 #define RVE_H_INCLUDED
@@ -194,7 +197,7 @@ typedef struct rve_params {
     double stiffness_ratio;   /* nu_c = k_t / k_n (1.0), >= 0 */
     double cohesion;          /* Pa, c (6.8e9): bond limits c min(r)^2, >= 0 (0 = no bonds) */
     double cohesion_factor;   /* multiplies c for a weak cell (1; paper's weak points 0.8), >= 0 */
-    double thickness;         /* m, out-of-plane length t of the discs (7.35e-3: gives the default
+    double thickness;         /* m, out-of-plane length t of the discs (6.71e-3: gives the default
                                  cell E = 11.0 GPa of Table 2; see Conventions), > 0 */
     /* dynamics */
     double damping;           /* local non-viscous damping coefficient, [0, 1) (0.2; 0 = none) */
@@ -203,7 +206,7 @@ typedef struct rve_params {
     double skin;              /* m, neighbour-list skin (0 = 0.1 radius_max), >= 0 */
     double overlap_limit;     /* overlap / (r1 + r2) above which the cell counts as blown up (0.1) */
     /* packing recipe (rve_cell_prepare) */
-    uint64_t seed;            /* random seed: same seed, same bytes (5: porosity 0.323, 752 discs) */
+    uint64_t seed;            /* random seed: same seed, same bytes (6: porosity 0.326, 744 discs) */
     int n_particles;          /* standard discs inserted before rattler removal, >= 2 (800: about
                                  750 remain) */
     int n_large;              /* pre-inserted large discs, removed after bonding, >= 0 (16) */
@@ -374,13 +377,17 @@ RVE_API rve_status rve_cell_scale_cohesion(rve_cell *cell, double factor, rve_er
 RVE_API rve_status rve_cell_relax(rve_cell *cell, double tol, int max_steps, rve_error *err);
 
 /* ---- query ------------------------------------------------------------------------- */
+/* Everything femdem reads after a trial (stress, F, porosity, coordination, broken bonds,
+   initial contacts, rotation, unbalanced force, kinetic energy), O(discs + pairs). */
 RVE_API void rve_cell_info(const rve_cell *cell, rve_info *out);
+/* Symmetrised Love-Weber stress of the last step (Pa, tension positive, row-major). */
 RVE_API void rve_cell_stress(const rve_cell *cell, double sigma[4]);
 /* Affine contact tangent D = d sigma / d H (16 doubles, see Conventions): normal and
    tangential springs of every contact (bonded, frictional and sliding alike; the
    tangential direction is perp(n)), plus the geometric terms of the present forces
    (turning of the contact frame, stretch of the branch vector, change of volume). */
 RVE_API void rve_cell_tangent(const rve_cell *cell, double D[16]);
+/* Areal porosity 1 - sum(pi r^2) / |det h|. */
 RVE_API double rve_cell_porosity(const rve_cell *cell);
 /* Up to cap segments of the contact network into out; returns the number of
    contacts (may exceed cap). */
@@ -441,12 +448,6 @@ static const char *const rve__status_names[] = {
 #undef RVE__NAME
 };
 
-RVE_API const char *rve_status_name(rve_status code)
-{
-    if ((int)code < 0 || code >= RVE_STATUS_COUNT) return "RVE_?: unknown status";
-    return rve__status_names[code];
-}
-
 static rve_status rve__fail(rve_error *err, rve_status code, const char *fmt, ...)
 {
     if (err) {
@@ -505,76 +506,8 @@ static void rve__mul2(const double a[4], const double b[4], double c[4])
     c[0] = c0; c[1] = c1; c[2] = c2; c[3] = c3;
 }
 
-/* ---- params ------------------------------------------------------------------------ */
-RVE_API void rve_params_default(rve_params *p)
-{
-    memset(p, 0, sizeof *p);
-    p->radius_min = 0.2e-3;
-    p->radius_max = 0.3e-3;
-    p->density = 2650.0;
-    p->friction = 35.0 * RVE__PI / 180.0;
-    p->contact_modulus = 950e9;
-    p->stiffness_ratio = 1.0;
-    p->cohesion = 6.8e9;
-    p->cohesion_factor = 1.0;
-    p->thickness = 7.35e-3;
-    p->damping = 0.2;
-    p->dt_safety = 0.3;
-    p->density_scaling = 1.0;
-    p->skin = 0.0;
-    p->overlap_limit = 0.1;
-    p->seed = 5;
-    p->n_particles = 800;
-    p->n_large = 16;
-    p->large_factor = 3.0;
-    p->packing_friction = 0.0;
-    p->packing_pressure = 1e6;
-    p->confinement = 40e6;
-    p->gas_porosity = 0.6;
-    p->max_steps = 400000;
-}
-
+/* ---- argument checks --------------------------------------------------------------- */
 #define RVE__REQ(cond, ...) do { if (!(cond)) return rve__fail(err, RVE_ERR_BAD_ARG, __VA_ARGS__); } while (0)
-
-RVE_API rve_status rve_params_check(const rve_params *p, rve_error *err)
-{
-    RVE__REQ(p, "params: NULL pointer");
-    RVE__REQ(isfinite(p->radius_min) && p->radius_min > 0, "params.radius_min = %g m: must be finite and > 0", p->radius_min);
-    RVE__REQ(isfinite(p->radius_max) && p->radius_max >= p->radius_min, "params.radius_max = %g m: must be finite and >= radius_min = %g m", p->radius_max, p->radius_min);
-    RVE__REQ(isfinite(p->density) && p->density > 0, "params.density = %g kg/m^3: must be finite and > 0", p->density);
-    RVE__REQ(isfinite(p->friction) && p->friction >= 0 && p->friction < 0.5 * RVE__PI, "params.friction = %g rad: must be in [0, pi/2)", p->friction);
-    RVE__REQ(isfinite(p->contact_modulus) && p->contact_modulus > 0, "params.contact_modulus = %g Pa: must be finite and > 0", p->contact_modulus);
-    RVE__REQ(isfinite(p->stiffness_ratio) && p->stiffness_ratio >= 0, "params.stiffness_ratio = %g: must be finite and >= 0", p->stiffness_ratio);
-    RVE__REQ(isfinite(p->cohesion) && p->cohesion >= 0, "params.cohesion = %g Pa: must be finite and >= 0", p->cohesion);
-    RVE__REQ(isfinite(p->cohesion_factor) && p->cohesion_factor >= 0, "params.cohesion_factor = %g: must be finite and >= 0", p->cohesion_factor);
-    RVE__REQ(isfinite(p->thickness) && p->thickness > 0, "params.thickness = %g m: must be finite and > 0", p->thickness);
-    RVE__REQ(isfinite(p->damping) && p->damping >= 0 && p->damping < 1, "params.damping = %g: must be in [0, 1)", p->damping);
-    RVE__REQ(isfinite(p->dt_safety) && p->dt_safety > 0 && p->dt_safety <= 1, "params.dt_safety = %g: must be in (0, 1]", p->dt_safety);
-    RVE__REQ(isfinite(p->density_scaling) && p->density_scaling >= 1, "params.density_scaling = %g: must be finite and >= 1", p->density_scaling);
-    RVE__REQ(isfinite(p->skin) && p->skin >= 0, "params.skin = %g m: must be finite and >= 0", p->skin);
-    RVE__REQ(isfinite(p->overlap_limit) && p->overlap_limit > 0 && p->overlap_limit < 1, "params.overlap_limit = %g: must be in (0, 1)", p->overlap_limit);
-    RVE__REQ(p->n_particles >= 2 && p->n_particles <= 10000000, "params.n_particles = %d: must be in [2, 1e7]", p->n_particles);
-    RVE__REQ(p->n_large >= 0 && p->n_large <= 10000000, "params.n_large = %d: must be in [0, 1e7]", p->n_large);
-    RVE__REQ(isfinite(p->large_factor) && p->large_factor >= 1 && p->large_factor <= 100, "params.large_factor = %g: must be in [1, 100]", p->large_factor);
-    RVE__REQ(isfinite(p->packing_friction) && p->packing_friction >= 0 && p->packing_friction < 0.5 * RVE__PI, "params.packing_friction = %g rad: must be in [0, pi/2)", p->packing_friction);
-    RVE__REQ(isfinite(p->packing_pressure) && p->packing_pressure > 0, "params.packing_pressure = %g Pa: must be finite and > 0", p->packing_pressure);
-    RVE__REQ(isfinite(p->confinement) && p->confinement >= 0, "params.confinement = %g Pa: must be finite and >= 0", p->confinement);
-    RVE__REQ(isfinite(p->gas_porosity) && p->gas_porosity > 0.45 && p->gas_porosity < 0.95, "params.gas_porosity = %g: must be in (0.45, 0.95)", p->gas_porosity);
-    RVE__REQ(p->max_steps > 0, "params.max_steps = %d: must be > 0", p->max_steps);
-    return RVE_OK;
-}
-
-RVE_API int rve_steps_for_increment(const double dH[4])
-{
-    double m = 0;
-    for (int k = 0; k < 4; k++) {
-        double a = fabs(dH[k]);
-        if (a > m) m = a; /* NaN never wins, so it falls back to the minimum */
-    }
-    double s = floor(m / 1e-5 + 0.5);
-    if (!(s < 1e9)) s = 1e9;
-    return s < 2 ? 2 : (int)s;
-}
 
 /* ---- allocation -------------------------------------------------------------------- */
 #define RVE__DISC_ARRAYS 12
@@ -585,16 +518,6 @@ static void rve__set_disc_pointers(rve_cell *c, double *block, int n)
                                        &c->fx, &c->fy, &c->tq, &c->r, &c->minv, &c->iinv };
     for (int k = 0; k < RVE__DISC_ARRAYS; k++) *arr[k] = block + (size_t)k * (size_t)n;
     c->block = block;
-}
-
-RVE_API void rve_cell_free(rve_cell *cell)
-{
-    if (!cell) return;
-    if (cell->block) RVE_FREE(cell->block);
-    if (cell->pair) RVE_FREE(cell->pair);
-    if (cell->pair_tmp) RVE_FREE(cell->pair_tmp);
-    if (cell->bin_head) RVE_FREE(cell->bin_head);
-    memset(cell, 0, sizeof *cell);
 }
 
 /* Allocate a cell's arrays into tmp (zeroed before), so failures leave nothing behind. */
@@ -1062,52 +985,6 @@ static rve_status rve__check_cell(const rve_cell *c, rve_error *err)
     return RVE_OK;
 }
 
-RVE_API rve_status rve_cell_deform(rve_cell *cell, const double dH[4], int n_steps, rve_error *err)
-{
-    rve_status st = rve__check_cell(cell, err);
-    if (st) return st;
-    RVE__REQ(dH, "dH: NULL pointer");
-    for (int a = 0; a < 4; a++)
-        RVE__REQ(isfinite(dH[a]) && fabs(dH[a]) < 1.0, "dH[%d] = %g: must be finite and |dH| < 1", a, dH[a]);
-    RVE__REQ(n_steps >= 0, "n_steps = %d: must be >= 0", n_steps);
-    rve__drive dv;
-    memset(&dv, 0, sizeof dv);
-    memcpy(dv.dH, dH, sizeof dv.dH);
-    return rve__run(cell, &dv, n_steps, err);
-}
-
-RVE_API rve_status rve_cell_deform_mixed(rve_cell *cell, const rve_control *ctl, int n_steps, rve_error *err)
-{
-    rve_status st = rve__check_cell(cell, err);
-    if (st) return st;
-    RVE__REQ(ctl, "control: NULL pointer");
-    RVE__REQ(n_steps >= 0, "n_steps = %d: must be >= 0", n_steps);
-    rve__drive dv;
-    memset(&dv, 0, sizeof dv);
-    for (int a = 0; a < 4; a++) {
-        RVE__REQ(isfinite(ctl->dH[a]) && fabs(ctl->dH[a]) < 1.0, "control.dH[%d] = %g: must be finite and |dH| < 1", a, ctl->dH[a]);
-        RVE__REQ(isfinite(ctl->stress[a]), "control.stress[%d] = %g: must be finite", a, ctl->stress[a]);
-        dv.dH[a] = ctl->dH[a];
-        dv.servo[a] = ctl->servo[a] != 0;
-        dv.target[a] = ctl->stress[a];
-    }
-    RVE__REQ(dv.servo[1] == dv.servo[2], "control.servo[1] = %d, servo[2] = %d: shear components are servo-controlled together", ctl->servo[1], ctl->servo[2]);
-    RVE__REQ(isfinite(ctl->max_rate) && ctl->max_rate >= 0 && ctl->max_rate < 0.1, "control.max_rate = %g: must be in [0, 0.1)", ctl->max_rate);
-    RVE__REQ(isfinite(ctl->gain) && ctl->gain >= 0 && ctl->gain <= 1, "control.gain = %g: must be in [0, 1]", ctl->gain);
-    dv.max_rate = ctl->max_rate > 0 ? ctl->max_rate : 1e-5;
-    dv.gain = ctl->gain > 0 ? ctl->gain : 0.2;
-    return rve__run(cell, &dv, n_steps, err);
-}
-
-RVE_API void rve_cell_set_at_rest(rve_cell *cell)
-{
-    int n = cell->s.n;
-    memset(cell->vx, 0, sizeof(double) * (size_t)n);
-    memset(cell->vy, 0, sizeof(double) * (size_t)n);
-    memset(cell->om, 0, sizeof(double) * (size_t)n);
-    cell->s.vmax = 0;
-}
-
 static int rve__count_contacts(const rve_cell *c, int *bonds)
 {
     int nc = 0, nb = 0;
@@ -1117,199 +994,6 @@ static int rve__count_contacts(const rve_cell *c, int *bonds)
     }
     if (bonds) *bonds = nb;
     return nc;
-}
-
-RVE_API void rve_cell_set_reference(rve_cell *cell)
-{
-    memcpy(cell->s.h_ref, cell->s.h, sizeof cell->s.h);
-    memset(cell->s.H, 0, sizeof cell->s.H);
-    memset(cell->th, 0, sizeof(double) * (size_t)cell->s.n);
-    cell->s.n_broken = 0;
-    cell->s.steps = 0;
-    cell->s.time = 0;
-    cell->s.n_initial_contacts = rve__count_contacts(cell, NULL);
-}
-
-RVE_API rve_status rve_cell_set_damping(rve_cell *cell, double damping, rve_error *err)
-{
-    rve_status st = rve__check_cell(cell, err);
-    if (st) return st;
-    RVE__REQ(isfinite(damping) && damping >= 0 && damping < 1, "damping = %g: must be in [0, 1)", damping);
-    cell->s.params.damping = damping;
-    return RVE_OK;
-}
-
-RVE_API rve_status rve_cell_scale_cohesion(rve_cell *cell, double factor, rve_error *err)
-{
-    rve_status st = rve__check_cell(cell, err);
-    if (st) return st;
-    RVE__REQ(isfinite(factor) && factor >= 0, "cohesion scale factor = %g: must be finite and >= 0", factor);
-    cell->s.params.cohesion_factor *= factor;
-    for (int k = 0; k < cell->s.n_pairs; k++) rve__pair_constants(cell, &cell->pair[k]);
-    return RVE_OK;
-}
-
-RVE_API rve_status rve_cell_relax(rve_cell *cell, double tol, int max_steps, rve_error *err)
-{
-    rve_status st = rve__check_cell(cell, err);
-    if (st) return st;
-    RVE__REQ(isfinite(tol) && tol > 0, "relax: tol = %g: must be finite and > 0", tol);
-    RVE__REQ(max_steps >= 0, "relax: max_steps = %d: must be >= 0", max_steps);
-    const double zero[4] = { 0, 0, 0, 0 };
-    for (int done = 0; done < max_steps; done += 100) {
-        int m = max_steps - done < 100 ? max_steps - done : 100;
-        if ((st = rve_cell_deform(cell, zero, m, err))) return st;
-        rve_info in;
-        rve_cell_info(cell, &in);
-        if (in.unbalanced < tol) return RVE_OK;
-    }
-    return rve__fail(err, RVE_ERR_NOT_CONVERGED, "relax: unbalanced force above %g after %d steps", tol, max_steps);
-}
-
-/* ---- queries ------------------------------------------------------------------------- */
-RVE_API void rve_cell_stress(const rve_cell *cell, double sigma[4])
-{
-    const double *s = cell->s.sigma_raw;
-    double sh = 0.5 * (s[1] + s[2]);
-    sigma[0] = s[0]; sigma[1] = sh; sigma[2] = sh; sigma[3] = s[3];
-}
-
-RVE_API double rve_cell_porosity(const rve_cell *cell)
-{
-    return 1.0 - cell->s.solid_area / fabs(rve__det2(cell->s.h));
-}
-
-RVE_API void rve_cell_info(const rve_cell *cell, rve_info *out)
-{
-    const rve_cell *c = cell;
-    memset(out, 0, sizeof *out);
-    rve_cell_stress(c, out->stress);
-    out->F[0] = 1 + c->s.H[0]; out->F[1] = c->s.H[1]; out->F[2] = c->s.H[2]; out->F[3] = 1 + c->s.H[3];
-    out->area = fabs(rve__det2(c->s.h));
-    out->porosity = rve_cell_porosity(c);
-    out->n_discs = c->s.n;
-    out->n_contacts = rve__count_contacts(c, &out->n_bonds);
-    out->coordination = c->s.n > 0 ? 2.0 * out->n_contacts / c->s.n : 0;
-    double th = 0, ath = 0, ke = 0, fres = 0, fcon = 0;
-    for (int i = 0; i < c->s.n; i++) {
-        th += c->th[i];
-        ath += fabs(c->th[i]);
-        ke += 0.5 * ((c->vx[i] * c->vx[i] + c->vy[i] * c->vy[i]) / c->minv[i] + c->om[i] * c->om[i] / c->iinv[i]);
-        fres += sqrt(c->fx[i] * c->fx[i] + c->fy[i] * c->fy[i]);
-    }
-    for (int k = 0; k < c->s.n_pairs; k++)
-        if (c->pair[k].state) fcon += sqrt(c->pair[k].fn * c->pair[k].fn + c->pair[k].fs * c->pair[k].fs);
-    if (c->s.n > 0) { out->mean_rotation = th / c->s.n; out->mean_abs_rotation = ath / c->s.n; }
-    out->kinetic_energy = ke;
-    out->unbalanced = (fcon > 0 && out->n_contacts > 0) ? (fres / c->s.n) / (fcon / out->n_contacts) : 0;
-    out->dt = c->s.dt;
-    out->max_overlap = rve__max_overlap(c);
-    out->n_broken = c->s.n_broken;
-    out->n_initial_contacts = c->s.n_initial_contacts;
-    out->n_pairs = c->s.n_pairs;
-    out->pair_high = c->s.pair_high;
-    out->n_rebuilds = c->s.n_rebuilds;
-    out->steps = c->s.steps;
-}
-
-/* Derivative of the symmetrised Love-Weber stress under an affine motion
-   dl = G l (discs turning with the spin of G) with elastic springs; G = dH F^-1. */
-RVE_API void rve_cell_tangent(const rve_cell *cell, double D[16])
-{
-    const rve_cell *c = cell;
-    const double *h = c->s.h;
-    double DG[16] = { 0 };
-    const double V = fabs(rve__det2(h)) * c->s.params.thickness;
-    for (int k = 0; k < c->s.n_pairs; k++) {
-        const rve_pair *q = &c->pair[k];
-        if (!q->state) continue;
-        double ox = h[0] * q->kx + h[1] * q->ky, oy = h[2] * q->kx + h[3] * q->ky;
-        double l[2] = { c->x[q->j] + ox - c->x[q->i], c->y[q->j] + oy - c->y[q->i] };
-        double d = sqrt(l[0] * l[0] + l[1] * l[1]);
-        if (!(d > 0)) continue;
-        double n[2] = { l[0] / d, l[1] / d }, t[2] = { -n[1], n[0] };
-        double f[2] = { q->fn * n[0] + q->fs * t[0], q->fn * n[1] + q->fs * t[1] };
-        for (int kk = 0; kk < 2; kk++)
-            for (int ll = 0; ll < 2; ll++) {
-                double w = (kk == 1 && ll == 0) ? 0.5 : ((kk == 0 && ll == 1) ? -0.5 : 0.0);
-                double dFn = -q->kn * d * n[kk] * n[ll];
-                double tGn = t[kk] * n[ll];
-                double dfs = -q->kt * d * (tGn - w);
-                for (int a = 0; a < 2; a++) {
-                    double dfa = dFn * n[a] + q->fn * t[a] * tGn + dfs * t[a] - q->fs * n[a] * tGn;
-                    for (int b = 0; b < 2; b++) {
-                        double v = dfa * l[b] + (b == kk ? f[a] * l[ll] : 0.0);
-                        DG[4 * (2 * a + b) + 2 * kk + ll] -= v / V;
-                    }
-                }
-            }
-    }
-    /* change of volume: d(1/V) = -(1/V) tr G */
-    for (int ab = 0; ab < 4; ab++) {
-        DG[4 * ab + 0] -= c->s.sigma_raw[ab];
-        DG[4 * ab + 3] -= c->s.sigma_raw[ab];
-    }
-    /* symmetrise in (a, b) and chain G = dH F^-1: d/dH_km = sum_l d/dG_kl Finv_ml */
-    double F[4] = { 1 + c->s.H[0], c->s.H[1], c->s.H[2], 1 + c->s.H[3] }, Fi[4];
-    rve__inv2(F, Fi);
-    for (int kl = 0; kl < 4; kl++) {
-        double s12 = 0.5 * (DG[4 * 1 + kl] + DG[4 * 2 + kl]);
-        DG[4 * 1 + kl] = s12;
-        DG[4 * 2 + kl] = s12;
-    }
-    for (int ab = 0; ab < 4; ab++)
-        for (int kk = 0; kk < 2; kk++)
-            for (int m = 0; m < 2; m++) {
-                double s = 0;
-                for (int ll = 0; ll < 2; ll++) s += DG[4 * ab + 2 * kk + ll] * Fi[2 * m + ll];
-                D[4 * ab + 2 * kk + m] = s;
-            }
-}
-
-RVE_API int rve_cell_force_chains(const rve_cell *cell, rve_chain *out, int cap)
-{
-    const rve_cell *c = cell;
-    const double *h = c->s.h;
-    int m = 0;
-    for (int k = 0; k < c->s.n_pairs; k++) {
-        const rve_pair *q = &c->pair[k];
-        if (!q->state) continue;
-        if (out && m < cap) {
-            double ox = h[0] * q->kx + h[1] * q->ky, oy = h[2] * q->kx + h[3] * q->ky;
-            out[m].x0 = c->x[q->i]; out[m].y0 = c->y[q->i];
-            out[m].x1 = c->x[q->j] + ox; out[m].y1 = c->y[q->j] + oy;
-            out[m].fn = -q->fn;
-            out[m].bonded = q->state == 2;
-        }
-        m++;
-    }
-    return m;
-}
-
-RVE_API rve_status rve_cell_validate(const rve_cell *cell, rve_error *err)
-{
-    rve_status st = rve__check_cell(cell, err);
-    if (st) return st;
-    const rve_cell *c = cell;
-    for (int a = 0; a < 4; a++)
-        if (!isfinite(c->s.h[a]) || !isfinite(c->s.H[a]) || !isfinite(c->s.sigma_raw[a]))
-            return rve__fail(err, RVE_ERR_DIVERGED, "cell matrix, H or stress component %d is not finite", a);
-    for (int i = 0; i < c->s.n; i++) {
-        double v[9] = { c->x[i], c->y[i], c->th[i], c->vx[i], c->vy[i], c->om[i], c->r[i], c->minv[i], c->iinv[i] };
-        for (int a = 0; a < 9; a++)
-            if (!isfinite(v[a])) return rve__fail(err, RVE_ERR_DIVERGED, "disc %d: field %d = %g is not finite", i, a, v[a]);
-        if (!(c->r[i] > 0)) return rve__fail(err, RVE_ERR_BAD_ARG, "disc %d: radius %g m", i, c->r[i]);
-    }
-    for (int k = 0; k < c->s.n_pairs; k++) {
-        const rve_pair *q = &c->pair[k];
-        if (q->i < 0 || q->j >= c->s.n || q->i >= q->j)
-            return rve__fail(err, RVE_ERR_BAD_ARG, "pair %d: indices (%d, %d) out of range or unordered", k, q->i, q->j);
-        if (k > 0 && rve__pair_cmp(&c->pair[k - 1], q) >= 0)
-            return rve__fail(err, RVE_ERR_BAD_ARG, "pair %d: key (%d, %d) not after (%d, %d)", k, q->i, q->j, c->pair[k - 1].i, c->pair[k - 1].j);
-        if (q->state < 0 || q->state > 2 || !isfinite(q->fs) || !isfinite(q->fn) || !isfinite(q->kn))
-            return rve__fail(err, RVE_ERR_DIVERGED, "pair %d (%d, %d): bad state %d or non-finite force", k, q->i, q->j, q->state);
-    }
-    return RVE_OK;
 }
 
 /* ---- construction -------------------------------------------------------------------- */
@@ -1391,6 +1075,281 @@ static rve_status rve__check_h(const double h[4], rve_error *err)
     return RVE_OK;
 }
 
+/* ---- images ---------------------------------------------------------------------------- */
+typedef struct rve__header {
+    uint64_t magic;
+    uint32_t version, header_bytes, core_bytes, pair_bytes;
+    int32_t n, n_pairs;
+    uint64_t total;
+    uint64_t checksum;
+} rve__header;
+
+/* 64-bit checksum over bytes, word at a time (fast enough for every Newton restore). */
+static uint64_t rve__checksum(const unsigned char *p, size_t len)
+{
+    uint64_t h = 0x84222325cbf29ce4ull;
+    size_t k = 0;
+    for (; k + 8 <= len; k += 8) {
+        uint64_t w;
+        memcpy(&w, p + k, 8);
+        h = (h ^ w) * 0x100000001b3ull;
+        h ^= h >> 29;
+    }
+    for (; k < len; k++) h = (h ^ p[k]) * 0x100000001b3ull;
+    return h ^ (h >> 32);
+}
+
+/* ---- packing preparation --------------------------------------------------------------- */
+/* Keep the discs with keep[i] != 0: a new cell with exact-sized arrays, pairs remapped
+   (the index map is monotonic, so the pair order stays sorted). */
+static rve_status rve__keep(rve_cell *c, const unsigned char *keep, rve_error *err)
+{
+    int n = c->s.n, m = 0;
+    int *map = (int *)RVE_MALLOC(sizeof(int) * (size_t)n);
+    if (!map) return rve__fail(err, RVE_ERR_NO_MEMORY, "remove discs: %d indices", n);
+    for (int i = 0; i < n; i++) map[i] = keep[i] ? m++ : -1;
+    if (m < 1) { RVE_FREE(map); return rve__fail(err, RVE_ERR_NOT_CONVERGED, "remove discs: no disc left"); }
+    rve_cell t;
+    memset(&t, 0, sizeof t);
+    rve_status st = rve__alloc(&t, m, c->pair_cap, err);
+    if (st) { RVE_FREE(map); return st; }
+    t.s = c->s;
+    t.s.n = m;
+    t.log = c->log;
+    t.log_user = c->log_user;
+    double *src[RVE__DISC_ARRAYS] = { c->x, c->y, c->th, c->vx, c->vy, c->om, c->fx, c->fy, c->tq, c->r, c->minv, c->iinv };
+    double *dst[RVE__DISC_ARRAYS] = { t.x, t.y, t.th, t.vx, t.vy, t.om, t.fx, t.fy, t.tq, t.r, t.minv, t.iinv };
+    for (int a = 0; a < RVE__DISC_ARRAYS; a++)
+        for (int i = 0; i < n; i++)
+            if (map[i] >= 0) dst[a][map[i]] = src[a][i];
+    int np = 0;
+    for (int k = 0; k < c->s.n_pairs; k++) {
+        rve_pair q = c->pair[k];
+        if (map[q.i] < 0 || map[q.j] < 0) continue;
+        q.i = map[q.i];
+        q.j = map[q.j];
+        t.pair[np++] = q;
+    }
+    t.s.n_pairs = np;
+    RVE_FREE(map);
+    rve__masses(&t);
+    rve__commit(c, &t);
+    return RVE_OK;
+}
+
+/* Servo both normal stresses to -pressure (shear strain held) until the stress is
+   within tol * pressure and the unbalanced-force ratio below ub; steps in chunks. */
+static rve_status rve__iso_servo(rve_cell *c, double pressure, double max_rate, double tol,
+                                 double ub, int max_steps, const char *stage, rve_error *err)
+{
+    rve_control ctl;
+    memset(&ctl, 0, sizeof ctl);
+    ctl.servo[0] = ctl.servo[3] = 1;
+    ctl.stress[0] = ctl.stress[3] = -pressure;
+    ctl.max_rate = max_rate;
+    ctl.gain = 0.2;
+    const int chunk = 500;
+    for (int done = 0; done < max_steps; done += chunk) {
+        rve_status st = rve_cell_deform_mixed(c, &ctl, chunk, err);
+        if (st) return st;
+        rve_info in;
+        rve_cell_info(c, &in);
+        double e0 = fabs(in.stress[0] + pressure), e3 = fabs(in.stress[3] + pressure);
+        if ((done / chunk) % 20 == 0)
+            rve__log(c, "%s: step %d, stress %.4g %.4g MPa, porosity %.4f, unbalanced %.3g, z %.3f",
+                     stage, done + chunk, in.stress[0] * 1e-6, in.stress[3] * 1e-6, in.porosity, in.unbalanced, in.coordination);
+        if (e0 < tol * pressure && e3 < tol * pressure && in.unbalanced < ub && in.n_contacts > 0) {
+            rve__log(c, "%s: converged after %d steps, stress %.4g %.4g MPa, porosity %.4f, unbalanced %.3g, z %.3f",
+                     stage, done + chunk, in.stress[0] * 1e-6, in.stress[3] * 1e-6, in.porosity, in.unbalanced, in.coordination);
+            return RVE_OK;
+        }
+    }
+    return rve__fail(err, RVE_ERR_NOT_CONVERGED, "%s: no equilibrium at %g Pa within params.max_steps = %d steps", stage, pressure, max_steps);
+}
+
+/* ===== public definitions, in declaration order ===================================== */
+/* ---- helpers ------------------------------------------------------------------- */
+RVE_API const char *rve_status_name(rve_status code)
+{
+    if ((int)code < 0 || code >= RVE_STATUS_COUNT) return "RVE_?: unknown status";
+    return rve__status_names[code];
+}
+
+RVE_API void rve_params_default(rve_params *p)
+{
+    memset(p, 0, sizeof *p);
+    p->radius_min = 0.2e-3;
+    p->radius_max = 0.3e-3;
+    p->density = 2650.0;
+    p->friction = 35.0 * RVE__PI / 180.0;
+    p->contact_modulus = 950e9;
+    p->stiffness_ratio = 1.0;
+    p->cohesion = 6.8e9;
+    p->cohesion_factor = 1.0;
+    p->thickness = 6.71e-3;
+    p->damping = 0.2;
+    p->dt_safety = 0.3;
+    p->density_scaling = 1.0;
+    p->skin = 0.0;
+    p->overlap_limit = 0.1;
+    p->seed = 6;
+    p->n_particles = 800;
+    p->n_large = 16;
+    p->large_factor = 3.0;
+    p->packing_friction = 0.0;
+    p->packing_pressure = 1e6;
+    p->confinement = 40e6;
+    p->gas_porosity = 0.6;
+    p->max_steps = 400000;
+}
+
+RVE_API rve_status rve_params_check(const rve_params *p, rve_error *err)
+{
+    RVE__REQ(p, "params: NULL pointer");
+    RVE__REQ(isfinite(p->radius_min) && p->radius_min > 0, "params.radius_min = %g m: must be finite and > 0", p->radius_min);
+    RVE__REQ(isfinite(p->radius_max) && p->radius_max >= p->radius_min, "params.radius_max = %g m: must be finite and >= radius_min = %g m", p->radius_max, p->radius_min);
+    RVE__REQ(isfinite(p->density) && p->density > 0, "params.density = %g kg/m^3: must be finite and > 0", p->density);
+    RVE__REQ(isfinite(p->friction) && p->friction >= 0 && p->friction < 0.5 * RVE__PI, "params.friction = %g rad: must be in [0, pi/2)", p->friction);
+    RVE__REQ(isfinite(p->contact_modulus) && p->contact_modulus > 0, "params.contact_modulus = %g Pa: must be finite and > 0", p->contact_modulus);
+    RVE__REQ(isfinite(p->stiffness_ratio) && p->stiffness_ratio >= 0, "params.stiffness_ratio = %g: must be finite and >= 0", p->stiffness_ratio);
+    RVE__REQ(isfinite(p->cohesion) && p->cohesion >= 0, "params.cohesion = %g Pa: must be finite and >= 0", p->cohesion);
+    RVE__REQ(isfinite(p->cohesion_factor) && p->cohesion_factor >= 0, "params.cohesion_factor = %g: must be finite and >= 0", p->cohesion_factor);
+    RVE__REQ(isfinite(p->thickness) && p->thickness > 0, "params.thickness = %g m: must be finite and > 0", p->thickness);
+    RVE__REQ(isfinite(p->damping) && p->damping >= 0 && p->damping < 1, "params.damping = %g: must be in [0, 1)", p->damping);
+    RVE__REQ(isfinite(p->dt_safety) && p->dt_safety > 0 && p->dt_safety <= 1, "params.dt_safety = %g: must be in (0, 1]", p->dt_safety);
+    RVE__REQ(isfinite(p->density_scaling) && p->density_scaling >= 1, "params.density_scaling = %g: must be finite and >= 1", p->density_scaling);
+    RVE__REQ(isfinite(p->skin) && p->skin >= 0, "params.skin = %g m: must be finite and >= 0", p->skin);
+    RVE__REQ(isfinite(p->overlap_limit) && p->overlap_limit > 0 && p->overlap_limit < 1, "params.overlap_limit = %g: must be in (0, 1)", p->overlap_limit);
+    RVE__REQ(p->n_particles >= 2 && p->n_particles <= 10000000, "params.n_particles = %d: must be in [2, 1e7]", p->n_particles);
+    RVE__REQ(p->n_large >= 0 && p->n_large <= 10000000, "params.n_large = %d: must be in [0, 1e7]", p->n_large);
+    RVE__REQ(isfinite(p->large_factor) && p->large_factor >= 1 && p->large_factor <= 100, "params.large_factor = %g: must be in [1, 100]", p->large_factor);
+    RVE__REQ(isfinite(p->packing_friction) && p->packing_friction >= 0 && p->packing_friction < 0.5 * RVE__PI, "params.packing_friction = %g rad: must be in [0, pi/2)", p->packing_friction);
+    RVE__REQ(isfinite(p->packing_pressure) && p->packing_pressure > 0, "params.packing_pressure = %g Pa: must be finite and > 0", p->packing_pressure);
+    RVE__REQ(isfinite(p->confinement) && p->confinement >= 0, "params.confinement = %g Pa: must be finite and >= 0", p->confinement);
+    RVE__REQ(isfinite(p->gas_porosity) && p->gas_porosity > 0.45 && p->gas_porosity < 0.95, "params.gas_porosity = %g: must be in (0.45, 0.95)", p->gas_porosity);
+    RVE__REQ(p->max_steps > 0, "params.max_steps = %d: must be > 0", p->max_steps);
+    return RVE_OK;
+}
+
+RVE_API int rve_steps_for_increment(const double dH[4])
+{
+    double m = 0;
+    for (int k = 0; k < 4; k++) {
+        double a = fabs(dH[k]);
+        if (a > m) m = a; /* NaN never wins, so it falls back to the minimum */
+    }
+    double s = floor(m / 1e-5 + 0.5);
+    if (!(s < 1e9)) s = 1e9;
+    return s < 2 ? 2 : (int)s;
+}
+
+/* ---- create / destroy ---------------------------------------------------------- */
+RVE_API rve_status rve_cell_prepare(rve_cell *cell, const rve_params *p, rve_error *err)
+{
+    rve_status st;
+    RVE__REQ(cell, "cell: NULL pointer");
+    if ((st = rve_params_check(p, err))) return st;
+    const int ns = p->n_particles, nl = p->n_large, n = ns + nl;
+    double *buf = (double *)RVE_MALLOC(sizeof(double) * 3 * (size_t)n);
+    if (!buf) return rve__fail(err, RVE_ERR_NO_MEMORY, "prepare: %d discs", n);
+    double *x = buf, *y = buf + n, *r = buf + 2 * n;
+    uint64_t seed = p->seed, rng[4];
+    for (int k = 0; k < 4; k++) rng[k] = rve__splitmix(&seed);
+    /* radii: large discs first (placed first, into the emptiest gas), then standard */
+    double rl = p->large_factor * 0.5 * (p->radius_min + p->radius_max), area = 0;
+    for (int i = 0; i < n; i++) {
+        r[i] = i < nl ? rl : p->radius_min + (p->radius_max - p->radius_min) * rve__rng_uniform(rng);
+        area += RVE__PI * r[i] * r[i];
+    }
+    double L = sqrt(area / (1.0 - p->gas_porosity));
+    double h[4] = { L, 0, 0, L };
+    for (int i = 0; i < n; i++) {
+        int tries = 0, ok = 0;
+        while (!ok && tries < 100000) {
+            tries++;
+            x[i] = L * rve__rng_uniform(rng);
+            y[i] = L * rve__rng_uniform(rng);
+            ok = 1;
+            for (int j = 0; j < i && ok; j++) {
+                double dx = x[j] - x[i], dy = y[j] - y[i];
+                dx -= L * floor(dx / L + 0.5);
+                dy -= L * floor(dy / L + 0.5);
+                double rr = r[i] + r[j];
+                if (dx * dx + dy * dy < rr * rr) ok = 0;
+            }
+        }
+        if (!ok) {
+            RVE_FREE(buf);
+            return rve__fail(err, RVE_ERR_NOT_CONVERGED, "prepare: no room for disc %d in the gas (params.gas_porosity = %g too low)", i, p->gas_porosity);
+        }
+    }
+    rve_cell t;
+    memset(&t, 0, sizeof t);
+    st = rve__alloc(&t, n, 10 * n + 64, err);
+    if (st) { RVE_FREE(buf); return st; }
+    rve_params q = *p;
+    q.radius_max = rl > p->radius_max ? rl : p->radius_max;
+    q.damping = p->damping > 0.5 ? p->damping : 0.5; /* faster settling while preparing */
+    /* the geometry (gas, compaction, bonding, removal) is built at a fixed thickness so
+       that a seed gives the same packing whatever t is; t enters at the confinement */
+    q.thickness = RVE__PREP_THICKNESS;
+    st = rve__setup(&t, &q, h, n, x, y, r, 0, NULL, NULL, NULL, tan(p->packing_friction), err);
+    RVE_FREE(buf);
+    if (st) { rve_cell_free(&t); return st; }
+    memcpy(t.s.rng, rng, sizeof rng);
+    rve__log(&t, "prepare: gas of %d discs (%d large, r = %.3g m), cell %.4g m, dt %.3g s", n, nl, rl, L, t.s.dt);
+    /* 1. frictionless (packing_friction) compaction of the gas */
+    st = rve__iso_servo(&t, p->packing_pressure, 2e-4, 0.02, 0.05, p->max_steps, "compaction", err);
+    if (st) { rve_cell_free(&t); return st; }
+    /* 2. bonds on every contact, interparticle friction on */
+    for (int k = 0; k < t.s.n_pairs; k++)
+        if (t.pair[k].state) t.pair[k].state = p->cohesion > 0 ? 2 : 1;
+    t.s.tanphi = tan(p->friction);
+    /* 3. remove the large discs, then the rattlers (no contact) */
+    unsigned char *keep = (unsigned char *)RVE_MALLOC((size_t)n);
+    int *cnt = (int *)RVE_MALLOC(sizeof(int) * (size_t)n);
+    if (!keep || !cnt) {
+        if (keep) RVE_FREE(keep);
+        if (cnt) RVE_FREE(cnt);
+        rve_cell_free(&t);
+        return rve__fail(err, RVE_ERR_NO_MEMORY, "prepare: %d flags", n);
+    }
+    memset(cnt, 0, sizeof(int) * (size_t)n);
+    for (int k = 0; k < t.s.n_pairs; k++) {
+        const rve_pair *e = &t.pair[k];
+        if (!e->state || e->i < nl || e->j < nl) continue;
+        cnt[e->i]++;
+        cnt[e->j]++;
+    }
+    int n_rattlers = 0;
+    for (int i = 0; i < n; i++) {
+        keep[i] = i >= nl && cnt[i] > 0;
+        if (i >= nl && !cnt[i]) n_rattlers++;
+    }
+    st = rve__keep(&t, keep, err);
+    RVE_FREE(keep);
+    RVE_FREE(cnt);
+    if (st) { rve_cell_free(&t); return st; }
+    t.s.params.radius_max = p->radius_max;
+    t.s.params.thickness = p->thickness;
+    rve__masses(&t);
+    rve__log(&t, "prepare: removed %d large discs and %d rattlers, %d discs left, porosity %.4f", nl, n_rattlers, t.s.n, rve_cell_porosity(&t));
+    /* 4. isotropic confinement of the bonded skeleton */
+    rve__refresh(&t);
+    if (p->confinement > 0)
+        st = rve__iso_servo(&t, p->confinement, 2e-5, 0.005, 0.01, p->max_steps, "confinement", err);
+    if (st) { rve_cell_free(&t); return st; }
+    t.s.params.damping = p->damping;
+    rve_cell_set_reference(&t);
+    rve_cell out;
+    memset(&out, 0, sizeof out);
+    st = rve_cell_copy(&out, &t, err); /* compact arrays for the final size */
+    rve_cell_free(&t);
+    if (st) return st;
+    rve__commit(cell, &out);
+    return RVE_OK;
+}
+
 RVE_API rve_status rve_cell_init_discs(rve_cell *cell, const rve_params *p, const double h[4],
                                        int n, const double *x, const double *y,
                                        const double *r, int n_contacts, const int *ci,
@@ -1417,6 +1376,85 @@ RVE_API rve_status rve_cell_init_discs(rve_cell *cell, const rve_params *p, cons
     if (st) { rve_cell_free(&t); return st; }
     rve__commit(cell, &t);
     return RVE_OK;
+}
+
+RVE_API rve_status rve_cell_import(rve_cell *cell, const rve_params *p, const char *path,
+                                   double thickness, rve_error *err)
+{
+    rve_status st;
+    RVE__REQ(cell && path, "import: NULL pointer");
+    if ((st = rve_params_check(p, err))) return st;
+    RVE__REQ(isfinite(thickness), "import: thickness = %g m: must be finite (<= 0 keeps the file's)", thickness);
+    FILE *f = fopen(path, "r");
+    if (!f) return rve__fail(err, RVE_ERR_IO, "import: cannot open %s", path);
+    char line[1024];
+    double h[4] = { 0, 0, 0, 0 }, tfile = 0;
+    int have_cell = 0, n = -1, m = 0, lineno = 0;
+    double *x = NULL, *y = NULL, *r = NULL;
+    int *ci = NULL, *cj = NULL, *cb = NULL;
+    st = RVE_OK;
+    while (!st && fgets(line, sizeof line, f)) {
+        lineno++;
+        char *s = line;
+        while (*s == ' ' || *s == '\t') s++;
+        if (*s == '#' || *s == '\n' || *s == '\r' || *s == 0) continue;
+        if (!strncmp(s, "cell", 4)) {
+            if (sscanf(s + 4, "%lf %lf %lf %lf", &h[0], &h[1], &h[2], &h[3]) != 4)
+                st = rve__fail(err, RVE_ERR_BAD_FILE, "%s:%d: expected 'cell a11 a12 a21 a22'", path, lineno);
+            have_cell = 1;
+        } else if (!strncmp(s, "thickness", 9)) {
+            if (sscanf(s + 9, "%lf", &tfile) != 1 || !(tfile > 0) || !isfinite(tfile))
+                st = rve__fail(err, RVE_ERR_BAD_FILE, "%s:%d: expected 'thickness t' with t > 0", path, lineno);
+        } else if (!strncmp(s, "discs", 5)) {
+            if (sscanf(s + 5, "%d", &n) != 1 || n <= 0 || n > 10000000 || x) {
+                st = rve__fail(err, RVE_ERR_BAD_FILE, "%s:%d: expected one 'discs N' with N in [1, 1e7]", path, lineno);
+                break;
+            }
+            x = (double *)RVE_MALLOC(sizeof(double) * 3 * (size_t)n);
+            if (!x) { st = rve__fail(err, RVE_ERR_NO_MEMORY, "import: %d discs", n); break; }
+            y = x + n; r = y + n;
+            for (int i = 0; i < n && !st; i++) {
+                lineno++;
+                if (!fgets(line, sizeof line, f) || sscanf(line, "%lf %lf %lf", &x[i], &y[i], &r[i]) != 3 ||
+                    !isfinite(x[i]) || !isfinite(y[i]) || !isfinite(r[i]) || !(r[i] > 0))
+                    st = rve__fail(err, RVE_ERR_BAD_FILE, "%s:%d: disc %d: expected finite 'x y r' with r > 0", path, lineno, i);
+            }
+        } else if (!strncmp(s, "contacts", 8)) {
+            if (sscanf(s + 8, "%d", &m) != 1 || m < 0 || m > 100000000 || ci || n < 0) {
+                st = rve__fail(err, RVE_ERR_BAD_FILE, "%s:%d: expected one 'contacts M' after the discs", path, lineno);
+                break;
+            }
+            ci = (int *)RVE_MALLOC(sizeof(int) * 3 * (size_t)(m > 0 ? m : 1));
+            if (!ci) { st = rve__fail(err, RVE_ERR_NO_MEMORY, "import: %d contacts", m); break; }
+            cj = ci + m; cb = cj + m;
+            for (int k = 0; k < m && !st; k++) {
+                lineno++;
+                if (!fgets(line, sizeof line, f) || sscanf(line, "%d %d %d", &ci[k], &cj[k], &cb[k]) != 3 ||
+                    ci[k] < 0 || ci[k] >= n || cj[k] < 0 || cj[k] >= n || ci[k] == cj[k])
+                    st = rve__fail(err, RVE_ERR_BAD_FILE, "%s:%d: contact %d: expected 'i j bonded' with distinct i, j in [0, %d)", path, lineno, k, n);
+            }
+        } else {
+            st = rve__fail(err, RVE_ERR_BAD_FILE, "%s:%d: unknown keyword (not the plain exchange format)", path, lineno);
+        }
+    }
+    fclose(f);
+    if (!st && (!have_cell || n <= 0))
+        st = rve__fail(err, RVE_ERR_BAD_FILE, "%s: missing 'cell' or 'discs' section", path);
+    if (!st && !(thickness > 0) && !(tfile > 0))
+        st = rve__fail(err, RVE_ERR_BAD_FILE, "%s: no 'thickness' line and no thickness given", path);
+    if (!st) {
+        rve_params q = *p;
+        q.thickness = thickness > 0 ? thickness : tfile;
+        /* the file's radii define the cell; widen the nominal range to contain them */
+        double rmin = INFINITY, rmax = 0;
+        for (int i = 0; i < n; i++) { if (r[i] < rmin) rmin = r[i]; if (r[i] > rmax) rmax = r[i]; }
+        q.radius_min = rmin;
+        q.radius_max = rmax;
+        st = rve_cell_init_discs(cell, &q, h, n, x, y, r, m, ci, cj, cb, err);
+    }
+    if (x) RVE_FREE(x);
+    if (ci) RVE_FREE(ci);
+    return st;
 }
 
 RVE_API rve_status rve_cell_copy(rve_cell *dst, const rve_cell *src, rve_error *err)
@@ -1447,30 +1485,257 @@ RVE_API rve_status rve_cell_copy(rve_cell *dst, const rve_cell *src, rve_error *
     return RVE_OK;
 }
 
-/* ---- images ---------------------------------------------------------------------------- */
-typedef struct rve__header {
-    uint64_t magic;
-    uint32_t version, header_bytes, core_bytes, pair_bytes;
-    int32_t n, n_pairs;
-    uint64_t total;
-    uint64_t checksum;
-} rve__header;
-
-/* 64-bit checksum over bytes, word at a time (fast enough for every Newton restore). */
-static uint64_t rve__checksum(const unsigned char *p, size_t len)
+RVE_API void rve_cell_free(rve_cell *cell)
 {
-    uint64_t h = 0x84222325cbf29ce4ull;
-    size_t k = 0;
-    for (; k + 8 <= len; k += 8) {
-        uint64_t w;
-        memcpy(&w, p + k, 8);
-        h = (h ^ w) * 0x100000001b3ull;
-        h ^= h >> 29;
-    }
-    for (; k < len; k++) h = (h ^ p[k]) * 0x100000001b3ull;
-    return h ^ (h >> 32);
+    if (!cell) return;
+    if (cell->block) RVE_FREE(cell->block);
+    if (cell->pair) RVE_FREE(cell->pair);
+    if (cell->pair_tmp) RVE_FREE(cell->pair_tmp);
+    if (cell->bin_head) RVE_FREE(cell->bin_head);
+    memset(cell, 0, sizeof *cell);
 }
 
+/* ---- run ----------------------------------------------------------------------- */
+RVE_API rve_status rve_cell_deform(rve_cell *cell, const double dH[4], int n_steps, rve_error *err)
+{
+    rve_status st = rve__check_cell(cell, err);
+    if (st) return st;
+    RVE__REQ(dH, "dH: NULL pointer");
+    for (int a = 0; a < 4; a++)
+        RVE__REQ(isfinite(dH[a]) && fabs(dH[a]) < 1.0, "dH[%d] = %g: must be finite and |dH| < 1", a, dH[a]);
+    RVE__REQ(n_steps >= 0, "n_steps = %d: must be >= 0", n_steps);
+    rve__drive dv;
+    memset(&dv, 0, sizeof dv);
+    memcpy(dv.dH, dH, sizeof dv.dH);
+    return rve__run(cell, &dv, n_steps, err);
+}
+
+RVE_API rve_status rve_cell_deform_mixed(rve_cell *cell, const rve_control *ctl, int n_steps, rve_error *err)
+{
+    rve_status st = rve__check_cell(cell, err);
+    if (st) return st;
+    RVE__REQ(ctl, "control: NULL pointer");
+    RVE__REQ(n_steps >= 0, "n_steps = %d: must be >= 0", n_steps);
+    rve__drive dv;
+    memset(&dv, 0, sizeof dv);
+    for (int a = 0; a < 4; a++) {
+        RVE__REQ(isfinite(ctl->dH[a]) && fabs(ctl->dH[a]) < 1.0, "control.dH[%d] = %g: must be finite and |dH| < 1", a, ctl->dH[a]);
+        RVE__REQ(isfinite(ctl->stress[a]), "control.stress[%d] = %g: must be finite", a, ctl->stress[a]);
+        dv.dH[a] = ctl->dH[a];
+        dv.servo[a] = ctl->servo[a] != 0;
+        dv.target[a] = ctl->stress[a];
+    }
+    RVE__REQ(dv.servo[1] == dv.servo[2], "control.servo[1] = %d, servo[2] = %d: shear components are servo-controlled together", ctl->servo[1], ctl->servo[2]);
+    RVE__REQ(isfinite(ctl->max_rate) && ctl->max_rate >= 0 && ctl->max_rate < 0.1, "control.max_rate = %g: must be in [0, 0.1)", ctl->max_rate);
+    RVE__REQ(isfinite(ctl->gain) && ctl->gain >= 0 && ctl->gain <= 1, "control.gain = %g: must be in [0, 1]", ctl->gain);
+    dv.max_rate = ctl->max_rate > 0 ? ctl->max_rate : 1e-5;
+    dv.gain = ctl->gain > 0 ? ctl->gain : 0.2;
+    return rve__run(cell, &dv, n_steps, err);
+}
+
+RVE_API void rve_cell_set_at_rest(rve_cell *cell)
+{
+    int n = cell->s.n;
+    memset(cell->vx, 0, sizeof(double) * (size_t)n);
+    memset(cell->vy, 0, sizeof(double) * (size_t)n);
+    memset(cell->om, 0, sizeof(double) * (size_t)n);
+    cell->s.vmax = 0;
+}
+
+RVE_API void rve_cell_set_reference(rve_cell *cell)
+{
+    memcpy(cell->s.h_ref, cell->s.h, sizeof cell->s.h);
+    memset(cell->s.H, 0, sizeof cell->s.H);
+    memset(cell->th, 0, sizeof(double) * (size_t)cell->s.n);
+    cell->s.n_broken = 0;
+    cell->s.steps = 0;
+    cell->s.time = 0;
+    cell->s.n_initial_contacts = rve__count_contacts(cell, NULL);
+}
+
+RVE_API rve_status rve_cell_set_damping(rve_cell *cell, double damping, rve_error *err)
+{
+    rve_status st = rve__check_cell(cell, err);
+    if (st) return st;
+    RVE__REQ(isfinite(damping) && damping >= 0 && damping < 1, "damping = %g: must be in [0, 1)", damping);
+    cell->s.params.damping = damping;
+    return RVE_OK;
+}
+
+RVE_API rve_status rve_cell_scale_cohesion(rve_cell *cell, double factor, rve_error *err)
+{
+    rve_status st = rve__check_cell(cell, err);
+    if (st) return st;
+    RVE__REQ(isfinite(factor) && factor >= 0, "cohesion scale factor = %g: must be finite and >= 0", factor);
+    cell->s.params.cohesion_factor *= factor;
+    for (int k = 0; k < cell->s.n_pairs; k++) rve__pair_constants(cell, &cell->pair[k]);
+    return RVE_OK;
+}
+
+RVE_API rve_status rve_cell_relax(rve_cell *cell, double tol, int max_steps, rve_error *err)
+{
+    rve_status st = rve__check_cell(cell, err);
+    if (st) return st;
+    RVE__REQ(isfinite(tol) && tol > 0, "relax: tol = %g: must be finite and > 0", tol);
+    RVE__REQ(max_steps >= 0, "relax: max_steps = %d: must be >= 0", max_steps);
+    const double zero[4] = { 0, 0, 0, 0 };
+    for (int done = 0; done < max_steps; done += 100) {
+        int m = max_steps - done < 100 ? max_steps - done : 100;
+        if ((st = rve_cell_deform(cell, zero, m, err))) return st;
+        rve_info in;
+        rve_cell_info(cell, &in);
+        if (in.unbalanced < tol) return RVE_OK;
+    }
+    return rve__fail(err, RVE_ERR_NOT_CONVERGED, "relax: unbalanced force above %g after %d steps", tol, max_steps);
+}
+
+/* ---- query --------------------------------------------------------------------- */
+RVE_API void rve_cell_info(const rve_cell *cell, rve_info *out)
+{
+    const rve_cell *c = cell;
+    memset(out, 0, sizeof *out);
+    rve_cell_stress(c, out->stress);
+    out->F[0] = 1 + c->s.H[0]; out->F[1] = c->s.H[1]; out->F[2] = c->s.H[2]; out->F[3] = 1 + c->s.H[3];
+    out->area = fabs(rve__det2(c->s.h));
+    out->porosity = rve_cell_porosity(c);
+    out->n_discs = c->s.n;
+    out->n_contacts = rve__count_contacts(c, &out->n_bonds);
+    out->coordination = c->s.n > 0 ? 2.0 * out->n_contacts / c->s.n : 0;
+    double th = 0, ath = 0, ke = 0, fres = 0, fcon = 0;
+    for (int i = 0; i < c->s.n; i++) {
+        th += c->th[i];
+        ath += fabs(c->th[i]);
+        ke += 0.5 * ((c->vx[i] * c->vx[i] + c->vy[i] * c->vy[i]) / c->minv[i] + c->om[i] * c->om[i] / c->iinv[i]);
+        fres += sqrt(c->fx[i] * c->fx[i] + c->fy[i] * c->fy[i]);
+    }
+    for (int k = 0; k < c->s.n_pairs; k++)
+        if (c->pair[k].state) fcon += sqrt(c->pair[k].fn * c->pair[k].fn + c->pair[k].fs * c->pair[k].fs);
+    if (c->s.n > 0) { out->mean_rotation = th / c->s.n; out->mean_abs_rotation = ath / c->s.n; }
+    out->kinetic_energy = ke;
+    out->unbalanced = (fcon > 0 && out->n_contacts > 0) ? (fres / c->s.n) / (fcon / out->n_contacts) : 0;
+    out->dt = c->s.dt;
+    out->max_overlap = rve__max_overlap(c);
+    out->n_broken = c->s.n_broken;
+    out->n_initial_contacts = c->s.n_initial_contacts;
+    out->n_pairs = c->s.n_pairs;
+    out->pair_high = c->s.pair_high;
+    out->n_rebuilds = c->s.n_rebuilds;
+    out->steps = c->s.steps;
+}
+
+RVE_API void rve_cell_stress(const rve_cell *cell, double sigma[4])
+{
+    const double *s = cell->s.sigma_raw;
+    double sh = 0.5 * (s[1] + s[2]);
+    sigma[0] = s[0]; sigma[1] = sh; sigma[2] = sh; sigma[3] = s[3];
+}
+
+/* Derivative of the symmetrised Love-Weber stress under an affine motion
+   dl = G l (discs turning with the spin of G) with elastic springs; G = dH F^-1. */
+RVE_API void rve_cell_tangent(const rve_cell *cell, double D[16])
+{
+    const rve_cell *c = cell;
+    const double *h = c->s.h;
+    double DG[16] = { 0 };
+    const double V = fabs(rve__det2(h)) * c->s.params.thickness;
+    for (int k = 0; k < c->s.n_pairs; k++) {
+        const rve_pair *q = &c->pair[k];
+        if (!q->state) continue;
+        double ox = h[0] * q->kx + h[1] * q->ky, oy = h[2] * q->kx + h[3] * q->ky;
+        double l[2] = { c->x[q->j] + ox - c->x[q->i], c->y[q->j] + oy - c->y[q->i] };
+        double d = sqrt(l[0] * l[0] + l[1] * l[1]);
+        if (!(d > 0)) continue;
+        double n[2] = { l[0] / d, l[1] / d }, t[2] = { -n[1], n[0] };
+        double f[2] = { q->fn * n[0] + q->fs * t[0], q->fn * n[1] + q->fs * t[1] };
+        for (int kk = 0; kk < 2; kk++)
+            for (int ll = 0; ll < 2; ll++) {
+                double w = (kk == 1 && ll == 0) ? 0.5 : ((kk == 0 && ll == 1) ? -0.5 : 0.0);
+                double dFn = -q->kn * d * n[kk] * n[ll];
+                double tGn = t[kk] * n[ll];
+                double dfs = -q->kt * d * (tGn - w);
+                for (int a = 0; a < 2; a++) {
+                    double dfa = dFn * n[a] + q->fn * t[a] * tGn + dfs * t[a] - q->fs * n[a] * tGn;
+                    for (int b = 0; b < 2; b++) {
+                        double v = dfa * l[b] + (b == kk ? f[a] * l[ll] : 0.0);
+                        DG[4 * (2 * a + b) + 2 * kk + ll] -= v / V;
+                    }
+                }
+            }
+    }
+    /* change of volume: d(1/V) = -(1/V) tr G */
+    for (int ab = 0; ab < 4; ab++) {
+        DG[4 * ab + 0] -= c->s.sigma_raw[ab];
+        DG[4 * ab + 3] -= c->s.sigma_raw[ab];
+    }
+    /* symmetrise in (a, b) and chain G = dH F^-1: d/dH_km = sum_l d/dG_kl Finv_ml */
+    double F[4] = { 1 + c->s.H[0], c->s.H[1], c->s.H[2], 1 + c->s.H[3] }, Fi[4];
+    rve__inv2(F, Fi);
+    for (int kl = 0; kl < 4; kl++) {
+        double s12 = 0.5 * (DG[4 * 1 + kl] + DG[4 * 2 + kl]);
+        DG[4 * 1 + kl] = s12;
+        DG[4 * 2 + kl] = s12;
+    }
+    for (int ab = 0; ab < 4; ab++)
+        for (int kk = 0; kk < 2; kk++)
+            for (int m = 0; m < 2; m++) {
+                double s = 0;
+                for (int ll = 0; ll < 2; ll++) s += DG[4 * ab + 2 * kk + ll] * Fi[2 * m + ll];
+                D[4 * ab + 2 * kk + m] = s;
+            }
+}
+
+RVE_API double rve_cell_porosity(const rve_cell *cell)
+{
+    return 1.0 - cell->s.solid_area / fabs(rve__det2(cell->s.h));
+}
+
+RVE_API int rve_cell_force_chains(const rve_cell *cell, rve_chain *out, int cap)
+{
+    const rve_cell *c = cell;
+    const double *h = c->s.h;
+    int m = 0;
+    for (int k = 0; k < c->s.n_pairs; k++) {
+        const rve_pair *q = &c->pair[k];
+        if (!q->state) continue;
+        if (out && m < cap) {
+            double ox = h[0] * q->kx + h[1] * q->ky, oy = h[2] * q->kx + h[3] * q->ky;
+            out[m].x0 = c->x[q->i]; out[m].y0 = c->y[q->i];
+            out[m].x1 = c->x[q->j] + ox; out[m].y1 = c->y[q->j] + oy;
+            out[m].fn = -q->fn;
+            out[m].bonded = q->state == 2;
+        }
+        m++;
+    }
+    return m;
+}
+
+RVE_API rve_status rve_cell_validate(const rve_cell *cell, rve_error *err)
+{
+    rve_status st = rve__check_cell(cell, err);
+    if (st) return st;
+    const rve_cell *c = cell;
+    for (int a = 0; a < 4; a++)
+        if (!isfinite(c->s.h[a]) || !isfinite(c->s.H[a]) || !isfinite(c->s.sigma_raw[a]))
+            return rve__fail(err, RVE_ERR_DIVERGED, "cell matrix, H or stress component %d is not finite", a);
+    for (int i = 0; i < c->s.n; i++) {
+        double v[9] = { c->x[i], c->y[i], c->th[i], c->vx[i], c->vy[i], c->om[i], c->r[i], c->minv[i], c->iinv[i] };
+        for (int a = 0; a < 9; a++)
+            if (!isfinite(v[a])) return rve__fail(err, RVE_ERR_DIVERGED, "disc %d: field %d = %g is not finite", i, a, v[a]);
+        if (!(c->r[i] > 0)) return rve__fail(err, RVE_ERR_BAD_ARG, "disc %d: radius %g m", i, c->r[i]);
+    }
+    for (int k = 0; k < c->s.n_pairs; k++) {
+        const rve_pair *q = &c->pair[k];
+        if (q->i < 0 || q->j >= c->s.n || q->i >= q->j)
+            return rve__fail(err, RVE_ERR_BAD_ARG, "pair %d: indices (%d, %d) out of range or unordered", k, q->i, q->j);
+        if (k > 0 && rve__pair_cmp(&c->pair[k - 1], q) >= 0)
+            return rve__fail(err, RVE_ERR_BAD_ARG, "pair %d: key (%d, %d) not after (%d, %d)", k, q->i, q->j, c->pair[k - 1].i, c->pair[k - 1].j);
+        if (q->state < 0 || q->state > 2 || !isfinite(q->fs) || !isfinite(q->fn) || !isfinite(q->kn))
+            return rve__fail(err, RVE_ERR_DIVERGED, "pair %d (%d, %d): bad state %d or non-finite force", k, q->i, q->j, q->state);
+    }
+    return RVE_OK;
+}
+
+/* ---- save / restore ------------------------------------------------------------ */
 RVE_API size_t rve_cell_state_size(const rve_cell *cell)
 {
     if (!cell || !cell->block) return 0;
@@ -1617,260 +1882,6 @@ RVE_API rve_status rve_cell_load_file(rve_cell *cell, const char *path, rve_erro
     }
     RVE_FREE(buf);
     return st;
-}
-
-/* ---- exchange-format import ------------------------------------------------------------ */
-RVE_API rve_status rve_cell_import(rve_cell *cell, const rve_params *p, const char *path,
-                                   double thickness, rve_error *err)
-{
-    rve_status st;
-    RVE__REQ(cell && path, "import: NULL pointer");
-    if ((st = rve_params_check(p, err))) return st;
-    RVE__REQ(isfinite(thickness), "import: thickness = %g m: must be finite (<= 0 keeps the file's)", thickness);
-    FILE *f = fopen(path, "r");
-    if (!f) return rve__fail(err, RVE_ERR_IO, "import: cannot open %s", path);
-    char line[1024];
-    double h[4] = { 0, 0, 0, 0 }, tfile = 0;
-    int have_cell = 0, n = -1, m = 0, lineno = 0;
-    double *x = NULL, *y = NULL, *r = NULL;
-    int *ci = NULL, *cj = NULL, *cb = NULL;
-    st = RVE_OK;
-    while (!st && fgets(line, sizeof line, f)) {
-        lineno++;
-        char *s = line;
-        while (*s == ' ' || *s == '\t') s++;
-        if (*s == '#' || *s == '\n' || *s == '\r' || *s == 0) continue;
-        if (!strncmp(s, "cell", 4)) {
-            if (sscanf(s + 4, "%lf %lf %lf %lf", &h[0], &h[1], &h[2], &h[3]) != 4)
-                st = rve__fail(err, RVE_ERR_BAD_FILE, "%s:%d: expected 'cell a11 a12 a21 a22'", path, lineno);
-            have_cell = 1;
-        } else if (!strncmp(s, "thickness", 9)) {
-            if (sscanf(s + 9, "%lf", &tfile) != 1 || !(tfile > 0) || !isfinite(tfile))
-                st = rve__fail(err, RVE_ERR_BAD_FILE, "%s:%d: expected 'thickness t' with t > 0", path, lineno);
-        } else if (!strncmp(s, "discs", 5)) {
-            if (sscanf(s + 5, "%d", &n) != 1 || n <= 0 || n > 10000000 || x) {
-                st = rve__fail(err, RVE_ERR_BAD_FILE, "%s:%d: expected one 'discs N' with N in [1, 1e7]", path, lineno);
-                break;
-            }
-            x = (double *)RVE_MALLOC(sizeof(double) * 3 * (size_t)n);
-            if (!x) { st = rve__fail(err, RVE_ERR_NO_MEMORY, "import: %d discs", n); break; }
-            y = x + n; r = y + n;
-            for (int i = 0; i < n && !st; i++) {
-                lineno++;
-                if (!fgets(line, sizeof line, f) || sscanf(line, "%lf %lf %lf", &x[i], &y[i], &r[i]) != 3 ||
-                    !isfinite(x[i]) || !isfinite(y[i]) || !isfinite(r[i]) || !(r[i] > 0))
-                    st = rve__fail(err, RVE_ERR_BAD_FILE, "%s:%d: disc %d: expected finite 'x y r' with r > 0", path, lineno, i);
-            }
-        } else if (!strncmp(s, "contacts", 8)) {
-            if (sscanf(s + 8, "%d", &m) != 1 || m < 0 || m > 100000000 || ci || n < 0) {
-                st = rve__fail(err, RVE_ERR_BAD_FILE, "%s:%d: expected one 'contacts M' after the discs", path, lineno);
-                break;
-            }
-            ci = (int *)RVE_MALLOC(sizeof(int) * 3 * (size_t)(m > 0 ? m : 1));
-            if (!ci) { st = rve__fail(err, RVE_ERR_NO_MEMORY, "import: %d contacts", m); break; }
-            cj = ci + m; cb = cj + m;
-            for (int k = 0; k < m && !st; k++) {
-                lineno++;
-                if (!fgets(line, sizeof line, f) || sscanf(line, "%d %d %d", &ci[k], &cj[k], &cb[k]) != 3 ||
-                    ci[k] < 0 || ci[k] >= n || cj[k] < 0 || cj[k] >= n || ci[k] == cj[k])
-                    st = rve__fail(err, RVE_ERR_BAD_FILE, "%s:%d: contact %d: expected 'i j bonded' with distinct i, j in [0, %d)", path, lineno, k, n);
-            }
-        } else {
-            st = rve__fail(err, RVE_ERR_BAD_FILE, "%s:%d: unknown keyword (not the plain exchange format)", path, lineno);
-        }
-    }
-    fclose(f);
-    if (!st && (!have_cell || n <= 0))
-        st = rve__fail(err, RVE_ERR_BAD_FILE, "%s: missing 'cell' or 'discs' section", path);
-    if (!st && !(thickness > 0) && !(tfile > 0))
-        st = rve__fail(err, RVE_ERR_BAD_FILE, "%s: no 'thickness' line and no thickness given", path);
-    if (!st) {
-        rve_params q = *p;
-        q.thickness = thickness > 0 ? thickness : tfile;
-        /* the file's radii define the cell; widen the nominal range to contain them */
-        double rmin = INFINITY, rmax = 0;
-        for (int i = 0; i < n; i++) { if (r[i] < rmin) rmin = r[i]; if (r[i] > rmax) rmax = r[i]; }
-        q.radius_min = rmin;
-        q.radius_max = rmax;
-        st = rve_cell_init_discs(cell, &q, h, n, x, y, r, m, ci, cj, cb, err);
-    }
-    if (x) RVE_FREE(x);
-    if (ci) RVE_FREE(ci);
-    return st;
-}
-
-/* ---- packing preparation --------------------------------------------------------------- */
-/* Keep the discs with keep[i] != 0: a new cell with exact-sized arrays, pairs remapped
-   (the index map is monotonic, so the pair order stays sorted). */
-static rve_status rve__keep(rve_cell *c, const unsigned char *keep, rve_error *err)
-{
-    int n = c->s.n, m = 0;
-    int *map = (int *)RVE_MALLOC(sizeof(int) * (size_t)n);
-    if (!map) return rve__fail(err, RVE_ERR_NO_MEMORY, "remove discs: %d indices", n);
-    for (int i = 0; i < n; i++) map[i] = keep[i] ? m++ : -1;
-    if (m < 1) { RVE_FREE(map); return rve__fail(err, RVE_ERR_NOT_CONVERGED, "remove discs: no disc left"); }
-    rve_cell t;
-    memset(&t, 0, sizeof t);
-    rve_status st = rve__alloc(&t, m, c->pair_cap, err);
-    if (st) { RVE_FREE(map); return st; }
-    t.s = c->s;
-    t.s.n = m;
-    t.log = c->log;
-    t.log_user = c->log_user;
-    double *src[RVE__DISC_ARRAYS] = { c->x, c->y, c->th, c->vx, c->vy, c->om, c->fx, c->fy, c->tq, c->r, c->minv, c->iinv };
-    double *dst[RVE__DISC_ARRAYS] = { t.x, t.y, t.th, t.vx, t.vy, t.om, t.fx, t.fy, t.tq, t.r, t.minv, t.iinv };
-    for (int a = 0; a < RVE__DISC_ARRAYS; a++)
-        for (int i = 0; i < n; i++)
-            if (map[i] >= 0) dst[a][map[i]] = src[a][i];
-    int np = 0;
-    for (int k = 0; k < c->s.n_pairs; k++) {
-        rve_pair q = c->pair[k];
-        if (map[q.i] < 0 || map[q.j] < 0) continue;
-        q.i = map[q.i];
-        q.j = map[q.j];
-        t.pair[np++] = q;
-    }
-    t.s.n_pairs = np;
-    RVE_FREE(map);
-    rve__masses(&t);
-    rve__commit(c, &t);
-    return RVE_OK;
-}
-
-/* Servo both normal stresses to -pressure (shear strain held) until the stress is
-   within tol * pressure and the unbalanced-force ratio below ub; steps in chunks. */
-static rve_status rve__iso_servo(rve_cell *c, double pressure, double max_rate, double tol,
-                                 double ub, int max_steps, const char *stage, rve_error *err)
-{
-    rve_control ctl;
-    memset(&ctl, 0, sizeof ctl);
-    ctl.servo[0] = ctl.servo[3] = 1;
-    ctl.stress[0] = ctl.stress[3] = -pressure;
-    ctl.max_rate = max_rate;
-    ctl.gain = 0.2;
-    const int chunk = 500;
-    for (int done = 0; done < max_steps; done += chunk) {
-        rve_status st = rve_cell_deform_mixed(c, &ctl, chunk, err);
-        if (st) return st;
-        rve_info in;
-        rve_cell_info(c, &in);
-        double e0 = fabs(in.stress[0] + pressure), e3 = fabs(in.stress[3] + pressure);
-        if ((done / chunk) % 20 == 0)
-            rve__log(c, "%s: step %d, stress %.4g %.4g MPa, porosity %.4f, unbalanced %.3g, z %.3f",
-                     stage, done + chunk, in.stress[0] * 1e-6, in.stress[3] * 1e-6, in.porosity, in.unbalanced, in.coordination);
-        if (e0 < tol * pressure && e3 < tol * pressure && in.unbalanced < ub && in.n_contacts > 0) {
-            rve__log(c, "%s: converged after %d steps, stress %.4g %.4g MPa, porosity %.4f, unbalanced %.3g, z %.3f",
-                     stage, done + chunk, in.stress[0] * 1e-6, in.stress[3] * 1e-6, in.porosity, in.unbalanced, in.coordination);
-            return RVE_OK;
-        }
-    }
-    return rve__fail(err, RVE_ERR_NOT_CONVERGED, "%s: no equilibrium at %g Pa within params.max_steps = %d steps", stage, pressure, max_steps);
-}
-
-RVE_API rve_status rve_cell_prepare(rve_cell *cell, const rve_params *p, rve_error *err)
-{
-    rve_status st;
-    RVE__REQ(cell, "cell: NULL pointer");
-    if ((st = rve_params_check(p, err))) return st;
-    const int ns = p->n_particles, nl = p->n_large, n = ns + nl;
-    double *buf = (double *)RVE_MALLOC(sizeof(double) * 3 * (size_t)n);
-    if (!buf) return rve__fail(err, RVE_ERR_NO_MEMORY, "prepare: %d discs", n);
-    double *x = buf, *y = buf + n, *r = buf + 2 * n;
-    uint64_t seed = p->seed, rng[4];
-    for (int k = 0; k < 4; k++) rng[k] = rve__splitmix(&seed);
-    /* radii: large discs first (placed first, into the emptiest gas), then standard */
-    double rl = p->large_factor * 0.5 * (p->radius_min + p->radius_max), area = 0;
-    for (int i = 0; i < n; i++) {
-        r[i] = i < nl ? rl : p->radius_min + (p->radius_max - p->radius_min) * rve__rng_uniform(rng);
-        area += RVE__PI * r[i] * r[i];
-    }
-    double L = sqrt(area / (1.0 - p->gas_porosity));
-    double h[4] = { L, 0, 0, L };
-    for (int i = 0; i < n; i++) {
-        int tries = 0, ok = 0;
-        while (!ok && tries < 100000) {
-            tries++;
-            x[i] = L * rve__rng_uniform(rng);
-            y[i] = L * rve__rng_uniform(rng);
-            ok = 1;
-            for (int j = 0; j < i && ok; j++) {
-                double dx = x[j] - x[i], dy = y[j] - y[i];
-                dx -= L * floor(dx / L + 0.5);
-                dy -= L * floor(dy / L + 0.5);
-                double rr = r[i] + r[j];
-                if (dx * dx + dy * dy < rr * rr) ok = 0;
-            }
-        }
-        if (!ok) {
-            RVE_FREE(buf);
-            return rve__fail(err, RVE_ERR_NOT_CONVERGED, "prepare: no room for disc %d in the gas (params.gas_porosity = %g too low)", i, p->gas_porosity);
-        }
-    }
-    rve_cell t;
-    memset(&t, 0, sizeof t);
-    st = rve__alloc(&t, n, 10 * n + 64, err);
-    if (st) { RVE_FREE(buf); return st; }
-    rve_params q = *p;
-    q.radius_max = rl > p->radius_max ? rl : p->radius_max;
-    q.damping = p->damping > 0.5 ? p->damping : 0.5; /* faster settling while preparing */
-    /* the geometry (gas, compaction, bonding, removal) is built at a fixed thickness so
-       that a seed gives the same packing whatever t is; t enters at the confinement */
-    q.thickness = RVE__PREP_THICKNESS;
-    st = rve__setup(&t, &q, h, n, x, y, r, 0, NULL, NULL, NULL, tan(p->packing_friction), err);
-    RVE_FREE(buf);
-    if (st) { rve_cell_free(&t); return st; }
-    memcpy(t.s.rng, rng, sizeof rng);
-    rve__log(&t, "prepare: gas of %d discs (%d large, r = %.3g m), cell %.4g m, dt %.3g s", n, nl, rl, L, t.s.dt);
-    /* 1. frictionless (packing_friction) compaction of the gas */
-    st = rve__iso_servo(&t, p->packing_pressure, 2e-4, 0.02, 0.05, p->max_steps, "compaction", err);
-    if (st) { rve_cell_free(&t); return st; }
-    /* 2. bonds on every contact, interparticle friction on */
-    for (int k = 0; k < t.s.n_pairs; k++)
-        if (t.pair[k].state) t.pair[k].state = p->cohesion > 0 ? 2 : 1;
-    t.s.tanphi = tan(p->friction);
-    /* 3. remove the large discs, then the rattlers (no contact) */
-    unsigned char *keep = (unsigned char *)RVE_MALLOC((size_t)n);
-    int *cnt = (int *)RVE_MALLOC(sizeof(int) * (size_t)n);
-    if (!keep || !cnt) {
-        if (keep) RVE_FREE(keep);
-        if (cnt) RVE_FREE(cnt);
-        rve_cell_free(&t);
-        return rve__fail(err, RVE_ERR_NO_MEMORY, "prepare: %d flags", n);
-    }
-    memset(cnt, 0, sizeof(int) * (size_t)n);
-    for (int k = 0; k < t.s.n_pairs; k++) {
-        const rve_pair *e = &t.pair[k];
-        if (!e->state || e->i < nl || e->j < nl) continue;
-        cnt[e->i]++;
-        cnt[e->j]++;
-    }
-    int n_rattlers = 0;
-    for (int i = 0; i < n; i++) {
-        keep[i] = i >= nl && cnt[i] > 0;
-        if (i >= nl && !cnt[i]) n_rattlers++;
-    }
-    st = rve__keep(&t, keep, err);
-    RVE_FREE(keep);
-    RVE_FREE(cnt);
-    if (st) { rve_cell_free(&t); return st; }
-    t.s.params.radius_max = p->radius_max;
-    t.s.params.thickness = p->thickness;
-    rve__masses(&t);
-    rve__log(&t, "prepare: removed %d large discs and %d rattlers, %d discs left, porosity %.4f", nl, n_rattlers, t.s.n, rve_cell_porosity(&t));
-    /* 4. isotropic confinement of the bonded skeleton */
-    rve__refresh(&t);
-    if (p->confinement > 0)
-        st = rve__iso_servo(&t, p->confinement, 2e-5, 0.005, 0.01, p->max_steps, "confinement", err);
-    if (st) { rve_cell_free(&t); return st; }
-    t.s.params.damping = p->damping;
-    rve_cell_set_reference(&t);
-    rve_cell out;
-    memset(&out, 0, sizeof out);
-    st = rve_cell_copy(&out, &t, err); /* compact arrays for the final size */
-    rve_cell_free(&t);
-    if (st) return st;
-    rve__commit(cell, &out);
-    return RVE_OK;
 }
 
 #endif /* RVE_IMPLEMENTATION_DONE */

@@ -168,6 +168,7 @@ typedef struct upfem_params {
                                materials whose response is not smooth (a DEM cell whose
                                bonds break). Default 0 */
     upfem_log_fn log;       /* progress messages, or NULL for silence */
+    int log_iterations;     /* 1: also one message per Newton iteration; default 0 */
     void *log_user;
 } upfem_params;
 
@@ -1848,6 +1849,9 @@ static upfem_status upfem__substep(upfem_model *m, double f1, double dt_sub, int
         upfem__residual_norms(m, &rf, &rp);
         info->res_force = rf;
         info->res_flow = rp;
+        if (par->log_iterations)
+            upfem__log(m, "  iteration %d: force residual %.3e, flow residual %.3e, corrections u %.2e p %.2e", it, rf, rp,
+                       info->corr_u, info->corr_p);
         if (isnan(rf) || isnan(rp)) return upfem__fail(err, UPFEM_ERR_NOT_CONVERGED, "residual is NaN");
         int ok = rf <= par->tol_force && rp <= par->tol_flow;
         if (ok && par->tol_correction > 0)

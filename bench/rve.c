@@ -8,7 +8,7 @@
    serial run. Also the preparation time and the memory per cell.
 
    Compile: cc -O2 -std=c11 -ffp-contract=off -fopenmp -I. bench/rve.c -llapacke -lm -o build/bench_rve
-   Run:     ./build/bench_rve [steps per cell, default 20000]   about 15 s. Writes nothing.
+   Run:     ./build/bench_rve [steps per cell, default 20000]   about 6 s. Writes nothing.
 */
 #define _POSIX_C_SOURCE 200809L
 #define RVE_IMPLEMENTATION

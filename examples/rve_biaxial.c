@@ -14,8 +14,8 @@
    Compile: cc -O2 -std=c11 -ffp-contract=off -fopenmp -I. examples/rve_biaxial.c -llapacke -lm -o build/rve_biaxial
    Run:     ./build/rve_biaxial [--sigma3 PA --csv FILE] [--out DIR] [--seed N] [--thickness T]
                                 [--strain-per-step S] [--max-strain E] [--import FILE] [--load FILE]
-            one confinement: a few seconds; the sweep (9 confinements, 0-80 MPa, on all
-            OpenMP threads): about 15-30 s on 2 cores.
+            one confinement: about 3 s; the sweep (9 confinements, 0-80 MPa, across the
+            OpenMP threads): about 10 s on 2 cores.
    Writes:  with --sigma3: FILE of --csv, first line "# particles=N thickness=T seed=S sigma3=P",
             columns eps1,sigma1,sigma3,porosity,broken (compression positive, Pa).
             Sweep: DIR/envelope.csv (sigma3,p,q,eps1_peak,mode; Pa, p' = (s1+s3)/2,

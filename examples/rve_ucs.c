@@ -12,7 +12,7 @@
                             [--import FILE] [--load FILE] [--save FILE] [--max-strain E]
                             [--particles N (standard discs inserted before rattler removal)]
                             [--chains FILE (force network of the initial, confined cell)]
-            about 5-10 s with the defaults (preparation included).
+            about 4 s with the defaults (2.5 s of it preparing the cell).
    Writes:  FILE of --csv: first line "# particles=N thickness=T seed=S", then the columns
             eps1,sigma1,sigma3,porosity,broken (compression positive, Pa); FILE of --save;
             FILE of --chains: x0,y0,x1,y1,fn,bonded per contact (m, N tension positive), the

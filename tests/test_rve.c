@@ -531,17 +531,20 @@ static int test_rve_tangent_fd(void)
     CHECK(emax < 1e-5 * dmax);
     /* minor symmetry of the symmetrised stress, and rotation-free response */
     for (int kl = 0; kl < 4; kl++) CHECK_NEAR(D[4 + kl], D[8 + kl], 1e-12 * dmax);
-    /* relaxed slope: the same small strain applied slowly, then relaxed */
-    double s0[4], s1[4], de = -2e-5, dH[4] = { 0, 0, 0, de }, zero[4] = { 0, 0, 0, 0 };
+    /* relaxed slope: from an equilibrium state, the same small strain applied slowly and
+       relaxed again, against the affine tangent of that equilibrium state */
+    double s0[4], s1[4], de = -2e-5, dH[4] = { 0, 0, 0, de }, Dr[16];
     CHECK(rve_cell_copy(&w, &c, NULL) == RVE_OK);
+    CHECK(rve_cell_relax(&w, 1e-3, 100000, NULL) == RVE_OK);
     rve_cell_stress(&w, s0);
+    rve_cell_tangent(&w, Dr);
     CHECK(rve_cell_deform(&w, dH, 2000, NULL) == RVE_OK);
-    CHECK(rve_cell_deform(&w, zero, 4000, NULL) == RVE_OK);
+    CHECK(rve_cell_relax(&w, 1e-3, 100000, NULL) == RVE_OK);
     rve_cell_stress(&w, s1);
     double relaxed = (s1[3] - s0[3]) / de;
-    NOTE("d sigma22 / d H22: affine tangent %.5g GPa, relaxed slope %.5g GPa, ratio %.3f",
-         D[15] * 1e-9, relaxed * 1e-9, D[15] / relaxed);
-    CHECK(relaxed > 0 && D[15] >= relaxed);
+    NOTE("d sigma22 / d H22 (lateral strain held): affine tangent %.5g GPa, relaxed slope %.5g GPa, ratio %.3f",
+         Dr[15] * 1e-9, relaxed * 1e-9, Dr[15] / relaxed);
+    CHECK(relaxed > 0 && Dr[15] >= relaxed);
     rve_cell_free(&c);
     rve_cell_free(&w);
     return 0;
@@ -743,37 +746,29 @@ static int test_rve_pair_growth(void)
    together), so sigma t of a deformed cell is the same for two thicknesses. */
 static int test_rve_thickness_scaling(void)
 {
-    rve_cell a = { 0 }, b = { 0 };
-    CHECK(!rvet_small_cell(&a, 6, 60, 10e6));
-    size_t n = 0;
-    unsigned char *img = rvet_image(&a, &n);
-    CHECK(img);
-    /* the same packing at twice the thickness, through the exchange of discs */
-    int nd = a.s.n, *ci = malloc(sizeof(int) * 3 * (size_t)a.s.n_pairs), m = 0;
+    rve_cell src = { 0 }, a = { 0 }, b = { 0 };
+    CHECK(!rvet_small_cell(&src, 6, 60, 10e6));
+    /* the same discs and bonds at thickness t and 2t */
+    int np = src.s.n_pairs, m = 0, *ci = malloc(sizeof(int) * 3 * (size_t)np);
     CHECK(ci);
-    rve_params p = a.s.params, p2 = a.s.params;
-    p2.thickness = 2 * p.thickness;
-    rve_cell src = { 0 };
-    CHECK(rve_cell_restore(&src, img, n, NULL) == RVE_OK);
-    int np = src.s.n_pairs;
-    m = 0;
     for (int k = 0; k < np; k++)
         if (src.pair[k].state) { ci[m] = src.pair[k].i; ci[np + m] = src.pair[k].j; ci[2 * np + m] = src.pair[k].state == 2; m++; }
-    CHECK(rve_cell_init_discs(&a, &p, src.s.h, nd, src.x, src.y, src.r, m, ci, ci + np, ci + 2 * np, NULL) == RVE_OK);
-    CHECK(rve_cell_init_discs(&b, &p2, src.s.h, nd, src.x, src.y, src.r, m, ci, ci + np, ci + 2 * np, NULL) == RVE_OK);
+    rve_params p = src.s.params, p2 = src.s.params;
+    p2.thickness = 2 * p.thickness;
+    CHECK(rve_cell_init_discs(&a, &p, src.s.h, src.s.n, src.x, src.y, src.r, m, ci, ci + np, ci + 2 * np, NULL) == RVE_OK);
+    CHECK(rve_cell_init_discs(&b, &p2, src.s.h, src.s.n, src.x, src.y, src.r, m, ci, ci + np, ci + 2 * np, NULL) == RVE_OK);
     CHECK_REL(b.s.dt, a.s.dt * sqrt(2.0), 1e-14);
     double dH[4] = { 2e-5, 1e-5, 0, -1e-4 }, sa[4], sb[4];
     CHECK(rve_cell_deform(&a, dH, 1000, NULL) == RVE_OK);
     CHECK(rve_cell_deform(&b, dH, 1000, NULL) == RVE_OK);
     rve_cell_stress(&a, sa);
     rve_cell_stress(&b, sb);
-    NOTE("sigma22 t: %.12g N/m (t) and %.12g N/m (2t)", sa[3] * p.thickness, sb[3] * p2.thickness);
+    NOTE("sigma22 t after 1000 steps: %.12g N/m (t) and %.12g N/m (2t)", sa[3] * p.thickness, sb[3] * p2.thickness);
     for (int k = 0; k < 4; k++) CHECK_NEAR(sb[k] * p2.thickness, sa[k] * p.thickness, 1e-8 * fabs(sa[3] * p.thickness));
     free(ci);
-    free(img);
+    rve_cell_free(&src);
     rve_cell_free(&a);
     rve_cell_free(&b);
-    rve_cell_free(&src);
     return 0;
 }
 

@@ -1,0 +1,89 @@
+/* bench_femdem: cost of the paper's 12x20 undrained scene (sigma3 = 40 MPa, smooth platens,
+   960 cells of the default packing): seconds per load step and where they go (DEM,
+   assembly, linear solve, the rest), DEM throughput, peak memory.
+   Build: cc -O2 -std=c11 -ffp-contract=off -fopenmp -I. bench/femdem.c -llapacke -lm -o build/bench_femdem
+   Run:   build/bench_femdem [--steps N] [--full] [--mesh NXxNY] [--cell FILE] [--threads N]
+          (default: the first 5 load steps; --full: the whole scene to 2 % axial strain) */
+#define _POSIX_C_SOURCE 200809L
+#define RVE_IMPLEMENTATION
+#define UP_FEM_IMPLEMENTATION
+#define FEMDEM_IMPLEMENTATION
+#include "femdem.h"
+#include "examples/example_util.h"
+#include <sys/resource.h>
+#ifdef _OPENMP
+#include <omp.h>
+#endif
+
+int main(int argc, char **argv)
+{
+    int steps = 5, full = 0, threads = 0;
+    const char *mesh = "12x20", *cell = NULL;
+    ex_option opts[] = {
+        { "--steps", EX_INT, &steps, "load steps to time", 1, 100000 },
+        { "--full", EX_FLAG, &full, "run the whole scene (to 2 % axial strain)", 0, 0 },
+        { "--mesh", EX_STRING, &mesh, "elements NXxNY", 0, 0 },
+        { "--cell", EX_STRING, &cell, "prepared cell file (default: prepare the default packing)", 0, 0 },
+        { "--threads", EX_INT, &threads, "OpenMP threads (0 = default)", 0, 4096 },
+    };
+    int r = ex_parse(argc, argv, opts, (int)(sizeof opts / sizeof opts[0]), "usage: bench_femdem [options]");
+    if (r) return r > 0 ? 0 : 2;
+#ifdef _OPENMP
+    if (threads > 0) omp_set_num_threads(threads);
+    int n_threads = omp_get_max_threads();
+#else
+    int n_threads = 1;
+#endif
+    femdem_scene sc;
+    femdem_scene_default(&sc);
+    if (sscanf(mesh, "%dx%d", &sc.nx, &sc.ny) != 2) { fprintf(stderr, "bench_femdem: --mesh NXxNY\n"); return 2; }
+    sc.condition = FEMDEM_UNDRAINED;
+    sc.sigma3 = 40e6;
+    sc.cell_file = cell;
+    sc.quiet = 1;
+    sc.plots = 0;
+    double t0 = 0;
+    {
+        struct timespec ts;
+        timespec_get(&ts, TIME_UTC);
+        t0 = ts.tv_sec + 1e-9 * ts.tv_nsec;
+    }
+    femdem_sim sim;
+    femdem_error err;
+    if (femdem_sim_init(&sim, &sc, NULL, &err)) { fprintf(stderr, "bench_femdem: %s\n", err.message); return 1; }
+    struct timespec ts;
+    timespec_get(&ts, TIME_UTC);
+    double t_init = ts.tv_sec + 1e-9 * ts.tv_nsec - t0;
+    int n = full ? sim.n_steps : (steps < sim.n_steps ? steps : sim.n_steps);
+    printf("bench_femdem: %dx%d undrained, sigma3 = 40 MPa, %d cells of %d discs, %d threads; set-up (packing + cells) %.1f s\n",
+           sc.nx, sc.ny, sim.model.n_points, sim.cells.committed[0]->s.n, n_threads, t_init);
+    double dem = 0, asmb = 0, sol = 0, wall = 0;
+    long long dem_steps0 = sim.cells.total_dem_steps;
+    int iters = 0, unconverged = 0;
+    for (int k = 0; k < n; k++) {
+        timespec_get(&ts, TIME_UTC);
+        double a = ts.tv_sec + 1e-9 * ts.tv_nsec;
+        if (femdem_sim_step(&sim, &err)) { fprintf(stderr, "bench_femdem: %s\n", err.message); return 1; }
+        timespec_get(&ts, TIME_UTC);
+        wall += ts.tv_sec + 1e-9 * ts.tv_nsec - a;
+        const femdem_record *rec = &sim.records[sim.step];
+        dem += rec->time_dem;
+        asmb += rec->time_assembly;
+        sol += rec->time_solve;
+        iters += rec->newton_iters;
+        unconverged += !rec->converged;
+    }
+    long long cell_steps = sim.cells.total_dem_steps - dem_steps0;
+    double disc_steps = (double)cell_steps * sim.cells.committed[0]->s.n;
+    struct rusage ru;
+    getrusage(RUSAGE_SELF, &ru);
+    printf("bench_femdem: %d load steps to eps1 = %.3f %%: %.2f s per load step, %.1f Newton iterations per step, %d unconverged\n",
+           n, 100 * sim.records[sim.step].eps1, wall / n, (double)iters / n, unconverged);
+    printf("bench_femdem: time split: DEM %.1f %%, assembly %.1f %%, solve %.1f %%, other %.1f %%\n", 100 * dem / wall,
+           100 * asmb / wall, 100 * sol / wall, 100 * (wall - dem - asmb - sol) / wall);
+    printf("bench_femdem: DEM: %.3g cell-steps, %.3g disc-steps, %.1f million disc-steps per second (all threads)\n",
+           (double)cell_steps, disc_steps, disc_steps / dem / 1e6);
+    printf("bench_femdem: peak resident memory %.0f MiB\n", ru.ru_maxrss / 1024.0);
+    femdem_sim_free(&sim);
+    return 0;
+}
