@@ -57,6 +57,7 @@ bench: deps $(BENCHES)
 run: deps examples
 	./build/terzaghi --out out/terzaghi
 	./build/mandel --out out/mandel
+	./build/biaxial --mesh 6x10 --condition undrained --sigma3 40e6 --strain 0.01 --snapshots 0.0035,0.01 --out out/biaxial
 
 clean:
 	rm -rf build

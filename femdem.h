@@ -100,7 +100,17 @@ typedef struct femdem_rve_options {
                                  (relaxation towards equilibrium), default 0 */
     double damping;           /* local damping of every cell, [0, 1); < 0 = keep the
                                  cell's own (default -1) */
+    int tangent;              /* FEMDEM_TANGENT_CONTACT (default) or FEMDEM_TANGENT_SECANT */
 } femdem_rve_options;
+
+/* The tangent a cell hands to Newton. CONTACT: the affine contact tangent of rve.h (the
+   springs of every contact; about 2.5x stiffer than the cell's relaxed response, and
+   blind to softening). SECANT: starts from the contact tangent and corrects it with a
+   rank-one (Broyden) update from every pair of trials of the step, all from the same
+   committed state: it follows the cell's actual response, a softening one included, but
+   it also follows the noise of the dynamic response and can hand Newton a tangent that
+   throws a cell far off (seen on the 6x10 scene at 40 MPa: a cell blew up at step 6). */
+enum { FEMDEM_TANGENT_CONTACT = 0, FEMDEM_TANGENT_SECANT = 1 };
 
 /* The DEM cells of all Gauss points, as an up_fem material. */
 typedef struct femdem_cells {
@@ -115,6 +125,10 @@ typedef struct femdem_cells {
     long long total_dem_steps;/* over all trials */
     double time_dem;          /* wall seconds in trials */
     int trial_valid;          /* 1 when trial[] holds the last trial of every point */
+    int n_trials;             /* trials since the last commit */
+    double *last_dH;          /* per point: increment of the last trial (4 each) */
+    double *last_stress;      /* per point: stress of the last trial (4 each) */
+    double *secant;           /* per point: the secant tangent (16 each) */
 } femdem_cells;
 
 typedef enum femdem_condition { FEMDEM_DRY = 0, FEMDEM_DRAINED = 1, FEMDEM_UNDRAINED = 2 } femdem_condition;
@@ -157,10 +171,14 @@ typedef struct femdem_scene {
                                  default NULL */
     femdem_rve_options rve;
     /* the solver */
-    double tol_force;         /* relative force residual; default 1e-4 */
-    double tol_flow;          /* relative flow residual; default 1e-6 */
-    int max_iterations;       /* Newton iterations per try; default 12 */
-    int max_cuts;             /* step halvings; default 2 */
+    double tol_force;         /* relative force residual (against the largest force term,
+                                 i.e. the confinement scale); default 1e-3 */
+    double tol_flow;          /* relative flow residual; default 1e-5 */
+    int max_iterations;       /* Newton iterations per try; default 10 */
+    int max_cuts;             /* step halvings; default 0: halving does not help where
+                                 single bond breaks make the response discontinuous */
+    int relaxation;           /* Newton corrections: UPFEM_RELAX_NONE or UPFEM_RELAX_AITKEN
+                                 (default Aitken; see up_fem.h) */
     int accept_unconverged;   /* 1: a sub-step still unconverged after max_cuts halvings is
                                  committed at its best iterate and recorded (converged = 0
                                  in global.csv, its residual in steps.csv); 0: the run stops
@@ -188,6 +206,9 @@ typedef struct femdem_record {
     double res_force, res_flow;
     int cuts;
     double time_dem, time_assembly, time_solve;
+    double dip_active;        /* deg, orientation of the band active in this step (top 10 %
+                                 of the eps_q increment), from horizontal, signed */
+    double dip_total;         /* deg, the same for the accumulated eps_q */
 } femdem_record;
 
 /* A running scene. */
@@ -202,8 +223,8 @@ typedef struct femdem_sim {
     int step, n_steps;
     int total_initial_contacts;
     int *broken_prev;         /* per point: broken bonds at the last step */
-    double *eps_v_prev;       /* per point: eps_v at the last step */
-    double *deps_v;           /* per point: increment of eps_v in the last step */
+    double *grad_u_prev;      /* per point: displacement gradient at the last step (4 each) */
+    double *deps_v, *deps_q;  /* per point: increments of eps_v and eps_q in the last step */
     int next_snapshot;
     femdem_record *records;   /* n_steps + 1 rows (row 0: the initial state) */
     double wall_start, wall_used; /* wall seconds of this process, and before a resume */
@@ -220,7 +241,7 @@ typedef struct femdem_point_measures {
     double q, p_eff;          /* Pa, effective stress invariants */
     double p, dp;             /* Pa, pore pressure and its deviation from the mean */
     double vx, vy;            /* m/s, Darcy flux */
-    double deps_v;            /* eps_v increment of the last step */
+    double deps_v, deps_q;    /* eps_v and eps_q increments of the last step */
     double porosity;
     double eta, v0, v1, gamma;/* D = R(eta) (C(v0, v1) + S(gamma)), paper eq. 4 */
 } femdem_point_measures;
@@ -237,6 +258,11 @@ FEMDEM_API femdem_status femdem_cells_init(femdem_cells *fc, int n_points, const
 FEMDEM_API upfem_material femdem_cells_material(femdem_cells *fc);
 FEMDEM_API void femdem_cells_free(femdem_cells *fc);
 
+/* Orientation of a band: the principal axis of the points whose value is in the top
+   `fraction` (e.g. 0.1), weighted by how far they exceed that threshold. Returns the
+   angle from the x axis in degrees, in (-90, 90], or NAN when too few points stand out;
+   *elongation (may be NULL) is the ratio of the two principal spreads (>> 1: a band). */
+FEMDEM_API double femdem_band_dip(int n, const double *xy, const double *value, double fraction, double *elongation);
 /* D = R(eta) (C + S) of a deformation gradient F (row-major), paper eq. 4. */
 FEMDEM_API void femdem_decompose(const double F[4], double *eta, double *v0, double *v1, double *gamma);
 
@@ -319,6 +345,7 @@ FEMDEM_API void femdem_rve_options_default(femdem_rve_options *opt)
     opt->max_steps = 1000000;
     opt->relax_steps = 0;
     opt->damping = -1;
+    opt->tangent = FEMDEM_TANGENT_CONTACT;
 }
 
 FEMDEM_API int femdem_rve_steps(const femdem_rve_options *opt, const double dH[4])
@@ -342,6 +369,8 @@ static femdem_status femdem__check_options(const femdem_rve_options *o, femdem_e
     if (o->relax_steps < 0) return femdem__fail(err, FEMDEM_ERR_BAD_ARG, "rve.relax_steps = %d: must be >= 0", o->relax_steps);
     if (!(o->damping < 1) || isnan(o->damping))
         return femdem__fail(err, FEMDEM_ERR_BAD_ARG, "rve.damping = %g: must be < 1 (negative keeps the cell's)", o->damping);
+    if (o->tangent != FEMDEM_TANGENT_CONTACT && o->tangent != FEMDEM_TANGENT_SECANT)
+        return femdem__fail(err, FEMDEM_ERR_BAD_ARG, "rve.tangent = %d: FEMDEM_TANGENT_CONTACT or _SECANT", o->tangent);
     return FEMDEM_OK;
 }
 
@@ -358,7 +387,34 @@ FEMDEM_API void femdem_cells_free(femdem_cells *fc)
     free(fc->status);
     free(fc->message);
     free(fc->dem_steps);
+    free(fc->last_dH);
     memset(fc, 0, sizeof *fc);
+}
+
+/* The arrays of n_points cells (the cells themselves still empty). */
+static femdem_status femdem__cells_alloc(femdem_cells *t, int n_points, const femdem_rve_options *opt, femdem_error *err)
+{
+    memset(t, 0, sizeof *t);
+    t->n_points = n_points;
+    t->opt = *opt;
+    t->storage = (rve_cell *)calloc(2 * (size_t)n_points, sizeof(rve_cell));
+    t->committed = (rve_cell **)calloc((size_t)n_points, sizeof(rve_cell *));
+    t->trial = (rve_cell **)calloc((size_t)n_points, sizeof(rve_cell *));
+    t->status = (int *)calloc((size_t)n_points, sizeof(int));
+    t->message = (char (*)[256])calloc((size_t)n_points, 256);
+    t->dem_steps = (long long *)calloc((size_t)n_points, sizeof(long long));
+    t->last_dH = (double *)calloc(24 * (size_t)n_points, sizeof(double));
+    if (!t->storage || !t->committed || !t->trial || !t->status || !t->message || !t->dem_steps || !t->last_dH) {
+        femdem_cells_free(t);
+        return femdem__fail(err, FEMDEM_ERR_NO_MEMORY, "cells for %d points", n_points);
+    }
+    t->last_stress = t->last_dH + 4 * (size_t)n_points;
+    t->secant = t->last_dH + 8 * (size_t)n_points;
+    for (int g = 0; g < n_points; g++) {
+        t->committed[g] = &t->storage[2 * g];
+        t->trial[g] = &t->storage[2 * g + 1];
+    }
+    return FEMDEM_OK;
 }
 
 FEMDEM_API femdem_status femdem_cells_init(femdem_cells *fc, int n_points, const rve_cell *prototype,
@@ -375,22 +431,9 @@ FEMDEM_API femdem_status femdem_cells_init(femdem_cells *fc, int n_points, const
                 return femdem__fail(err, FEMDEM_ERR_BAD_ARG, "cohesion_factor[%d] = %g: must be finite and >= 0", g,
                                     cohesion_factor[g]);
     femdem_cells t;
-    memset(&t, 0, sizeof t);
-    t.n_points = n_points;
-    t.opt = *opt;
-    t.storage = (rve_cell *)calloc(2 * (size_t)n_points, sizeof(rve_cell));
-    t.committed = (rve_cell **)calloc((size_t)n_points, sizeof(rve_cell *));
-    t.trial = (rve_cell **)calloc((size_t)n_points, sizeof(rve_cell *));
-    t.status = (int *)calloc((size_t)n_points, sizeof(int));
-    t.message = (char (*)[256])calloc((size_t)n_points, 256);
-    t.dem_steps = (long long *)calloc((size_t)n_points, sizeof(long long));
-    if (!t.storage || !t.committed || !t.trial || !t.status || !t.message || !t.dem_steps) {
-        femdem_cells_free(&t);
-        return femdem__fail(err, FEMDEM_ERR_NO_MEMORY, "cells for %d points", n_points);
-    }
+    fs = femdem__cells_alloc(&t, n_points, opt, err);
+    if (fs) return fs;
     for (int g = 0; g < n_points; g++) {
-        t.committed[g] = &t.storage[2 * g];
-        t.trial[g] = &t.storage[2 * g + 1];
         rve_error re;
         rve_status st = rve_cell_copy(t.committed[g], prototype, &re);
         if (!st && cohesion_factor && cohesion_factor[g] != 1.0)
@@ -443,10 +486,40 @@ static upfem_status femdem__cells_trial(void *user, int n, const double *grad_du
             snprintf(fc->message[g], sizeof fc->message[g], "%s", re.message);
             continue;
         }
-        rve_cell_stress(fc->trial[g], stress + 4 * g);
-        rve_cell_tangent(fc->trial[g], tangent + 16 * g);
+        double *s = stress + 4 * g, *D = tangent + 16 * g;
+        rve_cell_stress(fc->trial[g], s);
         porosity[g] = rve_cell_porosity(fc->trial[g]);
+        if (opt->tangent == FEMDEM_TANGENT_CONTACT || still) {
+            rve_cell_tangent(fc->trial[g], D);
+        } else {
+            /* Broyden: D += (y - D s) s^T / (s^T s) for the pair (previous trial, this one);
+               the first trial of a step pairs with the committed state (dH = 0) */
+            double *Ds = fc->secant + 16 * g, *pdH = fc->last_dH + 4 * g, *ps = fc->last_stress + 4 * g;
+            if (fc->n_trials == 0) {
+                rve_cell_tangent(fc->trial[g], Ds);
+                memset(pdH, 0, sizeof(double) * 4);
+                rve_cell_stress(fc->committed[g], ps);
+            }
+            double sv[4], y[4], ss = 0, hh = 0;
+            for (int k = 0; k < 4; k++) {
+                sv[k] = dH[k] - pdH[k];
+                y[k] = s[k] - ps[k];
+                ss += sv[k] * sv[k];
+                hh += dH[k] * dH[k];
+            }
+            /* pairs closer than round-off of the increments carry no slope */
+            if (ss > 1e-12 * hh && ss > 0)
+                for (int i = 0; i < 4; i++) {
+                    double r = y[i];
+                    for (int k = 0; k < 4; k++) r -= Ds[4 * i + k] * sv[k];
+                    for (int k = 0; k < 4; k++) Ds[4 * i + k] += r * sv[k] / ss;
+                }
+            memcpy(D, Ds, sizeof(double) * 16);
+            memcpy(pdH, dH, sizeof(double) * 4);
+            memcpy(ps, s, sizeof(double) * 4);
+        }
     }
+    fc->n_trials++;
     fc->time_dem += femdem__now() - t0;
     for (int g = 0; g < n; g++) fc->total_dem_steps += fc->dem_steps[g];
     for (int g = 0; g < n; g++)
@@ -480,6 +553,7 @@ static upfem_status femdem__cells_commit(void *user, int n, upfem_error *err)
         fc->trial[g] = c;
     }
     fc->trial_valid = 0;
+    fc->n_trials = 0;
     return UPFEM_OK;
 }
 
@@ -487,6 +561,50 @@ FEMDEM_API upfem_material femdem_cells_material(femdem_cells *fc)
 {
     upfem_material m = { femdem__cells_trial, femdem__cells_commit, fc };
     return m;
+}
+
+static int femdem__cmp_double(const void *a, const void *b)
+{
+    double x = *(const double *)a, y = *(const double *)b;
+    return (x > y) - (x < y);
+}
+
+FEMDEM_API double femdem_band_dip(int n, const double *xy, const double *value, double fraction, double *elongation)
+{
+    if (elongation) *elongation = 0;
+    if (n < 4 || !(fraction > 0 && fraction < 1)) return NAN;
+    double *sorted = (double *)malloc(sizeof(double) * (size_t)n);
+    if (!sorted) return NAN;
+    memcpy(sorted, value, sizeof(double) * (size_t)n);
+    qsort(sorted, (size_t)n, sizeof(double), femdem__cmp_double);
+    double thr = sorted[(int)((1 - fraction) * (n - 1))], top = sorted[n - 1];
+    free(sorted);
+    if (!(top > thr) || !isfinite(top)) return NAN;
+    double sw = 0, mx = 0, my = 0;
+    for (int g = 0; g < n; g++)
+        if (value[g] > thr) {
+            double w = value[g] - thr;
+            sw += w;
+            mx += w * xy[2 * g];
+            my += w * xy[2 * g + 1];
+        }
+    mx /= sw;
+    my /= sw;
+    double cxx = 0, cyy = 0, cxy = 0;
+    for (int g = 0; g < n; g++)
+        if (value[g] > thr) {
+            double w = value[g] - thr, dx = xy[2 * g] - mx, dy = xy[2 * g + 1] - my;
+            cxx += w * dx * dx;
+            cyy += w * dy * dy;
+            cxy += w * dx * dy;
+        }
+    double a = 0.5 * atan2(2 * cxy, cxx - cyy);
+    double tr = cxx + cyy, det = cxx * cyy - cxy * cxy, disc = sqrt(fmax(0, 0.25 * tr * tr - det));
+    double l1 = 0.5 * tr + disc, l2 = 0.5 * tr - disc;
+    if (elongation) *elongation = l2 > 0 ? sqrt(l1 / l2) : INFINITY;
+    double deg = a * 180 / 3.14159265358979323846;
+    if (deg <= -90) deg += 180;
+    return deg;
 }
 
 FEMDEM_API void femdem_decompose(const double F[4], double *eta, double *v0, double *v1, double *gamma)
@@ -528,11 +646,12 @@ FEMDEM_API void femdem_scene_default(femdem_scene *sc)
     sc->tortuosity = 2.5;
     rve_params_default(&sc->cell);
     femdem_rve_options_default(&sc->rve);
-    sc->tol_force = 1e-4;
-    sc->tol_flow = 1e-6;
-    sc->max_iterations = 12;
-    sc->max_cuts = 2;
+    sc->tol_force = 1e-3;
+    sc->tol_flow = 1e-5;
+    sc->max_iterations = 10;
+    sc->max_cuts = 0;
     sc->accept_unconverged = 1;
+    sc->relaxation = UPFEM_RELAX_AITKEN;
     sc->checkpoint_every = 10;
     sc->plots = 1;
     sc->n_history = 2;
@@ -631,8 +750,9 @@ FEMDEM_API void femdem_sim_free(femdem_sim *sim)
     upfem_model_free(&sim->model);
     upfem_mesh_free(&sim->mesh);
     free(sim->broken_prev);
-    free(sim->eps_v_prev);
+    free(sim->grad_u_prev);
     free(sim->deps_v);
+    free(sim->deps_q);
     free(sim->records);
     memset(sim, 0, sizeof *sim);
 }
@@ -719,6 +839,7 @@ FEMDEM_API void femdem_sim_measures(const femdem_sim *sim, int g, femdem_point_m
     o->vx = v[0];
     o->vy = v[1];
     o->deps_v = sim->deps_v[g];
+    o->deps_q = sim->deps_q[g];
     o->porosity = m->porosity[g];
     femdem_decompose(in.F, &o->eta, &o->v0, &o->v1, &o->gamma);
 }
@@ -762,10 +883,25 @@ static void femdem__record(femdem_sim *sim, int step)
         rve_cell_info(sim->cells.committed[g], &in);
         broken += in.n_broken - sim->broken_prev[g];
         sim->broken_prev[g] = in.n_broken;
+        /* increments of the step, compression positive */
+        double *Hp = sim->grad_u_prev + 4 * g;
         const double *Hg = m->grad_u + 4 * g;
-        double ev = -(Hg[0] + Hg[3]);
-        sim->deps_v[g] = ev - sim->eps_v_prev[g];
-        sim->eps_v_prev[g] = ev;
+        double d11 = -(Hg[0] - Hp[0]), d22 = -(Hg[3] - Hp[3]), d12 = -0.5 * (Hg[1] - Hp[1] + Hg[2] - Hp[2]);
+        sim->deps_v[g] = d11 + d22;
+        sim->deps_q[g] = sqrt((d11 - d22) * (d11 - d22) + 4 * d12 * d12);
+        memcpy(Hp, Hg, sizeof(double) * 4);
+    }
+    r->dip_active = step ? femdem_band_dip(m->n_points, m->point_xy, sim->deps_q, 0.1, NULL) : NAN;
+    double *eq = (double *)malloc(sizeof(double) * (size_t)m->n_points);
+    r->dip_total = NAN;
+    if (eq) {
+        for (int g = 0; g < m->n_points; g++) {
+            const double *Hg = m->grad_u + 4 * g;
+            double e11 = Hg[0], e22 = Hg[3], e12 = 0.5 * (Hg[1] + Hg[2]);
+            eq[g] = sqrt((e11 - e22) * (e11 - e22) + 4 * e12 * e12);
+        }
+        if (step) r->dip_total = femdem_band_dip(m->n_points, m->point_xy, eq, 0.1, NULL);
+        free(eq);
     }
     r->N_g = sim->total_initial_contacts > 0 ? (double)broken / sim->total_initial_contacts : 0;
     r->newton_iters = step ? m->last.iterations : 0;
@@ -780,6 +916,28 @@ static void femdem__record(femdem_sim *sim, int step)
 }
 
 static femdem_status femdem__restore_checkpoint(femdem_sim *sim, const char *path, femdem_error *err);
+
+/* The finite-element options of a scene; kc receives the Kozeny-Carman constants that
+   the permeability function reads (it must live as long as the model). */
+static upfem_params femdem__model_params(const femdem_scene *sc, double kc[2])
+{
+    upfem_params par;
+    upfem_params_default(&par);
+    par.dry = sc->condition == FEMDEM_DRY;
+    par.fluid_bulk_modulus = sc->fluid_bulk_modulus;
+    par.fluid_viscosity = sc->fluid_viscosity;
+    kc[0] = sc->grain_diameter;
+    kc[1] = sc->tortuosity;
+    par.permeability_fn = upfem_kozeny_carman_fn;
+    par.permeability_user = kc;
+    par.tol_force = sc->tol_force;
+    par.tol_flow = sc->tol_flow;
+    par.max_iterations = sc->max_iterations;
+    par.max_cuts = sc->max_cuts;
+    par.accept_unconverged = sc->accept_unconverged;
+    par.relaxation = sc->relaxation;
+    return par;
+}
 
 /* After a resume: drop the history rows that the killed run wrote past the checkpoint. */
 static femdem_status femdem__trim_history(const femdem_sim *sim, femdem_error *err)
@@ -854,10 +1012,11 @@ FEMDEM_API femdem_status femdem_sim_init(femdem_sim *sim, const femdem_scene *sc
     int np = 4 * s.mesh.n_elems;
     factor = (double *)calloc((size_t)np, sizeof(double));
     s.broken_prev = (int *)calloc((size_t)np, sizeof(int));
-    s.eps_v_prev = (double *)calloc((size_t)np, sizeof(double));
+    s.grad_u_prev = (double *)calloc(4 * (size_t)np, sizeof(double));
     s.deps_v = (double *)calloc((size_t)np, sizeof(double));
+    s.deps_q = (double *)calloc((size_t)np, sizeof(double));
     s.records = (femdem_record *)calloc((size_t)s.n_steps + 1, sizeof(femdem_record));
-    if (!factor || !s.broken_prev || !s.eps_v_prev || !s.deps_v || !s.records) {
+    if (!factor || !s.broken_prev || !s.grad_u_prev || !s.deps_v || !s.deps_q || !s.records) {
         fs = femdem__fail(err, FEMDEM_ERR_NO_MEMORY, "scene arrays");
         goto fail;
     }
@@ -896,24 +1055,10 @@ FEMDEM_API femdem_status femdem_sim_init(femdem_sim *sim, const femdem_scene *sc
         fs = femdem__restore_checkpoint(&s, resume_file, err); /* cells, model state, records */
         if (fs) goto fail;
     } else {
-        upfem_params par;
-        upfem_params_default(&par);
-        par.dry = sc->condition == FEMDEM_DRY;
-        par.fluid_bulk_modulus = sc->fluid_bulk_modulus;
-        par.fluid_viscosity = sc->fluid_viscosity;
-        par.permeability_fn = upfem_kozeny_carman_fn;
-        par.tol_force = sc->tol_force;
-        par.tol_flow = sc->tol_flow;
-        par.max_iterations = sc->max_iterations;
-        par.max_cuts = sc->max_cuts;
-        par.accept_unconverged = sc->accept_unconverged;
-        par.thickness = 1.0;
-        s.kc[0] = sc->grain_diameter;
-        s.kc[1] = sc->tortuosity;
-        /* the model is built in place in *sim below, since it points at sim->kc */
+        /* the model is built in place in *sim, since it points at sim->mesh and sim->kc */
         *sim = s;
         memset(&s, 0, sizeof s);
-        par.permeability_user = sim->kc;
+        upfem_params par = femdem__model_params(sc, sim->kc);
         if (upfem_model_init(&sim->model, &sim->mesh, &par, femdem_cells_material(&sim->cells), &ue)) {
             fs = femdem__fail(err, FEMDEM_ERR_SOLVER, "model: %s", ue.message);
             femdem_sim_free(sim);
@@ -1039,11 +1184,11 @@ FEMDEM_API femdem_status femdem_sim_write_global(const femdem_sim *sim, femdem_e
     snprintf(tmp, sizeof tmp, "%s.tmp", path);
     f = fopen(tmp, "w");
     if (!f) return femdem__fail(err, FEMDEM_ERR_IO, "cannot write '%s'", tmp);
-    fprintf(f, "step,eps1,res_force,res_flow,cuts,dem_s,assembly_s,solve_s\n");
+    fprintf(f, "step,eps1,res_force,res_flow,cuts,dem_s,assembly_s,solve_s,band_dip_active,band_dip_total\n");
     for (int k = 1; k <= sim->step; k++) {
         const femdem_record *r = &sim->records[k];
-        fprintf(f, "%d,%.8g,%.3g,%.3g,%d,%.4f,%.4f,%.4f\n", r->step, r->eps1, r->res_force, r->res_flow, r->cuts, r->time_dem,
-                r->time_assembly, r->time_solve);
+        fprintf(f, "%d,%.8g,%.3g,%.3g,%d,%.4f,%.4f,%.4f,%.1f,%.1f\n", r->step, r->eps1, r->res_force, r->res_flow, r->cuts,
+                r->time_dem, r->time_assembly, r->time_solve, r->dip_active, r->dip_total);
     }
     if (fclose(f) || rename(tmp, path)) return femdem__fail(err, FEMDEM_ERR_IO, "error writing '%s'", path);
     return FEMDEM_OK;
@@ -1083,9 +1228,9 @@ static femdem_status femdem__write_history(const femdem_sim *sim, femdem_error *
     return FEMDEM_OK;
 }
 
-#define FEMDEM__N_FIELDS 15
+#define FEMDEM__N_FIELDS 16
 static const char *femdem__field_names[FEMDEM__N_FIELDS] = { "N_l", "eps_q", "eps_v", "theta", "p", "dp", "vx", "vy",
-                                                             "deps_v", "q", "p_eff", "eta", "v0", "v1", "gamma" };
+                                                             "deps_v", "q", "p_eff", "eta", "v0", "v1", "gamma", "deps_q" };
 
 FEMDEM_API femdem_status femdem_sim_snapshot(femdem_sim *sim, const char *tag, femdem_error *err)
 {
@@ -1097,7 +1242,7 @@ FEMDEM_API femdem_status femdem_sim_snapshot(femdem_sim *sim, const char *tag, f
         femdem_point_measures o;
         femdem_sim_measures(sim, g, &o);
         double v[FEMDEM__N_FIELDS] = { o.N_l, o.eps_q, o.eps_v, o.theta, o.p, o.dp, o.vx, o.vy, o.deps_v, o.q, o.p_eff,
-                                       o.eta, o.v0, o.v1, o.gamma };
+                                       o.eta, o.v0, o.v1, o.gamma, o.deps_q };
         for (int k = 0; k < FEMDEM__N_FIELDS; k++) vals[(size_t)k * np + g] = v[k];
     }
     upfem_field fields[FEMDEM__N_FIELDS];
@@ -1167,7 +1312,7 @@ FEMDEM_API femdem_status femdem_sim_snapshot(femdem_sim *sim, const char *tag, f
 /* ---- checkpoint ---- */
 
 #define FEMDEM__MAGIC 0x4b434446u /* "FDCK" */
-#define FEMDEM__CKPT_VERSION 1u
+#define FEMDEM__CKPT_VERSION 2u
 
 static uint64_t femdem__fnv(uint64_t h, const void *data, size_t n)
 {
@@ -1185,8 +1330,9 @@ static uint64_t femdem__scene_key(const femdem_scene *sc)
                    sc->weak_xy[0], sc->weak_xy[1], sc->weak_xy[2], sc->weak_xy[3], sc->fluid_bulk_modulus,
                    sc->fluid_viscosity, sc->grain_diameter, sc->tortuosity, sc->rve.strain_per_step,
                    (double)sc->rve.min_steps, (double)sc->rve.max_steps, (double)sc->rve.relax_steps, sc->rve.damping,
+                   (double)sc->rve.tangent,
                    sc->tol_force, sc->tol_flow, (double)sc->max_iterations, (double)sc->max_cuts,
-                   (double)sc->accept_unconverged };
+                   (double)sc->accept_unconverged, (double)sc->relaxation };
     return femdem__fnv(1469598103934665603ull, v, sizeof v);
 }
 
@@ -1220,8 +1366,9 @@ FEMDEM_API femdem_status femdem_sim_checkpoint(const femdem_sim *sim, const char
     femdem__put(&w, &wall, sizeof wall);
     size_t np = (size_t)sim->model.n_points;
     femdem__put(&w, sim->broken_prev, sizeof(int) * np);
-    femdem__put(&w, sim->eps_v_prev, sizeof(double) * np);
+    femdem__put(&w, sim->grad_u_prev, sizeof(double) * 4 * np);
     femdem__put(&w, sim->deps_v, sizeof(double) * np);
+    femdem__put(&w, sim->deps_q, sizeof(double) * np);
     femdem__put(&w, sim->records, sizeof(femdem_record) * ((size_t)sim->n_steps + 1));
     size_t msize = upfem_model_state_size(&sim->model);
     void *mbuf = malloc(msize);
@@ -1293,8 +1440,9 @@ static femdem_status femdem__restore_checkpoint(femdem_sim *s, const char *path,
     double wall;
     if (femdem__get(f, &h, ints, sizeof ints) || femdem__get(f, &h, &wall, sizeof wall) ||
         femdem__get(f, &h, s->broken_prev, sizeof(int) * (size_t)np) ||
-        femdem__get(f, &h, s->eps_v_prev, sizeof(double) * (size_t)np) ||
+        femdem__get(f, &h, s->grad_u_prev, sizeof(double) * 4 * (size_t)np) ||
         femdem__get(f, &h, s->deps_v, sizeof(double) * (size_t)np) ||
+        femdem__get(f, &h, s->deps_q, sizeof(double) * (size_t)np) ||
         femdem__get(f, &h, s->records, sizeof(femdem_record) * ((size_t)s->n_steps + 1))) {
         fs = femdem__fail(err, FEMDEM_ERR_BAD_FILE, "'%s' is truncated", path);
         goto done;
@@ -1321,24 +1469,13 @@ static femdem_status femdem__restore_checkpoint(femdem_sim *s, const char *path,
     }
     /* cells: committed images; the prototype for the trial cells is each committed one */
     femdem_cells *fc = &s->cells;
-    memset(fc, 0, sizeof *fc);
-    fc->n_points = np;
-    fc->opt = s->scene.rve;
-    fc->storage = (rve_cell *)calloc(2 * (size_t)np, sizeof(rve_cell));
-    fc->committed = (rve_cell **)calloc((size_t)np, sizeof(rve_cell *));
-    fc->trial = (rve_cell **)calloc((size_t)np, sizeof(rve_cell *));
-    fc->status = (int *)calloc((size_t)np, sizeof(int));
-    fc->message = (char (*)[256])calloc((size_t)np, 256);
-    fc->dem_steps = (long long *)calloc((size_t)np, sizeof(long long));
-    if (!fc->storage || !fc->committed || !fc->trial || !fc->status || !fc->message || !fc->dem_steps) {
+    fs = femdem__cells_alloc(fc, np, &s->scene.rve, err);
+    if (fs) {
         free(mbuf);
-        fs = femdem__fail(err, FEMDEM_ERR_NO_MEMORY, "cells");
         goto done;
     }
     size_t cap = 0;
     for (int g = 0; g < np && !fs; g++) {
-        fc->committed[g] = &fc->storage[2 * g];
-        fc->trial[g] = &fc->storage[2 * g + 1];
         uint64_t gs;
         if (femdem__get(f, &h, &gs, sizeof gs) || gs > ((uint64_t)1 << 32)) {
             fs = femdem__fail(err, FEMDEM_ERR_BAD_FILE, "'%s' is truncated", path);
@@ -1360,21 +1497,7 @@ static femdem_status femdem__restore_checkpoint(femdem_sim *s, const char *path,
         fs = femdem__fail(err, FEMDEM_ERR_BAD_FILE, "'%s': checksum mismatch (damaged)", path);
     if (!fs) {
         /* the model from the scene, then its saved state */
-        const femdem_scene *sc = &s->scene;
-        upfem_params par;
-        upfem_params_default(&par);
-        par.dry = sc->condition == FEMDEM_DRY;
-        par.fluid_bulk_modulus = sc->fluid_bulk_modulus;
-        par.fluid_viscosity = sc->fluid_viscosity;
-        par.permeability_fn = upfem_kozeny_carman_fn;
-        par.permeability_user = s->kc;
-        s->kc[0] = sc->grain_diameter;
-        s->kc[1] = sc->tortuosity;
-        par.tol_force = sc->tol_force;
-        par.tol_flow = sc->tol_flow;
-        par.max_iterations = sc->max_iterations;
-        par.max_cuts = sc->max_cuts;
-        par.accept_unconverged = sc->accept_unconverged;
+        upfem_params par = femdem__model_params(&s->scene, s->kc);
         upfem_error ue;
         if (upfem_model_init(&s->model, &s->mesh, &par, femdem_cells_material(fc), &ue))
             fs = femdem__fail(err, FEMDEM_ERR_SOLVER, "model: %s", ue.message);

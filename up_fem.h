@@ -140,6 +140,8 @@ typedef struct upfem_material {
     void *user;
 } upfem_material;
 
+enum { UPFEM_RELAX_NONE = 0, UPFEM_RELAX_AITKEN = 1 };
+
 typedef void (*upfem_log_fn)(void *user, const char *message);
 typedef double (*upfem_permeability_fn)(void *user, double porosity);
 
@@ -162,6 +164,10 @@ typedef struct upfem_params {
     double tol_flow;        /* relative flow residual, > 0; default 1e-8 */
     double tol_correction;  /* relative last correction per field, 0 = not checked; default 0 */
     int max_cuts;           /* step halvings before giving up, >= 0; default 6 */
+    int relaxation;         /* UPFEM_RELAX_NONE (default) or UPFEM_RELAX_AITKEN: scale each
+                               Newton correction by Aitken's dynamic factor, computed from
+                               the last two corrections; accelerates an iteration whose
+                               tangent is too stiff and damps one that oscillates */
     int accept_unconverged; /* 1: a sub-step still unconverged after max_cuts halvings is
                                committed at its best iterate (smallest residual) and
                                counted in step_info.unconverged, instead of an error; for
@@ -232,7 +238,8 @@ typedef struct upfem_model {
     upfem_step_info last;
     /* scratch, sized at init or at renumbering */
     double *u_trial, *p_trial, *u_start, *p_start;
-    double *stress_trial, *tangent_trial, *porosity_trial, *grad_du, *presc, *u_best, *p_best;
+    double *stress_trial, *tangent_trial, *porosity_trial, *grad_du, *presc, *u_best, *p_best, *prev_corr;
+    double col_scale[2];    /* column scales of the last solve (u, p) */
     double *res, *res_terms, *ext, *sol, *mat_a;
     int *ipiv;
     size_t mat_size;
@@ -778,6 +785,8 @@ UP_FEM_API upfem_status upfem_params_check(const upfem_params *par, upfem_error 
     UP_FEM__REQ(isfinite(par->tol_correction) && par->tol_correction >= 0, "tol_correction",
                 par->tol_correction, "must be >= 0");
     UP_FEM__REQ(par->max_cuts >= 0 && par->max_cuts <= 30, "max_cuts", par->max_cuts, "must be in [0, 30]");
+    UP_FEM__REQ(par->relaxation == UPFEM_RELAX_NONE || par->relaxation == UPFEM_RELAX_AITKEN, "relaxation",
+                par->relaxation, "must be UPFEM_RELAX_NONE or UPFEM_RELAX_AITKEN");
     UP_FEM__REQ(par->accept_unconverged == 0 || par->accept_unconverged == 1, "accept_unconverged",
                 par->accept_unconverged, "must be 0 or 1");
 #undef UP_FEM__REQ
@@ -892,7 +901,7 @@ UP_FEM_API void upfem_model_free(upfem_model *m)
                       m->point_w, m->point_N, m->point_dN, m->point_Np, m->point_dNp, m->target,
                       m->f_reaction, m->u_trial, m->p_trial, m->u_start, m->p_start,
                       m->stress_trial, m->tangent_trial, m->porosity_trial, m->grad_du, m->presc,
-                      m->u_best, m->p_best,
+                      m->u_best, m->p_best, m->prev_corr,
                       m->res, m->res_terms,
                       m->ext, m->sol, m->mat_a };
     for (size_t i = 0; i < sizeof dbl / sizeof dbl[0]; i++) UP_FEM_FREE(dbl[i]);
@@ -1092,6 +1101,7 @@ UP_FEM_API upfem_status upfem_model_init(upfem_model *model, const upfem_mesh *m
     UP_FEM__ALLOC(m.presc, n3, double);
     UP_FEM__ALLOC(m.u_best, 2 * (size_t)nn, double);
     UP_FEM__ALLOC(m.p_best, nn, double);
+    UP_FEM__ALLOC(m.prev_corr, n3, double);
     UP_FEM__ALLOC(m.point_xy, 2 * (size_t)np, double);
     UP_FEM__ALLOC(m.point_w, np, double);
     UP_FEM__ALLOC(m.point_N, 8 * (size_t)np, double);
@@ -1729,6 +1739,8 @@ static upfem_status upfem__solve(upfem_model *m, upfem_error *err)
                            "the boundary conditions leave a rigid-body mode or an undetermined pressure",
                            (int)info, dmax > 0 ? dmin / dmax : 0.0, bad, node, comp);
     }
+    m->col_scale[0] = col[0];
+    m->col_scale[1] = col[1];
     for (int i = 0; i < n; i++) {
         b[i] *= col[m->eq_field[i]];
         if (!isfinite(b[i])) return upfem__fail(err, UPFEM_ERR_SINGULAR, "solution not finite at equation %d", i);
@@ -1803,6 +1815,7 @@ static upfem_status upfem__substep(upfem_model *m, double f1, double dt_sub, int
     double best = INFINITY;
     const upfem_params *par = &m->par;
     size_t nn = (size_t)m->n_nodes;
+    double omega = 1.0;
     memcpy(m->u_trial, m->u, sizeof(double) * 2 * nn);
     memcpy(m->p_trial, m->p, sizeof(double) * nn);
     upfem__apply_prescribed(m, f1);
@@ -1886,6 +1899,23 @@ static upfem_status upfem__substep(upfem_model *m, double f1, double dt_sub, int
         info->time_solve += upfem__now() - t2;
         if (st) return st;
         info->iterations++;
+        if (par->relaxation == UPFEM_RELAX_AITKEN) {
+            /* omega_k = -omega_{k-1} d_{k-1}.(d_k - d_{k-1}) / |d_k - d_{k-1}|^2 on the
+               corrections in the solver's scaled unknowns, bounded to [0.05, 20] */
+            int n = m->n_eq;
+            double num = 0, den = 0;
+            for (int i = 0; i < n; i++) {
+                double c = 1.0 / m->col_scale[m->eq_field[i]];
+                double d = m->sol[i] * c, e = d - m->prev_corr[i];
+                num += m->prev_corr[i] * e;
+                den += e * e;
+                m->prev_corr[i] = d;
+            }
+            if (it >= 2 && den > 0) omega = fmin(20.0, fmax(0.05, -omega * num / den));
+            else omega = 1.0;
+            if (omega != 1.0)
+                for (int i = 0; i < n; i++) m->sol[i] *= omega;
+        }
         upfem__update(m, &cu, &cp);
         double du = 0, dp = 0;
         for (size_t k = 0; k < 2 * nn; k++) du = fmax(du, fabs(m->u_trial[k] - m->u[k]));

@@ -7,7 +7,7 @@
    Time:   two full scenes (see README for the figure on this machine).
    Writes: DIR/dry/ and DIR/drained/ (each as build/biaxial writes), DIR/compare.csv
            (eps1, sigma1' and N^g of both), and with gnuplot DIR/drained_vs_dry.png.
-   Prints: the largest pre-peak difference of sigma1' between the two, relative. */
+   Prints: both peaks and the largest difference of sigma1' before the earlier one. */
 #define RVE_IMPLEMENTATION
 #define UP_FEM_IMPLEMENTATION
 #define FEMDEM_IMPLEMENTATION
@@ -48,12 +48,15 @@ int main(int argc, char **argv)
     if (run(sc, FEMDEM_DRY, dir_dry, a.cell_file, &dry)) return 1;
     snprintf(cell, sizeof cell, "%s/cell.rve", dir_dry);
     if (run(sc, FEMDEM_DRAINED, dir_wet, a.cell_file ? a.cell_file : cell, &wet)) return 1;
-    /* pre-peak agreement: up to the first peak of the dry run */
-    int peak = 0;
+    /* pre-peak agreement: the steps before the earlier of the two peaks */
+    int peak = 0, peak_wet = 0;
     for (int k = 1; k <= dry.step; k++)
         if (dry.records[k].sigma1_eff > dry.records[peak].sigma1_eff) peak = k;
+    for (int k = 1; k <= wet.step; k++)
+        if (wet.records[k].sigma1_eff > wet.records[peak_wet].sigma1_eff) peak_wet = k;
+    int before = peak < peak_wet ? peak : peak_wet;
     double worst = 0;
-    for (int k = 1; k <= peak && k <= wet.step; k++) {
+    for (int k = 1; k < before && k <= wet.step; k++) {
         double d = fabs(wet.records[k].sigma1_eff - dry.records[k].sigma1_eff) / dry.records[k].sigma1_eff;
         if (d > worst) worst = d;
     }
@@ -65,9 +68,11 @@ int main(int argc, char **argv)
         fprintf(f, "%.8g,%.8g,%.6g,%.8g,%.6g,%.6g\n", dry.records[k].eps1, dry.records[k].sigma1_eff, dry.records[k].N_g,
                 wet.records[k].sigma1_eff, wet.records[k].N_g, wet.records[k].p_mean);
     fclose(f);
-    printf("drained_vs_dry: dry peak sigma1' = %.2f MPa at eps1 = %.3f %%; drained %.2f MPa at the same step\n",
-           dry.records[peak].sigma1_eff / 1e6, 100 * dry.records[peak].eps1, wet.records[peak].sigma1_eff / 1e6);
-    printf("drained_vs_dry: largest pre-peak difference of sigma1' (drained vs dry): %.3f %%\n", 100 * worst);
+    printf("drained_vs_dry: peak sigma1' dry %.2f MPa at eps1 = %.3f %%, drained %.2f MPa at %.3f %%\n",
+           dry.records[peak].sigma1_eff / 1e6, 100 * dry.records[peak].eps1, wet.records[peak_wet].sigma1_eff / 1e6,
+           100 * wet.records[peak_wet].eps1);
+    printf("drained_vs_dry: largest difference of sigma1' (drained vs dry) before the first peak (eps1 < %.3f %%): %.3f %%\n",
+           100 * dry.records[before].eps1, 100 * worst);
     printf("drained_vs_dry: wrote %s\n", path);
     if (sc->plots && ex_have_gnuplot()) {
         char gp[4300], png[4300];

@@ -7,7 +7,7 @@
    Time:   three full scenes (see README for the figure on this machine).
    Writes: DIR/6x10/, DIR/9x15/, DIR/12x20/ (each as build/biaxial writes), DIR/compare.csv,
            and with gnuplot DIR/mesh_dependency.png.
-   Prints: the largest pre-peak difference of sigma1' between the meshes, relative. */
+   Prints: each mesh's peak and the largest difference of sigma1' before the earliest peak. */
 #define RVE_IMPLEMENTATION
 #define UP_FEM_IMPLEMENTATION
 #define FEMDEM_IMPLEMENTATION
@@ -67,14 +67,18 @@ int main(int argc, char **argv)
         }
         if (k == 0) snprintf(cell, sizeof cell, "%s/cell.rve", dirs[0]);
     }
-    /* pre-peak: up to the peak of the finest mesh */
+    /* pre-peak: the steps before the earliest peak of all meshes */
     const femdem_sim *ref = &sims[n - 1];
-    int peak = 0;
-    for (int k = 1; k <= ref->step; k++)
-        if (ref->records[k].sigma1_eff > ref->records[peak].sigma1_eff) peak = k;
+    int before = ref->step + 1;
+    for (int m = 0; m < n; m++) {
+        int pk = 0;
+        for (int k = 1; k <= sims[m].step; k++)
+            if (sims[m].records[k].sigma1_eff > sims[m].records[pk].sigma1_eff) pk = k;
+        if (pk < before) before = pk;
+    }
     double worst = 0;
     for (int m = 0; m < n - 1; m++)
-        for (int k = 1; k <= peak; k++) {
+        for (int k = 1; k < before; k++) {
             double d = fabs(sims[m].records[k].sigma1_eff - ref->records[k].sigma1_eff) / ref->records[k].sigma1_eff;
             if (d > worst) worst = d;
         }
@@ -98,7 +102,8 @@ int main(int argc, char **argv)
         printf("mesh_dependency: %dx%d: peak sigma1' = %.2f MPa at eps1 = %.3f %%\n", nx[m], ny[m],
                sims[m].records[pk].sigma1_eff / 1e6, 100 * sims[m].records[pk].eps1);
     }
-    printf("mesh_dependency: largest pre-peak difference of sigma1' against %dx%d: %.3f %%\n", nx[n - 1], ny[n - 1], 100 * worst);
+    printf("mesh_dependency: largest difference of sigma1' against %dx%d before the first peak (eps1 < %.3f %%): %.3f %%\n",
+           nx[n - 1], ny[n - 1], 100 * ref->records[before].eps1, 100 * worst);
     printf("mesh_dependency: wrote %s\n", path);
     if (sc->plots && ex_have_gnuplot()) {
         char gp[4400], png[4400];

@@ -700,6 +700,60 @@ static int test_upfem_accept_unconverged(void)
     return 0;
 }
 
+
+/* Extremes of permeability, fluid stiffness and time step on the Terzaghi column: never a
+   NaN; the undrained limit (k dt -> 0) gives the undrained pressure below the boundary
+   layer (deeper than 0.7 H: 7 of 10 elements), and the drained limit (k dt large) the
+   drained solution, p = 0 and the settlement q H / M, to within what one backward-Euler
+   step leaves of the slowest mode, 1 / (1 + dt cv (pi/2H)^2). */
+static int test_upfem_extremes(void)
+{
+    const double ks[4] = { 1e-25, 1e-15, 1e-10, 1e-5 }, kfs[3] = { 1e6, 2.2e9, 1e15 }, dts[3] = { 1e-6, 1.0, 1e6 };
+    int runs = 0, undrained = 0, drained = 0;
+    double worst_u = 0, worst_d = 0;
+    for (int a = 0; a < 4; a++)
+        for (int b = 0; b < 3; b++)
+            for (int c = 0; c < 3; c++) {
+                upfem_poro_problem pb;
+                CHECK(column_init(&pb, 10, 1e7, 0.25, ks[a], kfs[b], 0.3, 1e5, 1, UPFEM_SOLVER_BANDED) == 0);
+                upfem_error err;
+                if (upfem_model_step(&pb.model, dts[c], &err)) {
+                    printf("    k = %g, Kf = %g, dt = %g: %s\n", ks[a], kfs[b], dts[c], err.message);
+                    return 1;
+                }
+                runs++;
+                for (int i = 0; i < pb.mesh.n_nodes; i++)
+                    CHECK(isfinite(pb.model.p[i]) && isfinite(pb.model.u[2 * i]) && isfinite(pb.model.u[2 * i + 1]));
+                /* diffusion length of the step against the column */
+                double len = sqrt(pb.cv * dts[c]), H = pb.spec.height;
+                if (len < 0.01 * H) {
+                    undrained++;
+                    for (int i = 0; i < pb.mesh.n_nodes; i++)
+                        if (pb.model.has_dof[3 * i + 2] && H - pb.mesh.xy[2 * i + 1] > 0.7 * H)
+                            worst_u = fmax(worst_u, fabs(pb.model.p[i] - pb.p0) / pb.p0);
+                }
+                if (len > 100 * H) {
+                    drained++;
+                    double M = 1e7 * 0.75 / (1.25 * 0.5), settle = -1e5 * H / M;
+                    double left = 1 / (1 + dts[c] * pb.cv * 2.4674011002723395 / (H * H)); /* (pi/2)^2 */
+                    double e = 0;
+                    for (int i = 0; i < pb.mesh.n_nodes; i++) {
+                        if (pb.model.has_dof[3 * i + 2]) e = fmax(e, fabs(pb.model.p[i]) / 1e5);
+                        if (fabs(pb.mesh.xy[2 * i + 1] - H) < 1e-12) e = fmax(e, fabs(pb.model.u[2 * i + 1] - settle) / fabs(settle));
+                    }
+                    worst_d = fmax(worst_d, e / (left + 1e-9));
+                }
+                upfem_poro_problem_free(&pb);
+            }
+    NOTE("%d runs over k 1e-25..1e-5 m^2, Kf 1e6..1e15 Pa, dt 1e-6..1e6 s: no NaN; %d undrained-limit runs within "
+         "%.2g of p0 below 0.7 H; %d drained-limit runs: distance to the drained solution %.2f times one step's decay",
+         runs, undrained, worst_u, drained, worst_d);
+    CHECK(undrained >= 6 && drained >= 3);
+    CHECK(worst_u < 1e-4);
+    CHECK(worst_d < 2);
+    return 0;
+}
+
 static const test_case upfem_tests[] = {
     { "upfem_patch", test_upfem_patch },
     { "upfem_terzaghi", test_upfem_terzaghi },
@@ -713,6 +767,7 @@ static const test_case upfem_tests[] = {
     { "upfem_step_cutting", test_upfem_step_cutting },
     { "upfem_accept_unconverged", test_upfem_accept_unconverged },
     { "upfem_checkpoint", test_upfem_checkpoint },
+    { "upfem_extremes", test_upfem_extremes },
     { "upfem_bad_input", test_upfem_bad_input },
     { "upfem_writers", test_upfem_writers },
     { 0, 0 }
