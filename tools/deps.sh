@@ -20,8 +20,13 @@ if [ ${#need[@]} -eq 0 ] && [ -z "$want_plot" ]; then exit 0; fi
 if [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null 2>&1; then
   echo "deps: installing ${need[*]} $want_plot" >&2
   export DEBIAN_FRONTEND=noninteractive
-  apt-get update -qq >&2 && apt-get install -y -qq "${need[@]}" $want_plot >&2 \
-    || { [ ${#need[@]} -eq 0 ] || { echo "deps: apt-get failed" >&2; exit 1; }; }
+  apt-get update -qq >&2 || true
+  if [ ${#need[@]} -gt 0 ] && ! apt-get install -y -qq "${need[@]}" >&2; then
+    echo "deps: apt-get install ${need[*]} failed" >&2
+    exit 1
+  fi
+  # the pictures are optional: a failed gnuplot install leaves the CSV and VTK files
+  [ -z "$want_plot" ] || apt-get install -y -qq $want_plot >&2 || echo "deps: gnuplot not installed; PNG pictures skipped" >&2
   exit 0
 fi
 if [ ${#need[@]} -gt 0 ]; then
