@@ -50,8 +50,9 @@ test: deps build/run_tests build/run_tests_san build/link_test build/static_buil
 test-fast: deps build/run_tests
 	./build/run_tests $(T)
 
-bench: deps $(BENCHES)
+bench: deps $(BENCHES) build/peer_scene
 	@for b in $(BENCHES); do echo "== $$b"; ./$$b || exit 1; done
+	@echo "== build/peer_scene"; ./build/peer_scene --out build/peer_scene_out
 
 # The README's main job: a default scene that finishes in minutes and leaves plots in out/.
 run: deps examples
