@@ -10,7 +10,7 @@ EXAMPLES = $(patsubst examples/%.c,build/%,$(wildcard examples/*.c))
 BENCHES  = $(patsubst bench/%.c,build/bench_%,$(wildcard bench/*.c))
 TESTSRC  = tests/run.c $(wildcard tests/test_*.c) tests/check.h
 
-.PHONY: all deps examples test test-fast test-san bench run clean
+.PHONY: all deps examples test test-fast test-san bench run fuzz clean
 
 all: examples
 
@@ -59,6 +59,23 @@ run: deps examples
 	./build/terzaghi --out out/terzaghi
 	./build/mandel --out out/mandel
 	./build/biaxial --mesh 6x10 --condition undrained --sigma3 40e6 --strain 0.01 --snapshots 0.0035,0.01 --out out/biaxial
+
+# Fuzz the file readers and the flag parsers with libFuzzer (clang), FUZZ_SECONDS each.
+FUZZ_SECONDS ?= 600
+FUZZERS = rve_image rve_import upfem_state checkpoint flags
+fuzz: deps | build
+	@command -v clang >/dev/null || { echo "make fuzz needs clang: apt-get install clang"; exit 1; }
+	@mkdir -p build/fuzz
+	$(CC) $(CFLAGS) -I. fuzz/make_seeds.c -o build/fuzz/make_seeds $(LDLIBS)
+	./build/fuzz/make_seeds build/fuzz/seeds
+	@for f in $(FUZZERS); do \
+	  clang -g -O1 -std=c11 -fsanitize=fuzzer,address,undefined -fno-sanitize-recover=undefined -I. fuzz/fuzz_$$f.c \
+	    -o build/fuzz/$$f $(LDLIBS) || exit 1; \
+	  mkdir -p build/fuzz/corpus_$$f build/fuzz/seeds/$$f; \
+	  echo "== fuzz $$f for $(FUZZ_SECONDS) s"; \
+	  ./build/fuzz/$$f -max_total_time=$(FUZZ_SECONDS) -print_final_stats=1 -artifact_prefix=build/fuzz/$$f- \
+	    build/fuzz/corpus_$$f build/fuzz/seeds/$$f 2>&1 | grep -E "stat::|ERROR|SUMMARY|Done" || exit 1; \
+	done
 
 clean:
 	rm -rf build

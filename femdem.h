@@ -1420,6 +1420,10 @@ static femdem_status femdem__restore_checkpoint(femdem_sim *s, const char *path,
     femdem_status fs = FEMDEM_OK;
     uint64_t h = 1469598103934665603ull;
     uint32_t hdr[4];
+    /* every size read from the file must fit in what is left of it */
+    long file_size = -1;
+    if (fseek(f, 0, SEEK_END) == 0) file_size = ftell(f);
+    rewind(f);
     uint64_t key;
     void *buf = NULL;
     int np = 4 * s->mesh.n_elems;
@@ -1456,7 +1460,7 @@ static femdem_status femdem__restore_checkpoint(femdem_sim *s, const char *path,
     s->total_initial_contacts = ints[2];
     s->wall_used = wall;
     uint64_t ms;
-    if (femdem__get(f, &h, &ms, sizeof ms) || ms > ((uint64_t)1 << 34)) {
+    if (femdem__get(f, &h, &ms, sizeof ms) || file_size < 0 || ms > (uint64_t)(file_size - ftell(f))) {
         fs = femdem__fail(err, FEMDEM_ERR_BAD_FILE, "'%s' is truncated", path);
         goto done;
     }
@@ -1477,7 +1481,7 @@ static femdem_status femdem__restore_checkpoint(femdem_sim *s, const char *path,
     size_t cap = 0;
     for (int g = 0; g < np && !fs; g++) {
         uint64_t gs;
-        if (femdem__get(f, &h, &gs, sizeof gs) || gs > ((uint64_t)1 << 32)) {
+        if (femdem__get(f, &h, &gs, sizeof gs) || gs > (uint64_t)(file_size - ftell(f))) {
             fs = femdem__fail(err, FEMDEM_ERR_BAD_FILE, "'%s' is truncated", path);
             break;
         }

@@ -1715,8 +1715,18 @@ RVE_API rve_status rve_cell_validate(const rve_cell *cell, rve_error *err)
     if (st) return st;
     const rve_cell *c = cell;
     for (int a = 0; a < 4; a++)
-        if (!isfinite(c->s.h[a]) || !isfinite(c->s.H[a]) || !isfinite(c->s.sigma_raw[a]))
+        if (!isfinite(c->s.h[a]) || !isfinite(c->s.H[a]) || !isfinite(c->s.sigma_raw[a]) || !isfinite(c->s.h_ref[a]) ||
+            !isfinite(c->s.h_nb[a]))
             return rve__fail(err, RVE_ERR_DIVERGED, "cell matrix, H or stress component %d is not finite", a);
+    /* scalars an image carries: checked so that a forged one cannot steer the stepping */
+    double det = c->s.h[0] * c->s.h[3] - c->s.h[1] * c->s.h[2];
+    if (!(det > 0) || !(c->s.dt > 0 && isfinite(c->s.dt)) || !(c->s.rmax > 0 && isfinite(c->s.rmax)) ||
+        !(c->s.kn_max > 0 && isfinite(c->s.kn_max)) || !(c->s.solid_area > 0 && isfinite(c->s.solid_area)) ||
+        !isfinite(c->s.tanphi) || c->s.tanphi < 0 || !isfinite(c->s.disp_bound) || c->s.disp_bound < 0 ||
+        !isfinite(c->s.time) || c->s.n_initial_contacts < 0 || c->s.n_broken < 0 || c->s.n_pairs < 0 ||
+        c->s.pair_high < 0 || c->s.steps < 0)
+        return rve__fail(err, RVE_ERR_BAD_ARG, "cell scalars out of range (area %g, dt %g s, rmax %g m, counts %d %d)", det,
+                         c->s.dt, c->s.rmax, c->s.n_initial_contacts, c->s.n_broken);
     for (int i = 0; i < c->s.n; i++) {
         double v[9] = { c->x[i], c->y[i], c->th[i], c->vx[i], c->vy[i], c->om[i], c->r[i], c->minv[i], c->iinv[i] };
         for (int a = 0; a < 9; a++)
@@ -1731,6 +1741,10 @@ RVE_API rve_status rve_cell_validate(const rve_cell *cell, rve_error *err)
             return rve__fail(err, RVE_ERR_BAD_ARG, "pair %d: key (%d, %d) not after (%d, %d)", k, q->i, q->j, c->pair[k - 1].i, c->pair[k - 1].j);
         if (q->state < 0 || q->state > 2 || !isfinite(q->fs) || !isfinite(q->fn) || !isfinite(q->kn))
             return rve__fail(err, RVE_ERR_DIVERGED, "pair %d (%d, %d): bad state %d or non-finite force", k, q->i, q->j, q->state);
+        if (!(q->kn >= 0) || !(q->kt >= 0 && isfinite(q->kt)) || !(q->fmax >= 0 && isfinite(q->fmax)) || q->kx < -1000000 ||
+            q->kx > 1000000 || q->ky < -1000000 || q->ky > 1000000)
+            return rve__fail(err, RVE_ERR_BAD_ARG, "pair %d (%d, %d): stiffness, strength or periodic image out of range", k, q->i,
+                             q->j);
     }
     return RVE_OK;
 }
@@ -1810,16 +1824,8 @@ RVE_API rve_status rve_cell_restore(rve_cell *cell, const void *buf, size_t size
     }
     const unsigned char *disc = b + sizeof hd + sizeof core;
     const unsigned char *pairs = disc + sizeof(double) * RVE__DISC_ARRAYS * (size_t)hd.n;
-    if (cell->block && cell->s.n == hd.n && cell->pair_cap >= hd.n_pairs) {
-        rve_log_fn lg = cell->log;
-        void *lu = cell->log_user;
-        cell->s = core;
-        memcpy(cell->block, disc, sizeof(double) * RVE__DISC_ARRAYS * (size_t)hd.n);
-        memcpy(cell->pair, pairs, sizeof(rve_pair) * (size_t)hd.n_pairs);
-        cell->log = lg;
-        cell->log_user = lu;
-        return RVE_OK;
-    }
+    /* the content is checked in a scratch cell first: a checksum can be forged, and a
+       damaged image must leave the target untouched */
     rve_cell t;
     memset(&t, 0, sizeof t);
     int cap = hd.n_pairs + hd.n_pairs / 4 + 64;
@@ -1827,6 +1833,18 @@ RVE_API rve_status rve_cell_restore(rve_cell *cell, const void *buf, size_t size
     t.s = core;
     memcpy(t.block, disc, sizeof(double) * RVE__DISC_ARRAYS * (size_t)hd.n);
     memcpy(t.pair, pairs, sizeof(rve_pair) * (size_t)hd.n_pairs);
+    rve_error ve;
+    if (rve_cell_validate(&t, &ve)) {
+        rve_cell_free(&t);
+        return rve__fail(err, RVE_ERR_BAD_FILE, "image: content invalid (%.200s)", ve.message);
+    }
+    if (cell->block && cell->s.n == hd.n && cell->pair_cap >= hd.n_pairs) {
+        cell->s = core;
+        memcpy(cell->block, t.block, sizeof(double) * RVE__DISC_ARRAYS * (size_t)hd.n);
+        memcpy(cell->pair, t.pair, sizeof(rve_pair) * (size_t)hd.n_pairs);
+        rve_cell_free(&t);
+        return RVE_OK;
+    }
     t.log = cell->block ? cell->log : NULL;
     t.log_user = cell->block ? cell->log_user : NULL;
     rve__commit(cell, &t);

@@ -974,6 +974,44 @@ static int test_rve_import(void)
     return 0;
 }
 
+
+/* An image whose checksum was made to match its damage (as a fuzzer does) is still
+   refused by the content check, and the target cell is left as it was. */
+static int test_rve_forged_image(void)
+{
+    rve_cell c = { 0 }, target = { 0 };
+    CHECK(rvet_small_cell(&c, 3, 60, 1e6) == 0);
+    CHECK(rvet_small_cell(&target, 4, 60, 1e6) == 0);
+    size_t n = 0;
+    unsigned char *img = rvet_image(&c, &n);
+    CHECK(img != NULL);
+    size_t tn = 0;
+    unsigned char *before = rvet_image(&target, &tn);
+    CHECK(before != NULL);
+    rve__header hd;
+    memcpy(&hd, img, sizeof hd);
+    /* the first pair's j index, out of range, then the checksum made to match */
+    size_t pair0 = sizeof hd + sizeof(rve_core) + sizeof(double) * RVE__DISC_ARRAYS * (size_t)hd.n;
+    rve_pair q;
+    memcpy(&q, img + pair0, sizeof q);
+    q.j = hd.n + 1000;
+    memcpy(img + pair0, &q, sizeof q);
+    hd.checksum = rve__checksum(img + sizeof hd, n - sizeof hd);
+    memcpy(img, &hd, sizeof hd);
+    rve_error e;
+    CHECK(rve_cell_restore(&target, img, n, &e) == RVE_ERR_BAD_FILE);
+    NOTE("forged image: %s", e.message);
+    size_t an = 0;
+    unsigned char *after = rvet_image(&target, &an);
+    CHECK(after && an == tn && memcmp(before, after, tn) == 0);
+    free(img);
+    free(before);
+    free(after);
+    rve_cell_free(&c);
+    rve_cell_free(&target);
+    return 0;
+}
+
 static const test_case rve_tests[] = {
     { "rve_two_disc_normal", test_rve_two_disc_normal },
     { "rve_two_disc_tangential", test_rve_two_disc_tangential },
@@ -993,6 +1031,7 @@ static const test_case rve_tests[] = {
     { "rve_thickness_scaling", test_rve_thickness_scaling },
     { "rve_diverged_and_queries", test_rve_diverged_and_queries },
     { "rve_bad_input", test_rve_bad_input },
+    { "rve_forged_image", test_rve_forged_image },
     { "rve_steps_rule", test_rve_steps_rule },
     { "rve_import", test_rve_import },
     { 0, 0 }

@@ -1,0 +1,39 @@
+/* libFuzzer target: the examples' flag parsers (ex_parse and the scene's scene_parse).
+   The input is split at NUL or newline bytes into argv. */
+#define RVE_IMPLEMENTATION
+#define UP_FEM_IMPLEMENTATION
+#define FEMDEM_IMPLEMENTATION
+#include "femdem.h"
+#include "examples/scene_flags.h"
+
+int LLVMFuzzerTestOneInput(const unsigned char *data, size_t size)
+{
+    if (size > 4096) return 0;
+    char buf[4097];
+    memcpy(buf, data, size);
+    buf[size] = 0;
+    char *argv[130];
+    int argc = 0;
+    argv[argc++] = (char *)"prog";
+    char *s = buf;
+    for (size_t i = 0; i <= size && argc < 129; i++)
+        if (buf[i] == 0 || buf[i] == '\n') {
+            buf[i] = 0;
+            argv[argc++] = s;
+            s = buf + i + 1;
+        }
+    argv[argc] = NULL;
+    /* the parsers print usage and complaints: keep the fuzzer's output readable */
+    static int silenced = 0;
+    if (!silenced) {
+        if (!freopen("/dev/null", "w", stdout)) return 0;
+        silenced = 1;
+    }
+    args a;
+    scene_args_default(&a);
+    if (scene_parse(argc, argv, &a, "fuzz") == 0 && femdem_scene_check(&a.sc, NULL) == FEMDEM_OK) {
+        /* an accepted scene has finite, in-range numbers */
+        if (!(a.sc.nx >= 1 && a.sc.ny >= 1 && a.sc.final_strain > 0)) __builtin_trap();
+    }
+    return 0;
+}
