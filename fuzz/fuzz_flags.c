@@ -1,10 +1,13 @@
 /* libFuzzer target: the examples' flag parsers (ex_parse and the scene's scene_parse).
    The input is split at NUL or newline bytes into argv. */
+#define _POSIX_C_SOURCE 200809L
 #define RVE_IMPLEMENTATION
 #define UP_FEM_IMPLEMENTATION
 #define FEMDEM_IMPLEMENTATION
 #include "femdem.h"
 #include "examples/scene_flags.h"
+#include <fcntl.h>
+#include <unistd.h>
 
 int LLVMFuzzerTestOneInput(const unsigned char *data, size_t size)
 {
@@ -23,17 +26,23 @@ int LLVMFuzzerTestOneInput(const unsigned char *data, size_t size)
             s = buf + i + 1;
         }
     argv[argc] = NULL;
-    /* the parsers print usage and complaints: keep the fuzzer's output readable */
-    static int silenced = 0;
-    if (!silenced) {
+    /* the parsers print usage and complaints: send them to /dev/null during the call
+       (a crash still leaves libFuzzer's artifact file) */
+    static int null_fd = -1, err_fd = -1;
+    if (null_fd < 0) {
         if (!freopen("/dev/null", "w", stdout)) return 0;
-        silenced = 1;
+        null_fd = open("/dev/null", O_WRONLY);
+        err_fd = dup(2);
     }
+    fflush(stderr);
+    dup2(null_fd, 2);
     args a;
     scene_args_default(&a);
     if (scene_parse(argc, argv, &a, "fuzz") == 0 && femdem_scene_check(&a.sc, NULL) == FEMDEM_OK) {
         /* an accepted scene has finite, in-range numbers */
         if (!(a.sc.nx >= 1 && a.sc.ny >= 1 && a.sc.final_strain > 0)) __builtin_trap();
     }
+    fflush(stderr);
+    dup2(err_fd, 2);
     return 0;
 }
