@@ -402,8 +402,10 @@ RVE_API size_t rve_cell_state_size(const rve_cell *cell);
    bytes; buf == NULL only reports the size in *size. */
 RVE_API rve_status rve_cell_save(const rve_cell *cell, void *buf, size_t cap, size_t *size,
                                  rve_error *err);
-/* Restore a cell from an image, exact to the bit; allocates when cell is empty or
-   its arrays are too small. On error the cell is untouched. */
+/* Restore a cell from an image, exact to the bit. The content is checked in a scratch
+   cell first (rve_cell_validate), so a damaged image is refused even when its checksum
+   was made to match; the arrays are reused when they are large enough. On error the
+   cell is untouched. For Newton trials between cells, rve_cell_copy is cheaper. */
 RVE_API rve_status rve_cell_restore(rve_cell *cell, const void *buf, size_t size,
                                     rve_error *err);
 RVE_API rve_status rve_cell_save_file(const rve_cell *cell, const char *path, rve_error *err);
