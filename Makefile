@@ -63,8 +63,8 @@ run: deps examples
 # Fuzz the file readers and the flag parsers with libFuzzer (clang), FUZZ_SECONDS each.
 FUZZ_SECONDS ?= 600
 FUZZERS = rve_image rve_import upfem_state checkpoint flags
-fuzz: deps | build
-	@command -v clang >/dev/null || { echo "make fuzz needs clang: apt-get install clang"; exit 1; }
+fuzz: | build
+	@bash tools/deps.sh fuzz
 	@mkdir -p build/fuzz
 	$(CC) $(CFLAGS) -I. fuzz/make_seeds.c -o build/fuzz/make_seeds $(LDLIBS)
 	./build/fuzz/make_seeds build/fuzz/seeds

@@ -11,6 +11,8 @@ int main(void){ lapack_int p[1]; double a[1]={2}, b[1]={1}; return LAPACKE_dgesv
       "-llapacke -lm" || need+=(liblapacke-dev)
 probe '#include <omp.h>
 int main(void){ return omp_get_max_threads() > 0 ? 0 : 1; }' "-fopenmp" || need+=(gcc)
+# "deps.sh fuzz": also clang (libFuzzer) for make fuzz
+if [ "${1:-}" = fuzz ] && ! command -v clang >/dev/null 2>&1; then need+=(clang); fi
 if [ "${FEMDEM_NO_GNUPLOT:-0}" != 1 ] && ! command -v gnuplot >/dev/null 2>&1; then
   want_plot=gnuplot-nox
 else
