@@ -475,6 +475,32 @@ static int test_femdem_decompose(void)
     return 0;
 }
 
+
+/* A cell driven far too fast (30 % strain in two DEM steps) blows up: the run stops with
+   the load step and the Gauss point named, never a NaN in the results. */
+static int test_femdem_blowup_reported(void)
+{
+    const char *cell = fdt_cell_file();
+    CHECK(cell != NULL);
+    femdem_scene sc;
+    fdt_scene(&sc, cell);
+    sc.final_strain = 0.3;
+    sc.strain_rate = 0.3 / sc.dt;
+    sc.rve.max_steps = 2;
+    sc.max_cuts = 0;
+    femdem_sim sim;
+    femdem_error err;
+    CHECK(femdem_sim_init(&sim, &sc, NULL, &err) == FEMDEM_OK);
+    femdem_status st = femdem_sim_step(&sim, &err);
+    NOTE("%s: %s", femdem_status_name(st), err.message);
+    CHECK(st == FEMDEM_ERR_CELL);
+    CHECK(strstr(err.message, "load step 1") && strstr(err.message, "Gauss point"));
+    CHECK(sim.step == 0);
+    for (int i = 0; i < 2 * sim.mesh.n_nodes; i++) CHECK(isfinite(sim.model.u[i]));
+    femdem_sim_free(&sim);
+    return 0;
+}
+
 static const test_case femdem_tests[] = {
     { "femdem_decompose", test_femdem_decompose },
     { "femdem_dry_has_no_pressure", test_femdem_dry_has_no_pressure },
@@ -482,6 +508,7 @@ static const test_case femdem_tests[] = {
     { "femdem_undrained_pressure", test_femdem_undrained_pressure },
     { "femdem_threads_identical", test_femdem_threads_identical },
     { "femdem_resume", test_femdem_resume },
+    { "femdem_blowup_reported", test_femdem_blowup_reported },
     { "femdem_bad_input", test_femdem_bad_input },
     { 0, 0 }
 };
