@@ -1539,6 +1539,26 @@ FEMDEM_API femdem_status femdem_sim_plot(const femdem_sim *sim, femdem_error *er
     fprintf(f, "set ylabel 'N^g'\nplot '%s/global.csv' using ($2*100):6 every ::1 with impulses title 'N^g'\n", dir);
     if (wet) fprintf(f, "set ylabel 'p (MPa)'\nplot '%s/global.csv' using ($2*100):($5/1e6) every ::1 with lines lw 2 title 'mean p'\n", dir);
     fprintf(f, "unset multiplot\nset datafile separator whitespace\nunset grid\nunset xlabel\nunset ylabel\n");
+    /* histories of the chosen Gauss points: strain ratio (Figs. 6a, 8a) and stress path (6b, 8b) */
+    if (sim->scene.n_history > 0 && sim->step > 0) {
+        fprintf(f, "set output '%s/history.png'\nset terminal pngcairo size 1000,450 font ',10'\n", dir);
+        fprintf(f, "set datafile separator ','\nset multiplot layout 1,2\nset grid\nset key top left\n");
+        fprintf(f, "set logscale y\nset xlabel 'axial strain eps_1 (%%)'\nset ylabel 'eps_q / |eps_v|'\nplot ");
+        for (int k = 0; k < sim->scene.n_history; k++) {
+            int g = femdem__history_point(sim, k);
+            if (g >= 0)
+                fprintf(f, "%s'%s/history.csv' every ::1 using ($2*100):($3==%d && $8>0 ? $8 : 1/0) with points pt 7 ps 0.5 title 'point %d'",
+                        k ? ", " : "", dir, g, g);
+        }
+        fprintf(f, "\nunset logscale y\nset xlabel \"p' (MPa)\"\nset ylabel 'q (MPa)'\nplot ");
+        for (int k = 0; k < sim->scene.n_history; k++) {
+            int g = femdem__history_point(sim, k);
+            if (g >= 0)
+                fprintf(f, "%s'%s/history.csv' every ::1 using ($3==%d ? $10/1e6 : 1/0):($9/1e6) with points pt 7 ps 0.5 title 'point %d'",
+                        k ? ", " : "", dir, g, g);
+        }
+        fprintf(f, "\nunset multiplot\nset datafile separator whitespace\nunset grid\nunset xlabel\nunset ylabel\n");
+    }
     /* contour maps of the snapshots */
     static const char *maps[4] = { "N_l", "eps_q", "eps_v", "theta" };
     static const int cols[4] = { 3, 4, 5, 6 };
