@@ -198,12 +198,14 @@ typedef struct upfem_tie {
     int fixed;              /* 1: displacement prescribed, 0: loaded by a total force */
     double target;          /* prescribed total displacement (m) when fixed */
     double force, force_committed; /* total force (N, per thickness) when free */
+    double force_start;     /* committed force at the start of the step being solved */
 } upfem_tie;
 
 typedef struct upfem_pressure_load {
     int n_edges;
     int *edges;             /* 4*element + side */
     double target, committed; /* normal pressure (Pa), positive pushes into the body */
+    double start;           /* committed pressure at the start of the step being solved */
 } upfem_pressure_load;
 
 typedef struct upfem_model {
@@ -272,6 +274,8 @@ UP_FEM_API void upfem_mesh_free(upfem_mesh *mesh);
    out (may be NULL) and returns how many there are. */
 UP_FEM_API int upfem_mesh_nodes_where(const upfem_mesh *mesh, int axis, double value, double tol,
                                       int *out, int cap);
+/* Position (m) of Gauss point g = 4*element + q of the mesh, the one the model uses. */
+UP_FEM_API void upfem_mesh_point_position(const upfem_mesh *mesh, int g, double xy[2]);
 /* Element edges (4*element + side) whose three nodes all lie on that line. */
 UP_FEM_API int upfem_mesh_edges_where(const upfem_mesh *mesh, int axis, double value, double tol,
                                       int *out, int cap);
@@ -734,6 +738,19 @@ UP_FEM_API int upfem_mesh_edges_where(const upfem_mesh *mesh, int axis, double v
     return n;
 }
 
+UP_FEM_API void upfem_mesh_point_position(const upfem_mesh *mesh, int g, double xy[2])
+{
+    int e = g / 4, q = g % 4;
+    double N[8], dN[16];
+    upfem__q8(UP_FEM__G * upfem__corner_xi[q][0], UP_FEM__G * upfem__corner_xi[q][1], N, dN);
+    xy[0] = xy[1] = 0;
+    for (int a = 0; a < 8; a++) {
+        const double *xa = mesh->xy + 2 * mesh->conn[8 * e + a];
+        xy[0] += N[a] * xa[0];
+        xy[1] += N[a] * xa[1];
+    }
+}
+
 /* ---- parameters ---- */
 
 UP_FEM_API void upfem_params_default(upfem_params *par)
@@ -1147,11 +1164,7 @@ UP_FEM_API upfem_status upfem_model_init(upfem_model *model, const upfem_mesh *m
             double det = upfem__jacobian(mesh, e, xi, eta, J, N, dNr);
             upfem__q4(xi, eta, Np, dNpr);
             double Ji[4] = { J[3] / det, -J[1] / det, -J[2] / det, J[0] / det };
-            double x = 0, y = 0;
             for (int a = 0; a < 8; a++) {
-                const double *xa = mesh->xy + 2 * mesh->conn[8 * e + a];
-                x += N[a] * xa[0];
-                y += N[a] * xa[1];
                 m.point_N[8 * g + a] = N[a];
                 /* dN/dx_j = dN/dxi_k (J^-1)_kj */
                 m.point_dN[16 * g + 2 * a] = dNr[2 * a] * Ji[0] + dNr[2 * a + 1] * Ji[2];
@@ -1162,8 +1175,7 @@ UP_FEM_API upfem_status upfem_model_init(upfem_model *model, const upfem_mesh *m
                 m.point_dNp[8 * g + 2 * a] = dNpr[2 * a] * Ji[0] + dNpr[2 * a + 1] * Ji[2];
                 m.point_dNp[8 * g + 2 * a + 1] = dNpr[2 * a] * Ji[1] + dNpr[2 * a + 1] * Ji[3];
             }
-            m.point_xy[2 * g] = x;
-            m.point_xy[2 * g + 1] = y;
+            upfem_mesh_point_position(mesh, g, m.point_xy + 2 * g);
             m.point_w[g] = det;
         }
     /* initial state: the material's committed stress and porosity */
@@ -1959,6 +1971,15 @@ UP_FEM_API void upfem_model_update_reactions(upfem_model *m)
     if (m && m->u) upfem__reactions(m);
 }
 
+/* Loads committed at the fraction f of the step (from their values at its start). */
+static void upfem__commit_loads(upfem_model *m, double f)
+{
+    for (int l = 0; l < m->n_loads; l++)
+        m->loads[l].committed = m->loads[l].start + f * (m->loads[l].target - m->loads[l].start);
+    for (int t = 0; t < m->n_ties; t++)
+        m->ties[t].force_committed = m->ties[t].force_start + f * (m->ties[t].force - m->ties[t].force_start);
+}
+
 UP_FEM_API upfem_status upfem_model_step(upfem_model *m, double dt, upfem_error *err)
 {
     if (!m || !m->u) return upfem__fail(err, UPFEM_ERR_BAD_ARG, "model is not initialised");
@@ -1971,17 +1992,9 @@ UP_FEM_API upfem_status upfem_model_step(upfem_model *m, double dt, upfem_error 
     upfem_step_info info;
     memset(&info, 0, sizeof info);
     size_t nn = (size_t)m->n_nodes;
-    memcpy(m->u_start, m->u, sizeof(double) * 2 * nn);
-    memcpy(m->p_start, m->p, sizeof(double) * nn);
     /* loads at the start of the step, so sub-steps interpolate from them */
-    double *p_start_load = NULL, *f_start_tie = NULL;
-    if (m->n_loads || m->n_ties) {
-        p_start_load = (double *)upfem__calloc((size_t)m->n_loads + (size_t)m->n_ties + 1, sizeof(double));
-        if (!p_start_load) return upfem__fail(err, UPFEM_ERR_NO_MEMORY, "step");
-        f_start_tie = p_start_load + m->n_loads;
-        for (int l = 0; l < m->n_loads; l++) p_start_load[l] = m->loads[l].committed;
-        for (int t = 0; t < m->n_ties; t++) f_start_tie[t] = m->ties[t].force_committed;
-    }
+    for (int l = 0; l < m->n_loads; l++) m->loads[l].start = m->loads[l].committed;
+    for (int t = 0; t < m->n_ties; t++) m->ties[t].force_start = m->ties[t].force_committed;
     double f0 = 0, width = 1;
     st = UPFEM_OK;
     upfem_error sub_err;
@@ -1990,10 +2003,7 @@ UP_FEM_API upfem_status upfem_model_step(upfem_model *m, double dt, upfem_error 
         /* sub-steps interpolate between the committed state and the step's targets: express
            the remaining targets relative to the last committed sub-step */
         double frac = (f1 - f0) / (1 - f0);
-        for (int l = 0; l < m->n_loads; l++)
-            m->loads[l].committed = p_start_load[l] + f0 * (m->loads[l].target - p_start_load[l]);
-        for (int t = 0; t < m->n_ties; t++)
-            m->ties[t].force_committed = f_start_tie[t] + f0 * (m->ties[t].force - f_start_tie[t]);
+        upfem__commit_loads(m, f0);
         memcpy(m->u_start, m->u, sizeof(double) * 2 * nn);
         memcpy(m->p_start, m->p, sizeof(double) * nn);
         memset(&sub_err, 0, sizeof sub_err);
@@ -2011,12 +2021,8 @@ UP_FEM_API upfem_status upfem_model_step(upfem_model *m, double dt, upfem_error 
         width = (f1 - f0) / 2;
         upfem__log(m, "step %d: cut to %.4g of the step (%s)", m->step_count + 1, width, sub_err.message);
     }
-    /* committed loads: reached fraction f0 */
-    for (int l = 0; l < m->n_loads; l++)
-        m->loads[l].committed = p_start_load[l] + f0 * (m->loads[l].target - p_start_load[l]);
-    for (int t = 0; t < m->n_ties; t++)
-        m->ties[t].force_committed = f_start_tie[t] + f0 * (m->ties[t].force - f_start_tie[t]);
-    UP_FEM_FREE(p_start_load);
+    /* committed loads: the fraction f0 reached */
+    upfem__commit_loads(m, f0);
     info.converged = st == UPFEM_OK && info.unconverged == 0;
     m->last = info;
     if (st) {
