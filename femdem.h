@@ -757,12 +757,14 @@ FEMDEM_API void femdem_sim_free(femdem_sim *sim)
     memset(sim, 0, sizeof *sim);
 }
 
-static int femdem__nearest_point(const upfem_model *m, double x, double y)
+static int femdem__nearest_point(const upfem_mesh *mesh, double x, double y)
 {
     int best = 0;
     double bd = INFINITY;
-    for (int g = 0; g < m->n_points; g++) {
-        double d = hypot(m->point_xy[2 * g] - x, m->point_xy[2 * g + 1] - y);
+    for (int g = 0; g < 4 * mesh->n_elems; g++) {
+        double p[2];
+        upfem_mesh_point_position(mesh, g, p);
+        double d = hypot(p[0] - x, p[1] - y);
         if (d < bd) { bd = d; best = g; }
     }
     return best;
@@ -1022,28 +1024,11 @@ FEMDEM_API femdem_status femdem_sim_init(femdem_sim *sim, const femdem_scene *sc
     }
     /* weak points: the Gauss points nearest to the two chosen positions */
     for (int g = 0; g < np; g++) factor[g] = 1.0;
-    if (sc->weak_points) {
-        /* point positions before the model exists: same rule as the model's */
-        upfem_params tmp;
-        upfem_params_default(&tmp);
-        tmp.dry = 1;
-        upfem_elastic el;
-        memset(&el, 0, sizeof el);
-        upfem_model probe;
-        memset(&probe, 0, sizeof probe);
-        if (upfem_elastic_init(&el, np, 1e9, 0.2, 0.3, NULL, &ue) ||
-            upfem_model_init(&probe, &s.mesh, &tmp, upfem_elastic_material(&el), &ue)) {
-            upfem_elastic_free(&el);
-            fs = femdem__fail(err, FEMDEM_ERR_SOLVER, "%s", ue.message);
-            goto fail;
-        }
+    if (sc->weak_points)
         for (int k = 0; k < 2; k++) {
-            s.weak[k] = femdem__nearest_point(&probe, sc->weak_xy[2 * k], sc->weak_xy[2 * k + 1]);
+            s.weak[k] = femdem__nearest_point(&s.mesh, sc->weak_xy[2 * k], sc->weak_xy[2 * k + 1]);
             factor[s.weak[k]] = sc->weak_factor;
         }
-        upfem_model_free(&probe);
-        upfem_elastic_free(&el);
-    }
     if (!resume_file) {
         fs = femdem_cells_init(&s.cells, np, &proto, factor, &sc->rve, err);
         if (fs) goto fail;
