@@ -278,6 +278,8 @@ FEMDEM_API femdem_status femdem_sim_step(femdem_sim *sim, femdem_error *err);
 /* Steps until final_strain, then the pictures. */
 FEMDEM_API femdem_status femdem_sim_run(femdem_sim *sim, femdem_error *err);
 FEMDEM_API void femdem_sim_measures(const femdem_sim *sim, int point, femdem_point_measures *out);
+/* The step of the largest sigma1_eff recorded so far (the first one when it repeats). */
+FEMDEM_API int femdem_sim_peak_step(const femdem_sim *sim);
 FEMDEM_API femdem_status femdem_sim_snapshot(femdem_sim *sim, const char *tag, femdem_error *err);
 /* Atomic checkpoint (write then rename) of everything the run needs to continue. */
 FEMDEM_API femdem_status femdem_sim_checkpoint(const femdem_sim *sim, const char *path, femdem_error *err);
@@ -1080,14 +1082,18 @@ fail:
     return fs;
 }
 
+FEMDEM_API int femdem_sim_peak_step(const femdem_sim *sim)
+{
+    int at = 0;
+    for (int k = 1; k <= sim->step; k++)
+        if (sim->records[k].sigma1_eff > sim->records[at].sigma1_eff) at = k;
+    return at;
+}
+
 static void femdem__progress(const femdem_sim *sim)
 {
     const femdem_record *r = &sim->records[sim->step];
-    double peak = 0;
-    int at = 0;
-    for (int k = 0; k <= sim->step; k++)
-        if (sim->records[k].sigma1_eff > peak) { peak = sim->records[k].sigma1_eff; at = k; }
-    const char *stage = at == sim->step ? "rising" : "post-peak";
+    const char *stage = femdem_sim_peak_step(sim) == sim->step ? "rising" : "post-peak";
     double per = sim->step > 0 ? r->wall_s / sim->step : 0;
     double eta = per * (sim->n_steps - sim->step);
     char note[96] = "";

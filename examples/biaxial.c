@@ -101,9 +101,8 @@ int main(int argc, char **argv)
         femdem_sim_free(&sim);
         return 1;
     }
-    double peak = 0, at = 0;
-    for (int k = 0; k <= sim.step; k++)
-        if (sim.records[k].sigma1_eff > peak) { peak = sim.records[k].sigma1_eff; at = sim.records[k].eps1; }
+    const femdem_record *pk = &sim.records[femdem_sim_peak_step(&sim)];
+    double peak = pk->sigma1_eff, at = pk->eps1;
     const femdem_record *last = &sim.records[sim.step];
     int n_unconverged = 0;
     for (int k = 1; k <= sim.step; k++) n_unconverged += !sim.records[k].converged;

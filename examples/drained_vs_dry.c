@@ -49,11 +49,7 @@ int main(int argc, char **argv)
     snprintf(cell, sizeof cell, "%s/cell.rve", dir_dry);
     if (run(sc, FEMDEM_DRAINED, dir_wet, a.cell_file ? a.cell_file : cell, &wet)) return 1;
     /* pre-peak agreement: the steps before the earlier of the two peaks */
-    int peak = 0, peak_wet = 0;
-    for (int k = 1; k <= dry.step; k++)
-        if (dry.records[k].sigma1_eff > dry.records[peak].sigma1_eff) peak = k;
-    for (int k = 1; k <= wet.step; k++)
-        if (wet.records[k].sigma1_eff > wet.records[peak_wet].sigma1_eff) peak_wet = k;
+    int peak = femdem_sim_peak_step(&dry), peak_wet = femdem_sim_peak_step(&wet);
     int before = peak < peak_wet ? peak : peak_wet;
     double worst = 0;
     for (int k = 1; k < before && k <= wet.step; k++) {

@@ -71,9 +71,7 @@ int main(int argc, char **argv)
     const femdem_sim *ref = &sims[n - 1];
     int before = ref->step + 1;
     for (int m = 0; m < n; m++) {
-        int pk = 0;
-        for (int k = 1; k <= sims[m].step; k++)
-            if (sims[m].records[k].sigma1_eff > sims[m].records[pk].sigma1_eff) pk = k;
+        int pk = femdem_sim_peak_step(&sims[m]);
         if (pk < before) before = pk;
     }
     double worst = 0;
@@ -96,9 +94,7 @@ int main(int argc, char **argv)
     }
     fclose(f);
     for (int m = 0; m < n; m++) {
-        int pk = 0;
-        for (int k = 1; k <= sims[m].step; k++)
-            if (sims[m].records[k].sigma1_eff > sims[m].records[pk].sigma1_eff) pk = k;
+        int pk = femdem_sim_peak_step(&sims[m]);
         printf("mesh_dependency: %dx%d: peak sigma1' = %.2f MPa at eps1 = %.3f %%\n", nx[m], ny[m],
                sims[m].records[pk].sigma1_eff / 1e6, 100 * sims[m].records[pk].eps1);
     }
