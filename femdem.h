@@ -100,7 +100,17 @@ typedef struct femdem_rve_options {
                                  (relaxation towards equilibrium), default 0 */
     double damping;           /* local damping of every cell, [0, 1); < 0 = keep the
                                  cell's own (default -1) */
-    int tangent;              /* FEMDEM_TANGENT_CONTACT (default) or FEMDEM_TANGENT_SECANT */
+    int tangent;              /* FEMDEM_TANGENT_CONTACT (default), _SECANT or _FD */
+    double fd_step;           /* perturbation of each dH component for FEMDEM_TANGENT_FD and
+                                 the elastic shortcut's tangent; default 1e-5 */
+    int elastic_shortcut;     /* 1: a cell that is still elastic answers Newton's trials from
+                                 its path secant and runs DEM once per step (see below);
+                                 default 0 */
+    double elastic_strain;    /* largest |dH_ij| a cell may be carried before DEM catches it up
+                                 at a commit; default 0 (DEM once every step) */
+    double elastic_tol;       /* the check: |DEM stress - predicted stress| must stay below this
+                                 fraction of the stress change, and no bond may break;
+                                 default 0.05 */
 } femdem_rve_options;
 
 /* The tangent a cell hands to Newton. CONTACT: the affine contact tangent of rve.h (the
@@ -109,8 +119,25 @@ typedef struct femdem_rve_options {
    rank-one (Broyden) update from every pair of trials of the step, all from the same
    committed state: it follows the cell's actual response, a softening one included, but
    it also follows the noise of the dynamic response and can hand Newton a tangent that
-   throws a cell far off (seen on the 6x10 scene at 40 MPa: a cell blew up at step 6). */
-enum { FEMDEM_TANGENT_CONTACT = 0, FEMDEM_TANGENT_SECANT = 1 };
+   throws a cell far off (seen on the 6x10 scene at 40 MPa: a cell blew up at step 6).
+   FD: forward differences of the cell's own response: for each of the four components
+   of dH the committed cell is run again with that component raised by fd_step (the same
+   DEM steps), so the tangent is the relaxed, damage-aware slope of the actual increment;
+   it costs four more DEM runs per evaluation.
+
+   The elastic shortcut (elastic_shortcut = 1). Without it every Newton iteration runs DEM
+   in every cell. With it, a cell whose step broke no bond gets a path secant: the contact
+   tangent corrected so that it maps the step's increment onto the stress change DEM gave.
+   When the next step confirms it (its DEM stress within elastic_tol of the secant's
+   prediction, no bond broken), the cell is carried: Newton's trials get sigma_c + D P (P
+   the increment since the cell last ran) without DEM, and at the commit DEM runs P once
+   from the cell's last state (the same steps as running it piecewise) and checks the
+   prediction again. A miss or a broken bond puts the cell back to DEM until a new secant
+   is confirmed (cells that unload elastically after the peak come back). With elastic_strain > 0 the catch-up waits until
+   max|P_ij| exceeds it, and the measures of a carried cell (broken bonds, rotations) lag by
+   at most that much. The committed stress of a carried step is the prediction, off the
+   DEM answer by at most elastic_tol of its change; the next step starts from DEM. */
+enum { FEMDEM_TANGENT_CONTACT = 0, FEMDEM_TANGENT_SECANT = 1, FEMDEM_TANGENT_FD = 2 };
 
 /* The DEM cells of all Gauss points, as an up_fem material. */
 typedef struct femdem_cells {
@@ -129,6 +156,18 @@ typedef struct femdem_cells {
     double *last_dH;          /* per point: increment of the last trial (4 each) */
     double *last_stress;      /* per point: stress of the last trial (4 each) */
     double *secant;           /* per point: the secant tangent (16 each) */
+    /* finite differences and the elastic shortcut */
+    rve_cell *scratch;        /* one work cell per thread (n_scratch), or NULL */
+    int n_scratch;
+    int *ran;                 /* per point: 1 when the last trial ran DEM */
+    int *elastic;             /* per point, elastic shortcut: 0 = no secant yet, 1 = on the
+                                 shortcut, 2 = candidate (a secant the next step must confirm) */
+    double *pending;          /* per point: dH carried since the cell last ran (4) */
+    double *trial_dH;         /* per point: dH of the last trial, pending included (4) */
+    double *elastic_D;        /* per point: the path secant of the shortcut (16) */
+    long long n_shortcut;     /* point-steps answered by the shortcut (DEM once, at commit) */
+    long long n_checks;       /* checks at commit that kept a cell on the shortcut */
+    long long n_left;         /* checks that took a cell off it */
 } femdem_cells;
 
 typedef enum femdem_condition { FEMDEM_DRY = 0, FEMDEM_DRAINED = 1, FEMDEM_UNDRAINED = 2 } femdem_condition;
@@ -348,6 +387,10 @@ FEMDEM_API void femdem_rve_options_default(femdem_rve_options *opt)
     opt->relax_steps = 0;
     opt->damping = -1;
     opt->tangent = FEMDEM_TANGENT_CONTACT;
+    opt->fd_step = 1e-5;
+    opt->elastic_shortcut = 0;
+    opt->elastic_strain = 0;
+    opt->elastic_tol = 0.05;
 }
 
 FEMDEM_API int femdem_rve_steps(const femdem_rve_options *opt, const double dH[4])
@@ -369,10 +412,18 @@ static femdem_status femdem__check_options(const femdem_rve_options *o, femdem_e
         return femdem__fail(err, FEMDEM_ERR_BAD_ARG, "rve.min_steps = %d, max_steps = %d: need 1 <= min <= max",
                             o->min_steps, o->max_steps);
     if (o->relax_steps < 0) return femdem__fail(err, FEMDEM_ERR_BAD_ARG, "rve.relax_steps = %d: must be >= 0", o->relax_steps);
-    if (!(o->damping < 1) || isnan(o->damping))
+    if (!(isfinite(o->damping) && o->damping < 1))
         return femdem__fail(err, FEMDEM_ERR_BAD_ARG, "rve.damping = %g: must be < 1 (negative keeps the cell's)", o->damping);
-    if (o->tangent != FEMDEM_TANGENT_CONTACT && o->tangent != FEMDEM_TANGENT_SECANT)
-        return femdem__fail(err, FEMDEM_ERR_BAD_ARG, "rve.tangent = %d: FEMDEM_TANGENT_CONTACT or _SECANT", o->tangent);
+    if (o->tangent != FEMDEM_TANGENT_CONTACT && o->tangent != FEMDEM_TANGENT_SECANT && o->tangent != FEMDEM_TANGENT_FD)
+        return femdem__fail(err, FEMDEM_ERR_BAD_ARG, "rve.tangent = %d: FEMDEM_TANGENT_CONTACT, _SECANT or _FD", o->tangent);
+    if (!(isfinite(o->fd_step) && o->fd_step > 0 && o->fd_step < 0.01))
+        return femdem__fail(err, FEMDEM_ERR_BAD_ARG, "rve.fd_step = %g: must be in (0, 0.01)", o->fd_step);
+    if (o->elastic_shortcut != 0 && o->elastic_shortcut != 1)
+        return femdem__fail(err, FEMDEM_ERR_BAD_ARG, "rve.elastic_shortcut = %d: 0 or 1", o->elastic_shortcut);
+    if (!(isfinite(o->elastic_strain) && o->elastic_strain >= 0 && o->elastic_strain < 0.1))
+        return femdem__fail(err, FEMDEM_ERR_BAD_ARG, "rve.elastic_strain = %g: must be in [0, 0.1)", o->elastic_strain);
+    if (!(isfinite(o->elastic_tol) && o->elastic_tol > 0))
+        return femdem__fail(err, FEMDEM_ERR_BAD_ARG, "rve.elastic_tol = %g: must be finite and > 0", o->elastic_tol);
     return FEMDEM_OK;
 }
 
@@ -383,6 +434,9 @@ FEMDEM_API void femdem_cells_free(femdem_cells *fc)
     if (!fc) return;
     if (fc->storage)
         for (int k = 0; k < 2 * fc->n_points; k++) rve_cell_free(&fc->storage[k]);
+    if (fc->scratch)
+        for (int k = 0; k < fc->n_scratch; k++) rve_cell_free(&fc->scratch[k]);
+    free(fc->scratch);
     free(fc->storage);
     free(fc->committed);
     free(fc->trial);
@@ -393,25 +447,45 @@ FEMDEM_API void femdem_cells_free(femdem_cells *fc)
     memset(fc, 0, sizeof *fc);
 }
 
+static int femdem__max_threads(void)
+{
+#ifdef _OPENMP
+    return omp_get_max_threads();
+#else
+    return 1;
+#endif
+}
+
 /* The arrays of n_points cells (the cells themselves still empty). */
 static femdem_status femdem__cells_alloc(femdem_cells *t, int n_points, const femdem_rve_options *opt, femdem_error *err)
 {
     memset(t, 0, sizeof *t);
     t->n_points = n_points;
     t->opt = *opt;
-    t->storage = (rve_cell *)calloc(2 * (size_t)n_points, sizeof(rve_cell));
-    t->committed = (rve_cell **)calloc((size_t)n_points, sizeof(rve_cell *));
-    t->trial = (rve_cell **)calloc((size_t)n_points, sizeof(rve_cell *));
-    t->status = (int *)calloc((size_t)n_points, sizeof(int));
-    t->message = (char (*)[256])calloc((size_t)n_points, 256);
-    t->dem_steps = (long long *)calloc((size_t)n_points, sizeof(long long));
-    t->last_dH = (double *)calloc(24 * (size_t)n_points, sizeof(double));
-    if (!t->storage || !t->committed || !t->trial || !t->status || !t->message || !t->dem_steps || !t->last_dH) {
+    size_t np = (size_t)n_points;
+    t->storage = (rve_cell *)calloc(2 * np, sizeof(rve_cell));
+    t->committed = (rve_cell **)calloc(np, sizeof(rve_cell *));
+    t->trial = (rve_cell **)calloc(np, sizeof(rve_cell *));
+    t->status = (int *)calloc(3 * np, sizeof(int));
+    t->message = (char (*)[256])calloc(np, 256);
+    t->dem_steps = (long long *)calloc(np, sizeof(long long));
+    t->last_dH = (double *)calloc(48 * np, sizeof(double));
+    if (opt->tangent == FEMDEM_TANGENT_FD || opt->elastic_shortcut) {
+        t->n_scratch = femdem__max_threads();
+        t->scratch = (rve_cell *)calloc((size_t)t->n_scratch, sizeof(rve_cell));
+    }
+    if (!t->storage || !t->committed || !t->trial || !t->status || !t->message || !t->dem_steps || !t->last_dH ||
+        (t->n_scratch && !t->scratch)) {
         femdem_cells_free(t);
         return femdem__fail(err, FEMDEM_ERR_NO_MEMORY, "cells for %d points", n_points);
     }
-    t->last_stress = t->last_dH + 4 * (size_t)n_points;
-    t->secant = t->last_dH + 8 * (size_t)n_points;
+    t->ran = t->status + np;
+    t->elastic = t->status + 2 * np;
+    t->last_stress = t->last_dH + 4 * np;
+    t->secant = t->last_dH + 8 * np;
+    t->pending = t->last_dH + 24 * np;
+    t->trial_dH = t->last_dH + 28 * np;
+    t->elastic_D = t->last_dH + 32 * np;
     for (int g = 0; g < n_points; g++) {
         t->committed[g] = &t->storage[2 * g];
         t->trial[g] = &t->storage[2 * g + 1];
@@ -448,8 +522,76 @@ FEMDEM_API femdem_status femdem_cells_init(femdem_cells *fc, int n_points, const
                                 "cell of Gauss point %d: %s", g, re.message);
         }
     }
+    for (int k = 0; k < t.n_scratch; k++) {
+        rve_error re;
+        if (rve_cell_copy(&t.scratch[k], t.committed[0], &re)) {
+            femdem_cells_free(&t);
+            return femdem__fail(err, FEMDEM_ERR_NO_MEMORY, "work cell %d: %s", k, re.message);
+        }
+    }
     *fc = t;
     return FEMDEM_OK;
+}
+
+/* Runs cell by dH in `steps` DEM steps, then the options' relaxation. */
+static rve_status femdem__run_cell(rve_cell *cell, const double dH[4], int steps, const femdem_rve_options *opt,
+                                   rve_error *re)
+{
+    rve_status st = rve_cell_deform(cell, dH, steps, re);
+    if (!st && opt->relax_steps > 0) {
+        const double zero[4] = { 0, 0, 0, 0 };
+        st = rve_cell_deform(cell, zero, opt->relax_steps, re);
+    }
+    return st;
+}
+
+/* Forward-difference tangent D[4 i + k] = d sigma_i / d dH_k of the run from `from` by dH
+   (stress s of that run), each column from a rerun in the work cell. */
+static rve_status femdem__fd_tangent(const rve_cell *from, const double dH[4], const double s[4], int steps,
+                                     const femdem_rve_options *opt, rve_cell *work, double D[16], rve_error *re)
+{
+    for (int k = 0; k < 4; k++) {
+        double d[4] = { dH[0], dH[1], dH[2], dH[3] }, sk[4];
+        d[k] += opt->fd_step;
+        rve_status st = rve_cell_copy(work, from, re);
+        if (!st) st = femdem__run_cell(work, d, steps, opt, re);
+        if (st) return st;
+        rve_cell_stress(work, sk);
+        for (int i = 0; i < 4; i++) D[4 * i + k] = (sk[i] - s[i]) / opt->fd_step;
+    }
+    return RVE_OK;
+}
+
+/* The shortcut's answer for point g and increment dH: stress sigma_c + D (pending + dH)
+   from the committed cell's stress; porosity with the solid area kept and the cell area
+   scaled by det(I + P). */
+static void femdem__carry(const femdem_cells *fc, int g, const double dH[4], double s[4], double *porosity)
+{
+    const double *D = fc->elastic_D + 16 * (size_t)g;
+    double P[4], s0[4];
+    for (int k = 0; k < 4; k++) P[k] = fc->pending[4 * g + k] + dH[k];
+    rve_cell_stress(fc->committed[g], s0);
+    for (int i = 0; i < 4; i++) {
+        s[i] = s0[i];
+        for (int k = 0; k < 4; k++) s[i] += D[4 * i + k] * P[k];
+    }
+    double J = (1 + P[0]) * (1 + P[3]) - P[1] * P[2];
+    if (porosity) *porosity = 1 - (1 - rve_cell_porosity(fc->committed[g])) / J;
+}
+
+/* Path secant: the contact tangent of `cell` corrected (rank one) so that it maps the
+   increment P onto the stress change ds the cell actually gave. */
+static void femdem__path_secant(const rve_cell *cell, const double P[4], const double ds[4], double D[16])
+{
+    rve_cell_tangent(cell, D);
+    double pp = 0;
+    for (int k = 0; k < 4; k++) pp += P[k] * P[k];
+    if (!(pp > 0)) return;
+    for (int i = 0; i < 4; i++) {
+        double r = ds[i];
+        for (int k = 0; k < 4; k++) r -= D[4 * i + k] * P[k];
+        for (int k = 0; k < 4; k++) D[4 * i + k] += r * P[k] / pp;
+    }
 }
 
 static upfem_status femdem__cells_trial(void *user, int n, const double *grad_du, double dt, double *stress,
@@ -465,33 +607,58 @@ static upfem_status femdem__cells_trial(void *user, int n, const double *grad_du
     }
     double t0 = femdem__now();
     const femdem_rve_options *opt = &fc->opt;
+    int n_threads = femdem__max_threads();
+    if (fc->n_scratch && n_threads > fc->n_scratch) n_threads = fc->n_scratch;
     /* each point writes only its own slots; the order of evaluation cannot change a bit */
 #ifdef _OPENMP
-#pragma omp parallel for schedule(dynamic)
+#pragma omp parallel for schedule(dynamic) num_threads(n_threads)
 #endif
     for (int g = 0; g < n; g++) {
         rve_error re;
         re.message[0] = 0;
+        double *s = stress + 4 * g, *D = tangent + 16 * g;
         const double *dH = grad_du + 4 * g;
+        if (opt->elastic_shortcut && fc->elastic[g] == 1) {
+            /* carried by the path secant: no DEM in the Newton iterations */
+            femdem__carry(fc, g, dH, s, porosity + g);
+            memcpy(D, fc->elastic_D + 16 * (size_t)g, sizeof(double) * 16);
+            memcpy(fc->trial_dH + 4 * g, dH, sizeof(double) * 4);
+            fc->ran[g] = 0;
+            fc->status[g] = 0;
+            fc->dem_steps[g] = 0;
+            continue;
+        }
         rve_status st = rve_cell_copy(fc->trial[g], fc->committed[g], &re);
         /* no time and no deformation (the model's initial read-out): nothing to step */
         int still = dt == 0 && dH[0] == 0 && dH[1] == 0 && dH[2] == 0 && dH[3] == 0;
         int steps = still ? 0 : femdem_rve_steps(opt, dH);
-        if (!st && steps) st = rve_cell_deform(fc->trial[g], dH, steps, &re);
-        if (!st && !still && opt->relax_steps > 0) {
-            const double zero[4] = { 0, 0, 0, 0 };
-            st = rve_cell_deform(fc->trial[g], zero, opt->relax_steps, &re);
+        if (!st && !still) st = femdem__run_cell(fc->trial[g], dH, steps, opt, &re);
+        long long cost = still ? 0 : steps + opt->relax_steps;
+        fc->ran[g] = 1;
+        if (!st) {
+            rve_cell_stress(fc->trial[g], s);
+            porosity[g] = rve_cell_porosity(fc->trial[g]);
+        }
+        int tid = 0;
+#ifdef _OPENMP
+        tid = omp_get_thread_num();
+#endif
+        int need_fd = !st && !still && opt->tangent == FEMDEM_TANGENT_FD;
+        double Dfd[16];
+        if (need_fd) {
+            st = femdem__fd_tangent(fc->committed[g], dH, s, steps, opt, &fc->scratch[tid], Dfd, &re);
+            cost += 4 * (steps + opt->relax_steps);
         }
         fc->status[g] = (int)st;
-        fc->dem_steps[g] = still ? 0 : steps + opt->relax_steps;
+        fc->dem_steps[g] = cost;
         if (st) {
             snprintf(fc->message[g], sizeof fc->message[g], "%s", re.message);
             continue;
         }
-        double *s = stress + 4 * g, *D = tangent + 16 * g;
-        rve_cell_stress(fc->trial[g], s);
-        porosity[g] = rve_cell_porosity(fc->trial[g]);
-        if (opt->tangent == FEMDEM_TANGENT_CONTACT || still) {
+        memcpy(fc->trial_dH + 4 * g, dH, sizeof(double) * 4);
+        if (opt->tangent == FEMDEM_TANGENT_FD && !still) {
+            memcpy(D, Dfd, sizeof Dfd);
+        } else if (opt->tangent != FEMDEM_TANGENT_SECANT || still) {
             rve_cell_tangent(fc->trial[g], D);
         } else {
             /* Broyden: D += (y - D s) s^T / (s^T s) for the pair (previous trial, this one);
@@ -538,6 +705,60 @@ static upfem_status femdem__cells_trial(void *user, int n, const double *grad_du
     return UPFEM_OK;
 }
 
+/* The elastic shortcut at the end of a step, for point g whose last trial is in place:
+   a carried cell runs DEM over its accumulated increment (once) when it is due, and the
+   prediction is checked; a cell that ran DEM gets a new path secant, which the next step
+   must confirm before the cell is carried. */
+static rve_status femdem__shortcut_commit(femdem_cells *fc, int g, rve_error *re, long long counts[4])
+{
+    const femdem_rve_options *opt = &fc->opt;
+    double *pend = fc->pending + 4 * g, *D = fc->elastic_D + 16 * (size_t)g;
+    const double *dH = fc->trial_dH + 4 * g;
+    rve_cell *c = fc->committed[g], *t = fc->trial[g];
+    double s0[4], s1[4], pred[4], P[4], m = 0;
+    rve_cell_stress(c, s0);
+    for (int k = 0; k < 4; k++) {
+        P[k] = (fc->ran[g] ? 0 : pend[k]) + dH[k];
+        if (fabs(P[k]) > m) m = fabs(P[k]);
+    }
+    int el = fc->elastic[g];
+    if (!fc->ran[g]) {
+        counts[0]++;
+        if (m <= opt->elastic_strain) {
+            memcpy(pend, P, sizeof P);
+            return RVE_OK;
+        }
+        femdem__carry(fc, g, dH, pred, NULL);
+        rve_status st = rve_cell_copy(t, c, re);
+        if (!st) st = femdem__run_cell(t, P, femdem_rve_steps(opt, P), opt, re);
+        if (st) return st;
+        counts[3] += femdem_rve_steps(opt, P) + opt->relax_steps;
+        fc->ran[g] = 1;
+    } else if (el == 2) {
+        for (int i = 0; i < 4; i++) {
+            pred[i] = s0[i];
+            for (int k = 0; k < 4; k++) pred[i] += D[4 * i + k] * P[k];
+        }
+    }
+    memset(pend, 0, sizeof(double) * 4);
+    rve_cell_stress(t, s1);
+    int good = 0;
+    if (el != 0 && t->s.n_broken == c->s.n_broken) {
+        double miss = 0, change = 0;
+        for (int i = 0; i < 4; i++) {
+            miss += (s1[i] - pred[i]) * (s1[i] - pred[i]);
+            change += (s1[i] - s0[i]) * (s1[i] - s0[i]);
+        }
+        good = sqrt(miss) <= opt->elastic_tol * sqrt(change);
+    }
+    if (el == 1) counts[good ? 1 : 2]++;
+    fc->elastic[g] = good ? 1 : 2;
+    double ds[4];
+    for (int i = 0; i < 4; i++) ds[i] = s1[i] - s0[i];
+    femdem__path_secant(t, P, ds, D);
+    return RVE_OK;
+}
+
 static upfem_status femdem__cells_commit(void *user, int n, upfem_error *err)
 {
     femdem_cells *fc = (femdem_cells *)user;
@@ -548,11 +769,45 @@ static upfem_status femdem__cells_commit(void *user, int n, upfem_error *err)
         }
         return UPFEM_ERR_MATERIAL;
     }
-    /* the last trial becomes the committed state: swap, no copy */
+    if (fc->opt.elastic_shortcut) {
+        double t0 = femdem__now();
+        long long carried = 0, kept = 0, left = 0, steps = 0;
+#ifdef _OPENMP
+#pragma omp parallel for schedule(dynamic) reduction(+ : carried, kept, left, steps)
+#endif
+        for (int g = 0; g < n; g++) {
+            rve_error re;
+            long long counts[4] = { 0, 0, 0, 0 };
+            fc->status[g] = (int)femdem__shortcut_commit(fc, g, &re, counts);
+            if (fc->status[g]) snprintf(fc->message[g], sizeof fc->message[g], "%s", re.message);
+            carried += counts[0];
+            kept += counts[1];
+            left += counts[2];
+            steps += counts[3];
+        }
+        fc->total_dem_steps += steps;
+        fc->time_dem += femdem__now() - t0;
+        for (int g = 0; g < n; g++)
+            if (fc->status[g]) {
+                if (err) {
+                    err->code = UPFEM_ERR_MATERIAL;
+                    snprintf(err->message, sizeof err->message, "Gauss point %d (element %d), elastic shortcut: %s: %s", g,
+                             g / 4, rve_status_name((rve_status)fc->status[g]), fc->message[g]);
+                }
+                return UPFEM_ERR_MATERIAL;
+            }
+        fc->n_shortcut += carried;
+        fc->n_checks += kept;
+        fc->n_left += left;
+    }
+    /* the last trial becomes the committed state: swap, no copy (a cell carried by the
+       shortcut keeps its state and the accumulated increment) */
     for (int g = 0; g < n; g++) {
-        rve_cell *c = fc->committed[g];
-        fc->committed[g] = fc->trial[g];
-        fc->trial[g] = c;
+        if (fc->ran[g]) {
+            rve_cell *c = fc->committed[g];
+            fc->committed[g] = fc->trial[g];
+            fc->trial[g] = c;
+        }
     }
     fc->trial_valid = 0;
     fc->n_trials = 0;
@@ -1303,7 +1558,7 @@ FEMDEM_API femdem_status femdem_sim_snapshot(femdem_sim *sim, const char *tag, f
 /* ---- checkpoint ---- */
 
 #define FEMDEM__MAGIC 0x4b434446u /* "FDCK" */
-#define FEMDEM__CKPT_VERSION 2u
+#define FEMDEM__CKPT_VERSION 3u
 
 static uint64_t femdem__fnv(uint64_t h, const void *data, size_t n)
 {
@@ -1321,8 +1576,8 @@ static uint64_t femdem__scene_key(const femdem_scene *sc)
                    sc->weak_xy[0], sc->weak_xy[1], sc->weak_xy[2], sc->weak_xy[3], sc->fluid_bulk_modulus,
                    sc->fluid_viscosity, sc->grain_diameter, sc->tortuosity, sc->rve.strain_per_step,
                    (double)sc->rve.min_steps, (double)sc->rve.max_steps, (double)sc->rve.relax_steps, sc->rve.damping,
-                   (double)sc->rve.tangent,
-                   sc->tol_force, sc->tol_flow, (double)sc->max_iterations, (double)sc->max_cuts,
+                   (double)sc->rve.tangent, sc->rve.fd_step, (double)sc->rve.elastic_shortcut,
+                   sc->rve.elastic_strain, sc->rve.elastic_tol, sc->tol_force, sc->tol_flow, (double)sc->max_iterations, (double)sc->max_cuts,
                    (double)sc->accept_unconverged, (double)sc->relaxation };
     return femdem__fnv(1469598103934665603ull, v, sizeof v);
 }
@@ -1361,6 +1616,11 @@ FEMDEM_API femdem_status femdem_sim_checkpoint(const femdem_sim *sim, const char
     femdem__put(&w, sim->deps_v, sizeof(double) * np);
     femdem__put(&w, sim->deps_q, sizeof(double) * np);
     femdem__put(&w, sim->records, sizeof(femdem_record) * ((size_t)sim->n_steps + 1));
+    femdem__put(&w, sim->cells.elastic, sizeof(int) * np);
+    femdem__put(&w, sim->cells.pending, sizeof(double) * 4 * np);
+    femdem__put(&w, sim->cells.elastic_D, sizeof(double) * 16 * np);
+    long long counters[3] = { sim->cells.n_shortcut, sim->cells.n_checks, sim->cells.n_left };
+    femdem__put(&w, counters, sizeof counters);
     size_t msize = upfem_model_state_size(&sim->model);
     void *mbuf = malloc(msize);
     if (!mbuf) { fclose(f); remove(tmp); return femdem__fail(err, FEMDEM_ERR_NO_MEMORY, "checkpoint"); }
@@ -1431,17 +1691,36 @@ static femdem_status femdem__restore_checkpoint(femdem_sim *s, const char *path,
         fs = femdem__fail(err, FEMDEM_ERR_BAD_FILE, "'%s' was written by another scene", path);
         goto done;
     }
+    femdem_cells *fc = &s->cells;
+    if ((fs = femdem__cells_alloc(fc, np, &s->scene.rve, err))) goto done;
     int ints[4];
     double wall;
+    long long counters[3];
     if (femdem__get(f, &h, ints, sizeof ints) || femdem__get(f, &h, &wall, sizeof wall) ||
         femdem__get(f, &h, s->broken_prev, sizeof(int) * (size_t)np) ||
         femdem__get(f, &h, s->grad_u_prev, sizeof(double) * 4 * (size_t)np) ||
         femdem__get(f, &h, s->deps_v, sizeof(double) * (size_t)np) ||
         femdem__get(f, &h, s->deps_q, sizeof(double) * (size_t)np) ||
-        femdem__get(f, &h, s->records, sizeof(femdem_record) * ((size_t)s->n_steps + 1))) {
+        femdem__get(f, &h, s->records, sizeof(femdem_record) * ((size_t)s->n_steps + 1)) ||
+        femdem__get(f, &h, fc->elastic, sizeof(int) * (size_t)np) ||
+        femdem__get(f, &h, fc->pending, sizeof(double) * 4 * (size_t)np) ||
+        femdem__get(f, &h, fc->elastic_D, sizeof(double) * 16 * (size_t)np) ||
+        femdem__get(f, &h, counters, sizeof counters)) {
         fs = femdem__fail(err, FEMDEM_ERR_BAD_FILE, "'%s' is truncated", path);
         goto done;
     }
+    for (int g = 0; g < np; g++) {
+        int bad = fc->elastic[g] < 0 || fc->elastic[g] > 2;
+        for (int k = 0; k < 4; k++) bad |= !(fabs(fc->pending[4 * g + k]) <= s->scene.rve.elastic_strain);
+        for (int k = 0; k < 16; k++) bad |= !isfinite(fc->elastic_D[16 * g + k]);
+        if (bad) {
+            fs = femdem__fail(err, FEMDEM_ERR_BAD_FILE, "'%s': bad shortcut state of Gauss point %d", path, g);
+            goto done;
+        }
+    }
+    fc->n_shortcut = counters[0];
+    fc->n_checks = counters[1];
+    fc->n_left = counters[2];
     if (ints[0] < 0 || ints[0] > s->n_steps || ints[1] < 0 || ints[1] > FEMDEM_MAX_SNAPSHOTS) {
         fs = femdem__fail(err, FEMDEM_ERR_BAD_FILE, "'%s': bad step counters", path);
         goto done;
@@ -1463,12 +1742,6 @@ static femdem_status femdem__restore_checkpoint(femdem_sim *s, const char *path,
         goto done;
     }
     /* cells: committed images; the prototype for the trial cells is each committed one */
-    femdem_cells *fc = &s->cells;
-    fs = femdem__cells_alloc(fc, np, &s->scene.rve, err);
-    if (fs) {
-        free(mbuf);
-        goto done;
-    }
     size_t cap = 0;
     for (int g = 0; g < np && !fs; g++) {
         uint64_t gs;
@@ -1486,6 +1759,11 @@ static femdem_status femdem__restore_checkpoint(femdem_sim *s, const char *path,
         if (femdem__get(f, &h, buf, (size_t)gs)) fs = femdem__fail(err, FEMDEM_ERR_BAD_FILE, "'%s' is truncated", path);
         else if (rve_cell_restore(fc->committed[g], buf, (size_t)gs, &re) || rve_cell_copy(fc->trial[g], fc->committed[g], &re))
             fs = femdem__fail(err, FEMDEM_ERR_BAD_FILE, "'%s': cell %d: %s", path, g, re.message);
+    }
+    for (int k = 0; k < fc->n_scratch && !fs; k++) {
+        rve_error re;
+        if (rve_cell_copy(&fc->scratch[k], fc->committed[0], &re))
+            fs = femdem__fail(err, FEMDEM_ERR_NO_MEMORY, "work cell %d: %s", k, re.message);
     }
     uint64_t want = h, got_h;
     if (!fs && (fread(&got_h, sizeof got_h, 1, f) != 1 || got_h != want))

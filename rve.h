@@ -72,7 +72,7 @@
      large discs and of the rattlers (no contact); isotropic confinement to
      params.confinement; reference state set. The geometry up to the removal is built at
      a fixed 10 mm thickness so that a seed gives the same packing whatever t is.
-     Default (seed 6, 800 + 16 discs): 744 discs, porosity 0.326 at 40 MPa, coordination
+     Default (seed 6, 800 + 16 discs; the large ones are 2 % of the standard ones at any size): 744 discs, porosity 0.326 at 40 MPa, coordination
      3.71, about 2.5 s. With t = 6.71 mm its unconfined compression gives E = 11.0 GPa
      (Table 2: 11.0) and UCS = 39.9 MPa (Table 2: 24.9). UCS is a prediction, not tuned:
      a bond fails at a contact strain near c / (2 E_c) = 3.6e-3, which fixes
@@ -209,7 +209,9 @@ typedef struct rve_params {
     uint64_t seed;            /* random seed: same seed, same bytes (6: porosity 0.326, 744 discs) */
     int n_particles;          /* standard discs inserted before rattler removal, >= 2 (800: about
                                  750 remain) */
-    int n_large;              /* pre-inserted large discs, removed after bonding, >= 0 (16) */
+    int n_large;              /* pre-inserted large discs, removed after bonding, >= 0; -1 (default)
+                                 = n_particles / 50 rounded (16 of 800), so that the holes they
+                                 leave keep their share when the cell is made smaller */
     double large_factor;      /* large radius / mean standard radius, >= 1 (3) */
     double packing_friction;  /* rad, friction while compacting (0: frictionless; with 35 deg the
                                  bonded network comes out nearly floppy) */
@@ -1196,7 +1198,7 @@ RVE_API void rve_params_default(rve_params *p)
     p->overlap_limit = 0.1;
     p->seed = 6;
     p->n_particles = 800;
-    p->n_large = 16;
+    p->n_large = -1;
     p->large_factor = 3.0;
     p->packing_friction = 0.0;
     p->packing_pressure = 1e6;
@@ -1223,7 +1225,7 @@ RVE_API rve_status rve_params_check(const rve_params *p, rve_error *err)
     RVE__REQ(isfinite(p->skin) && p->skin >= 0, "params.skin = %g m: must be finite and >= 0", p->skin);
     RVE__REQ(isfinite(p->overlap_limit) && p->overlap_limit > 0 && p->overlap_limit < 1, "params.overlap_limit = %g: must be in (0, 1)", p->overlap_limit);
     RVE__REQ(p->n_particles >= 2 && p->n_particles <= 10000000, "params.n_particles = %d: must be in [2, 1e7]", p->n_particles);
-    RVE__REQ(p->n_large >= 0 && p->n_large <= 10000000, "params.n_large = %d: must be in [0, 1e7]", p->n_large);
+    RVE__REQ(p->n_large >= -1 && p->n_large <= 10000000, "params.n_large = %d: must be in [0, 1e7] or -1 (n_particles / 50)", p->n_large);
     RVE__REQ(isfinite(p->large_factor) && p->large_factor >= 1 && p->large_factor <= 100, "params.large_factor = %g: must be in [1, 100]", p->large_factor);
     RVE__REQ(isfinite(p->packing_friction) && p->packing_friction >= 0 && p->packing_friction < 0.5 * RVE__PI, "params.packing_friction = %g rad: must be in [0, pi/2)", p->packing_friction);
     RVE__REQ(isfinite(p->packing_pressure) && p->packing_pressure > 0, "params.packing_pressure = %g Pa: must be finite and > 0", p->packing_pressure);
@@ -1251,7 +1253,7 @@ RVE_API rve_status rve_cell_prepare(rve_cell *cell, const rve_params *p, rve_err
     rve_status st;
     RVE__REQ(cell, "cell: NULL pointer");
     if ((st = rve_params_check(p, err))) return st;
-    const int ns = p->n_particles, nl = p->n_large, n = ns + nl;
+    const int ns = p->n_particles, nl = p->n_large >= 0 ? p->n_large : (p->n_particles + 25) / 50, n = ns + nl;
     double *buf = (double *)RVE_MALLOC(sizeof(double) * 3 * (size_t)n);
     if (!buf) return rve__fail(err, RVE_ERR_NO_MEMORY, "prepare: %d discs", n);
     double *x = buf, *y = buf + n, *r = buf + 2 * n;

@@ -6,7 +6,7 @@
 
 typedef struct args {
     femdem_scene sc;
-    const char *mesh, *condition, *platens, *snapshots, *resume, *cell_file, *out, *history;
+    const char *mesh, *condition, *platens, *snapshots, *resume, *cell_file, *out, *history, *tangent;
     int particles, threads, no_plots;
     long long seed;
     double thickness;
@@ -49,13 +49,18 @@ static inline int scene_parse(int argc, char **argv, args *a, const char *usage)
         { "--tortuosity", EX_DOUBLE, &sc->tortuosity, "Kozeny-Carman tortuosity", 1e-6, 1e6 },
         { "--cell", EX_STRING, &a->cell_file, "prepared cell file (from a previous DIR/cell.rve) instead of preparing", 0, 0 },
         { "--particles", EX_INT, &sc->cell.n_particles, "discs inserted when preparing the packing", 2, 1000000 },
-        { "--large", EX_INT, &sc->cell.n_large, "pre-inserted large discs removed after bonding", 0, 100000 },
+        { "--large", EX_INT, &sc->cell.n_large, "pre-inserted large discs removed after bonding (-1: particles / 50)", -1, 100000 },
         { "--seed", EX_DOUBLE, &seed, "packing seed", 0, 9e15 },
         { "--thickness", EX_DOUBLE, &sc->cell.thickness, "out-of-plane thickness of the discs (m)", 1e-12, 1e3 },
         { "--strain-per-step", EX_DOUBLE, &sc->rve.strain_per_step, "largest strain per DEM step", 1e-15, 1 },
         { "--min-steps", EX_INT, &sc->rve.min_steps, "least DEM steps per cell evaluation", 1, 100000000 },
         { "--relax-steps", EX_INT, &sc->rve.relax_steps, "extra DEM steps at fixed shape per evaluation", 0, 100000000 },
         { "--damping", EX_DOUBLE, &sc->rve.damping, "local damping of the cells (< 0: the cell's own)", -1, 0.999 },
+        { "--tangent", EX_STRING, &a->tangent, "cell tangent: contact | secant | fd", 0, 0 },
+        { "--fd-step", EX_DOUBLE, &sc->rve.fd_step, "finite-difference perturbation of dH", 1e-12, 0.009 },
+        { "--elastic-shortcut", EX_INT, &sc->rve.elastic_shortcut, "1 = elastic cells answer from a measured tangent", 0, 1 },
+        { "--elastic-strain", EX_DOUBLE, &sc->rve.elastic_strain, "largest dH carried by the tangent before a DEM check", 0, 0.09 },
+        { "--elastic-tol", EX_DOUBLE, &sc->rve.elastic_tol, "allowed mismatch of the check (fraction of the stress change)", 1e-12, 1e3 },
         { "--tol", EX_DOUBLE, &sc->tol_force, "relative force residual tolerance", 1e-16, 1 },
         { "--tol-flow", EX_DOUBLE, &sc->tol_flow, "relative flow residual tolerance", 1e-16, 1 },
         { "--max-iters", EX_INT, &sc->max_iterations, "Newton iterations per try", 1, 10000 },
@@ -93,6 +98,12 @@ static inline int scene_parse(int argc, char **argv, args *a, const char *usage)
         if (!strcmp(a->platens, "smooth")) sc->platens = FEMDEM_SMOOTH;
         else if (!strcmp(a->platens, "rough")) sc->platens = FEMDEM_ROUGH;
         else { fprintf(stderr, "--platens '%s': smooth or rough\n", a->platens); return -1; }
+    }
+    if (a->tangent) {
+        if (!strcmp(a->tangent, "contact")) sc->rve.tangent = FEMDEM_TANGENT_CONTACT;
+        else if (!strcmp(a->tangent, "secant")) sc->rve.tangent = FEMDEM_TANGENT_SECANT;
+        else if (!strcmp(a->tangent, "fd")) sc->rve.tangent = FEMDEM_TANGENT_FD;
+        else { fprintf(stderr, "--tangent '%s': contact, secant or fd\n", a->tangent); return -1; }
     }
     if (a->snapshots) {
         sc->n_snapshots = 0;

@@ -1012,6 +1012,48 @@ static int test_rve_forged_image(void)
     return 0;
 }
 
+/* Cell sizes at the extremes. The packing recipe with 2 discs cannot make a periodic cell
+   wider than twice the contact range and is refused with the widths named, the caller's
+   cell untouched (a hand-built 2-disc cell works: rve_two_disc_*). A 5000-disc lattice
+   gives the closed-form stress of any lattice size and stays balanced under DEM steps. */
+static int test_rve_size_extremes(void)
+{
+    rve_params p;
+    rve_params_default(&p);
+    p.n_particles = 2;
+    p.n_large = 0;
+    rve_cell c = { 0 };
+    rve_error e;
+    CHECK(rve_cell_prepare(&c, &p, &e) == RVE_ERR_BAD_ARG);
+    NOTE("2 discs: %s", e.message);
+    CHECK(strstr(e.message, "cell widths") != NULL);
+    CHECK(c.block == NULL && c.s.n == 0);
+    rve_params_default(&p);
+    p.stiffness_ratio = 0.4;
+    double r = 0.25e-3;
+    CHECK(!rvet_lattice(&c, &p, 50, 100, r));
+    CHECK(c.s.n == 5000);
+    double eps[4] = { 3e-7, 1e-7, 1e-7, -2e-7 };
+    CHECK(rve_cell_deform(&c, eps, 1, NULL) == RVE_OK);
+    double kn = p.contact_modulus * r, ks = p.stiffness_ratio * kn, t = p.thickness;
+    double lam = sqrt(3.0) / 4 * (kn - ks) / t, mu = sqrt(3.0) / 4 * (kn + ks) / t;
+    double tr = eps[0] + eps[3], s[4];
+    rve_cell_stress(&c, s);
+    double want[4] = { lam * tr + 2 * mu * eps[0], 2 * mu * eps[1], 2 * mu * eps[2], lam * tr + 2 * mu * eps[3] };
+    for (int a = 0; a < 4; a++) CHECK_NEAR(s[a], want[a], 1e-5 * fabs(want[0]));
+    /* 200 more steps of a growing affine strain: no resultant builds up on any disc */
+    double d2[4] = { 1e-5, 0, 0, -1e-5 };
+    CHECK(rve_cell_deform(&c, d2, 200, NULL) == RVE_OK);
+    rve_cell_stress(&c, s);
+    double fres = 0;
+    for (int i = 0; i < c.s.n; i++) fres = fmax(fres, fabs(c.fx[i]) + fabs(c.fy[i]));
+    NOTE("5000 discs: sigma = %.6g %.6g Pa after 201 steps, largest resultant %.3g N", s[0], s[3], fres);
+    CHECK(isfinite(s[0]) && isfinite(s[3]));
+    CHECK(fres < 1e-6 * fabs(s[0]) * t * r);
+    rve_cell_free(&c);
+    return 0;
+}
+
 static const test_case rve_tests[] = {
     { "rve_two_disc_normal", test_rve_two_disc_normal },
     { "rve_two_disc_tangential", test_rve_two_disc_tangential },
@@ -1034,5 +1076,6 @@ static const test_case rve_tests[] = {
     { "rve_forged_image", test_rve_forged_image },
     { "rve_steps_rule", test_rve_steps_rule },
     { "rve_import", test_rve_import },
+    { "rve_size_extremes", test_rve_size_extremes },
     { 0, 0 }
 };

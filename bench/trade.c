@@ -1,0 +1,239 @@
+/* bench_trade: the speed-accuracy trade of the multiscale scene. Each knob is moved one at
+   a time from the defaults (the paper's undrained biaxial scene at sigma3 = 40 MPa, smooth
+   platens, weak points; 6x10 mesh so that the whole sweep runs in about an hour on two
+   cores) and every run is compared with the most accurate setting of the same knob:
+   peak sigma1_eff and its axial strain, sigma1_eff and p at 1 % and 2 %, band dip at 2 %.
+   Prints a table; writes DIR/trade.csv and, with gnuplot, DIR/pareto.png (error against
+   wall time).
+   Build: cc -O2 -std=c11 -ffp-contract=off -fopenmp -I. bench/trade.c -llapacke -lm -o build/bench_trade
+   Run:   build/bench_trade                 (short: three settings to 0.4 %, about a minute)
+          build/bench_trade --full          (every knob to 2 %, about an hour on two cores)
+          build/bench_trade --full --only steps   (one knob: discs, steps, mesh, tol, tangent, shortcut)
+   Errors: stresses relative to the reference, strains in absolute percentage points, dip in
+   degrees. "error" is the largest of the relative stress errors. */
+#define _POSIX_C_SOURCE 200809L
+#define RVE_IMPLEMENTATION
+#define UP_FEM_IMPLEMENTATION
+#define FEMDEM_IMPLEMENTATION
+#include "femdem.h"
+#include "examples/example_util.h"
+#include <time.h>
+
+typedef struct setting {
+    const char *knob;         /* group: its rows are compared with its reference */
+    const char *label;
+    int particles;            /* discs inserted when preparing (after rattlers: ~93 %) */
+    double strain_per_step;
+    int relax_steps;
+    int nx, ny;
+    double tol;
+    int tangent;
+    int shortcut;
+    int reference;            /* 1: the group's most accurate setting */
+} setting;
+
+/* the defaults' row; every group below starts from it */
+#define BASE "base", 800, 1e-5, 0, 6, 10, 1e-3, FEMDEM_TANGENT_CONTACT, 0
+
+static const setting full_settings[] = {
+    { "discs", "~200 discs", 215, 1e-5, 0, 6, 10, 1e-3, FEMDEM_TANGENT_CONTACT, 0, 0 },
+    { "discs", "~400 discs", 430, 1e-5, 0, 6, 10, 1e-3, FEMDEM_TANGENT_CONTACT, 0, 0 },
+    { "discs", BASE, 1 },
+    { "tol", "tol 1e-2", 800, 1e-5, 0, 6, 10, 1e-2, FEMDEM_TANGENT_CONTACT, 0, 0 },
+    { "tol", BASE, 0 },
+    { "tol", "tol 1e-4", 800, 1e-5, 0, 6, 10, 1e-4, FEMDEM_TANGENT_CONTACT, 0, 1 },
+    { "shortcut", BASE, 1 },
+    { "shortcut", "elastic shortcut", 800, 1e-5, 0, 6, 10, 1e-3, FEMDEM_TANGENT_CONTACT, 1, 0 },
+    { "steps", BASE, 0 },
+    { "steps", "2x DEM steps", 800, 5e-6, 0, 6, 10, 1e-3, FEMDEM_TANGENT_CONTACT, 0, 0 },
+    { "steps", "+10 relax steps", 800, 1e-5, 10, 6, 10, 1e-3, FEMDEM_TANGENT_CONTACT, 0, 0 },
+    { "steps", "4x DEM steps", 800, 2.5e-6, 0, 6, 10, 1e-3, FEMDEM_TANGENT_CONTACT, 0, 1 },
+    { "tangent", BASE, 0 },
+    { "tangent", "FD tangent", 800, 1e-5, 0, 6, 10, 1e-3, FEMDEM_TANGENT_FD, 0, 1 },
+    { "mesh", BASE, 0 },
+    { "mesh", "9x15 mesh", 800, 1e-5, 0, 9, 15, 1e-3, FEMDEM_TANGENT_CONTACT, 0, 0 },
+    { "mesh", "12x20 mesh", 800, 1e-5, 0, 12, 20, 1e-3, FEMDEM_TANGENT_CONTACT, 0, 1 },
+};
+
+static const setting short_settings[] = {
+    { "short", BASE, 1 },
+    { "short", "~200 discs", 215, 1e-5, 0, 6, 10, 1e-3, FEMDEM_TANGENT_CONTACT, 0, 0 },
+    { "short", "elastic shortcut", 800, 1e-5, 0, 6, 10, 1e-3, FEMDEM_TANGENT_CONTACT, 1, 0 },
+};
+
+typedef struct result {
+    double wall, cpu;
+    int discs, steps, unconverged;
+    double mean_res, dem_share;
+    double peak, peak_eps, s1[2], p[2], dip;
+    long long shortcut, left;
+} result;
+
+static double wall_now(void)
+{
+    struct timespec ts;
+    clock_gettime(CLOCK_MONOTONIC, &ts);
+    return ts.tv_sec + 1e-9 * ts.tv_nsec;
+}
+
+static double cpu_now(void)
+{
+    struct timespec ts;
+    clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &ts);
+    return ts.tv_sec + 1e-9 * ts.tv_nsec;
+}
+
+/* the record whose eps1 is nearest to e (NAN when the run stopped short of it) */
+static const femdem_record *at_strain(const femdem_sim *sim, double e)
+{
+    if (sim->records[sim->step].eps1 < e * (1 - 1e-9)) return NULL;
+    int best = 0;
+    for (int k = 0; k <= sim->step; k++)
+        if (fabs(sim->records[k].eps1 - e) < fabs(sim->records[best].eps1 - e)) best = k;
+    return &sim->records[best];
+}
+
+static int run_one(const setting *st, double final_strain, result *r)
+{
+    femdem_scene sc;
+    femdem_scene_default(&sc);
+    sc.nx = st->nx;
+    sc.ny = st->ny;
+    sc.condition = FEMDEM_UNDRAINED;
+    sc.sigma3 = 40e6;
+    sc.final_strain = final_strain;
+    sc.cell.n_particles = st->particles;
+    sc.rve.strain_per_step = st->strain_per_step;
+    sc.rve.relax_steps = st->relax_steps;
+    sc.rve.tangent = st->tangent;
+    sc.rve.elastic_shortcut = st->shortcut;
+    sc.tol_force = st->tol;
+    sc.quiet = 1;
+    sc.plots = 0;
+    sc.checkpoint_every = 0;
+    double w0 = wall_now(), c0 = cpu_now();
+    femdem_sim sim;
+    femdem_error err;
+    if (femdem_sim_init(&sim, &sc, NULL, &err) || femdem_sim_run(&sim, &err)) {
+        fprintf(stderr, "bench_trade: %s: %s\n", st->label, err.message);
+        return -1;
+    }
+    r->wall = wall_now() - w0;
+    r->cpu = cpu_now() - c0;
+    r->discs = sim.cells.committed[0]->s.n;
+    r->steps = sim.step;
+    r->unconverged = 0;
+    r->mean_res = 0;
+    double dem = 0;
+    for (int k = 1; k <= sim.step; k++) {
+        r->unconverged += !sim.records[k].converged;
+        r->mean_res += sim.records[k].res_force / sim.step;
+        dem += sim.records[k].time_dem;
+    }
+    r->dem_share = dem / r->wall;
+    int pk = femdem_sim_peak_step(&sim);
+    r->peak = sim.records[pk].sigma1_eff;
+    r->peak_eps = sim.records[pk].eps1;
+    for (int i = 0; i < 2; i++) {
+        const femdem_record *rec = at_strain(&sim, 0.01 * (i + 1));
+        r->s1[i] = rec ? rec->sigma1_eff : NAN;
+        r->p[i] = rec ? rec->p_mean : NAN;
+    }
+    r->dip = final_strain >= 0.02 ? sim.records[sim.step].dip_total : NAN;
+    r->shortcut = sim.cells.n_shortcut;
+    r->left = sim.cells.n_left;
+    femdem_sim_free(&sim);
+    return 0;
+}
+
+static double rel(double a, double b) { return fabs(a - b) / fabs(b); }
+
+int main(int argc, char **argv)
+{
+    int full = 0;
+    const char *only = NULL, *out = "build/trade";
+    ex_option opts[] = {
+        { "--full", EX_FLAG, &full, "every knob to 2 % (about an hour on two cores)", 0, 0 },
+        { "--only", EX_STRING, &only, "one knob: discs, steps, mesh, tol, tangent, shortcut", 0, 0 },
+        { "--out", EX_STRING, &out, "folder for trade.csv and pareto.png", 0, 0 },
+    };
+    int rc = ex_parse(argc, argv, opts, (int)(sizeof opts / sizeof opts[0]), "usage: bench_trade [--full] [--only KNOB] [--out DIR]");
+    if (rc) return rc > 0 ? 0 : 2;
+    const setting *set = full ? full_settings : short_settings;
+    int n = full ? (int)(sizeof full_settings / sizeof *set) : (int)(sizeof short_settings / sizeof *set);
+    double final_strain = full ? 0.02 : 0.004;
+    if (ex_mkdir_p(out)) { fprintf(stderr, "bench_trade: cannot create '%s'\n", out); return 1; }
+    char path[4200];
+    snprintf(path, sizeof path, "%s/trade.csv", out);
+    FILE *csv = fopen(path, "w");
+    if (!csv) { fprintf(stderr, "bench_trade: cannot write '%s'\n", path); return 1; }
+    fprintf(csv, "knob,setting,reference,discs,mesh,wall_s,cpu_s,dem_share,unconverged,mean_res,shortcut_answers,"
+                 "cells_left,peak_sigma1,peak_eps1,sigma1_1pc,p_1pc,sigma1_2pc,p_2pc,dip_2pc,err_peak,err_peak_eps,"
+                 "err_sigma1_1pc,err_p_1pc,err_sigma1_2pc,err_p_2pc,err_dip,error\n");
+    printf("bench_trade: undrained 40 MPa scene to %.1f %%; errors against each knob's reference (*)\n", 100 * final_strain);
+    printf("%-9s %-17s %5s %6s %8s %7s %5s | %6s %5s %6s %6s %6s %6s %5s | %7s %6s %6s %6s %6s %6s %5s %7s\n", "knob",
+           "setting", "discs", "mesh", "wall s", "cpu s", "unc", "peak", "eps", "s1@1", "p@1", "s1@2", "p@2", "dip",
+           "e_peak", "e_eps", "e_s1@1", "e_p@1", "e_s1@2", "e_p@2", "e_dip", "error");
+    /* the runs of each group, then the rows once its reference is known; the base runs once */
+    result res[64], base;
+    int have_base = 0;
+    for (int i = 0; i < n;) {
+        int j = i;
+        while (j < n && !strcmp(set[j].knob, set[i].knob)) j++;
+        if (only && strcmp(only, set[i].knob)) { i = j; continue; }
+        int ref = i;
+        for (int k = i; k < j; k++) {
+            int is_base = !strcmp(set[k].label, "base");
+            if (is_base && have_base) res[k] = base;
+            else if (run_one(&set[k], final_strain, &res[k])) return 1;
+            if (is_base) { base = res[k]; have_base = 1; }
+            if (set[k].reference) ref = k;
+        }
+        const result *R = &res[ref];
+        for (int k = i; k < j; k++) {
+            const result *r = &res[k];
+            double e[7] = { rel(r->peak, R->peak), 100 * fabs(r->peak_eps - R->peak_eps), rel(r->s1[0], R->s1[0]),
+                            rel(r->p[0], R->p[0]), rel(r->s1[1], R->s1[1]), rel(r->p[1], R->p[1]), fabs(r->dip - R->dip) };
+            double worst = e[0];
+            for (int q = 2; q < 6; q++)
+                if (e[q] > worst) worst = e[q];
+            char mesh[32];
+            snprintf(mesh, sizeof mesh, "%dx%d", set[k].nx, set[k].ny);
+            printf("%-9s %-16s%s %5d %6s %8.1f %7.1f %5d | %6.2f %5.3f %6.2f %6.2f %6.2f %6.2f %5.1f | %6.2f%% %6.3f %5.2f%% "
+                   "%5.2f%% %5.2f%% %5.2f%% %5.1f %6.2f%%\n",
+                   set[k].knob, set[k].label, k == ref ? "*" : " ", r->discs, mesh, r->wall, r->cpu, r->unconverged,
+                   r->peak * 1e-6, 100 * r->peak_eps, r->s1[0] * 1e-6, r->p[0] * 1e-6, r->s1[1] * 1e-6, r->p[1] * 1e-6,
+                   r->dip, 100 * e[0], e[1], 100 * e[2], 100 * e[3], 100 * e[4], 100 * e[5], e[6], 100 * worst);
+            fprintf(csv, "%s,%s,%d,%d,%s,%.2f,%.2f,%.3f,%d,%.4g,%lld,%lld,%.6g,%.6g,%.6g,%.6g,%.6g,%.6g,%.4g,%.4g,%.4g,%.4g,"
+                         "%.4g,%.4g,%.4g,%.4g,%.4g\n",
+                    set[k].knob, set[k].label, k == ref, r->discs, mesh, r->wall, r->cpu, r->dem_share, r->unconverged,
+                    r->mean_res, r->shortcut, r->left, r->peak, r->peak_eps, r->s1[0], r->p[0], r->s1[1], r->p[1], r->dip,
+                    e[0], e[1], e[2], e[3], e[4], e[5], e[6], worst);
+            fflush(csv);
+        }
+        fflush(stdout);
+        i = j;
+    }
+    fclose(csv);
+    if (ex_have_gnuplot()) {
+        char script[16384];
+        snprintf(script, sizeof script,
+                 "set terminal pngcairo size 900,600\nset output '%s/pareto.png'\nset datafile separator ','\n"
+                 "set logscale xy\nset xlabel 'wall time of the scene (s)'\nset ylabel 'error against the reference (%%)'\n"
+                 "set title 'speed against accuracy (undrained 40 MPa, %.1f %% axial strain)'\nset key outside right\n"
+                 "set grid\nplot for [g in 'discs tol shortcut steps tangent mesh short'] '%s/trade.csv' "
+                 "using (strcol(1) eq g && $3 == 0 ? $6 : 1/0):(100*$27) with points pt 7 ps 1.5 title g, "
+                 "'%s/trade.csv' using ($3 == 1 ? 1/0 : $6):(100*$27):2 with labels offset 0,1 "
+                 "font ',8' notitle\n",
+                 out, 100 * final_strain, out, out);
+        snprintf(path, sizeof path, "%s/pareto.gp", out);
+        FILE *gp = fopen(path, "w");
+        if (gp) {
+            fputs(script, gp);
+            fclose(gp);
+            if (ex_gnuplot(path)) fprintf(stderr, "bench_trade: gnuplot failed on '%s'\n", path);
+        }
+    }
+    printf("bench_trade: wrote %s/trade.csv%s\n", out, ex_have_gnuplot() ? " and pareto.png" : "");
+    return 0;
+}
