@@ -159,7 +159,8 @@ typedef struct femdem_cells {
     /* finite differences and the elastic shortcut */
     rve_cell *scratch;        /* one work cell per thread (n_scratch), or NULL */
     int n_scratch;
-    int *ran;                 /* per point: 1 when the last trial ran DEM */
+    int *ran;                 /* per point: 1 when the last trial ran DEM, 2 when it was still
+                                 (no time, no deformation: nothing to commit) */
     int *elastic;             /* per point, elastic shortcut: 0 = no secant yet, 1 = on the
                                  shortcut, 2 = candidate (a secant the next step must confirm) */
     double *pending;          /* per point: dH carried since the cell last ran (4) */
@@ -618,23 +619,24 @@ static upfem_status femdem__cells_trial(void *user, int n, const double *grad_du
         re.message[0] = 0;
         double *s = stress + 4 * g, *D = tangent + 16 * g;
         const double *dH = grad_du + 4 * g;
+        /* no time and no deformation (the model's initial read-out): nothing to step, and
+           nothing for a commit to change */
+        int still = dt == 0 && dH[0] == 0 && dH[1] == 0 && dH[2] == 0 && dH[3] == 0;
         if (opt->elastic_shortcut && fc->elastic[g] == 1) {
             /* carried by the path secant: no DEM in the Newton iterations */
             femdem__carry(fc, g, dH, s, porosity + g);
             memcpy(D, fc->elastic_D + 16 * (size_t)g, sizeof(double) * 16);
             memcpy(fc->trial_dH + 4 * g, dH, sizeof(double) * 4);
-            fc->ran[g] = 0;
+            fc->ran[g] = still ? 2 : 0;
             fc->status[g] = 0;
             fc->dem_steps[g] = 0;
             continue;
         }
         rve_status st = rve_cell_copy(fc->trial[g], fc->committed[g], &re);
-        /* no time and no deformation (the model's initial read-out): nothing to step */
-        int still = dt == 0 && dH[0] == 0 && dH[1] == 0 && dH[2] == 0 && dH[3] == 0;
         int steps = still ? 0 : femdem_rve_steps(opt, dH);
         if (!st && !still) st = femdem__run_cell(fc->trial[g], dH, steps, opt, &re);
         long long cost = still ? 0 : steps + opt->relax_steps;
-        fc->ran[g] = 1;
+        fc->ran[g] = still ? 2 : 1;
         if (!st) {
             rve_cell_stress(fc->trial[g], s);
             porosity[g] = rve_cell_porosity(fc->trial[g]);
@@ -715,6 +717,7 @@ static rve_status femdem__shortcut_commit(femdem_cells *fc, int g, rve_error *re
     double *pend = fc->pending + 4 * g, *D = fc->elastic_D + 16 * (size_t)g;
     const double *dH = fc->trial_dH + 4 * g;
     rve_cell *c = fc->committed[g], *t = fc->trial[g];
+    if (fc->ran[g] == 2) return RVE_OK; /* a still trial: the cell and its shortcut state stay */
     double s0[4], s1[4], pred[4], P[4], m = 0;
     rve_cell_stress(c, s0);
     for (int k = 0; k < 4; k++) {
@@ -803,7 +806,7 @@ static upfem_status femdem__cells_commit(void *user, int n, upfem_error *err)
     /* the last trial becomes the committed state: swap, no copy (a cell carried by the
        shortcut keeps its state and the accumulated increment) */
     for (int g = 0; g < n; g++) {
-        if (fc->ran[g]) {
+        if (fc->ran[g] == 1) {
             rve_cell *c = fc->committed[g];
             fc->committed[g] = fc->trial[g];
             fc->trial[g] = c;

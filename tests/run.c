@@ -7,6 +7,7 @@
 #define FEMDEM_IMPLEMENTATION
 #include "femdem.h"
 
+#include <stddef.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>

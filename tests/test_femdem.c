@@ -349,19 +349,25 @@ static int test_femdem_resume(void)
     sc.checkpoint_every = 3;
     sc.n_history = 1;
     sc.history_points[0] = 5;
+    femdem_sim a, b;
+    femdem_error err;
+    char ck[128], pa[128], pb[128];
+    /* plain, then with the elastic shortcut (its per-cell state is in the checkpoint) */
+    for (int shortcut = 0; shortcut <= 1; shortcut++) {
+    /* a loose check and a carried increment, so that cells are on the shortcut and
+       carry pending strain across the checkpoint */
+    sc.rve.elastic_shortcut = shortcut;
+    sc.rve.elastic_tol = shortcut ? 0.5 : 0.05;
+    sc.rve.elastic_strain = shortcut ? 2.5e-4 : 0;
     /* uninterrupted */
     sc.out_dir = dir_a;
-    femdem_sim a;
-    femdem_error err;
     CHECK(femdem_sim_init(&a, &sc, NULL, &err) == FEMDEM_OK);
     CHECK(femdem_sim_run(&a, &err) == FEMDEM_OK);
     /* killed after step 4 (checkpoint at 3), then resumed */
     sc.out_dir = dir_b;
-    femdem_sim b;
     CHECK(femdem_sim_init(&b, &sc, NULL, &err) == FEMDEM_OK);
     for (int s = 0; s < 4; s++) CHECK(femdem_sim_step(&b, &err) == FEMDEM_OK);
     femdem_sim_free(&b);
-    char ck[128];
     snprintf(ck, sizeof ck, "%s/checkpoint.bin", dir_b);
     if (femdem_sim_init(&b, &sc, ck, &err)) { printf("    %s\n", err.message); return 1; }
     CHECK(b.step == 3);
@@ -374,7 +380,7 @@ static int test_femdem_resume(void)
         CHECK(a.records[k].p_mean == b.records[k].p_mean);
     }
     /* the history files agree line by line */
-    char pa[128], pb[128], la[512], lb[512];
+    char la[512], lb[512];
     snprintf(pa, sizeof pa, "%s/history.csv", dir_a);
     snprintf(pb, sizeof pb, "%s/history.csv", dir_b);
     FILE *fa = fopen(pa, "r"), *fb = fopen(pb, "r");
@@ -388,7 +394,16 @@ static int test_femdem_resume(void)
     CHECK(fgets(lb, sizeof lb, fb) == NULL);
     fclose(fa);
     fclose(fb);
-    NOTE("resumed at step 3 of %d: identical u, p, records and %d history lines", a.n_steps, lines);
+    CHECK(a.cells.n_shortcut == b.cells.n_shortcut && a.cells.n_left == b.cells.n_left);
+    if (shortcut) CHECK(a.cells.n_shortcut > 0);
+    NOTE("%s: resumed at step 3 of %d: identical u, p, records and %d history lines; %lld point-steps carried by "
+         "the shortcut, %lld checks kept, %lld left", shortcut ? "elastic shortcut" : "plain", a.n_steps, lines,
+         a.cells.n_shortcut, a.cells.n_checks, a.cells.n_left);
+    if (!shortcut) {
+        femdem_sim_free(&a);
+        femdem_sim_free(&b);
+    }
+    }
     /* a damaged or foreign checkpoint is refused */
     FILE *f = fopen(ck, "r+b");
     CHECK(f != NULL);
@@ -501,6 +516,287 @@ static int test_femdem_blowup_reported(void)
     return 0;
 }
 
+/* Every floating-point input of a scene, NaN or an infinity, is refused by name before
+   anything is allocated. A rigid fluid (K_f = +Inf) is the one infinity the scene accepts:
+   the undrained step then keeps every Gauss point's volume and stays finite. */
+typedef struct fdt_field {
+    const char *name;
+    size_t offset;
+    int inf_ok;
+} fdt_field;
+
+#define FDT_F(f) { #f, offsetof(femdem_scene, f), 0 }
+static int test_femdem_nonfinite_inputs(void)
+{
+    const fdt_field fields[] = {
+        FDT_F(width), FDT_F(height), FDT_F(sigma3), FDT_F(strain_rate), FDT_F(dt), FDT_F(final_strain),
+        FDT_F(weak_factor), FDT_F(weak_xy[0]), FDT_F(weak_xy[3]),
+        { "fluid_bulk_modulus", offsetof(femdem_scene, fluid_bulk_modulus), 1 }, FDT_F(fluid_viscosity),
+        FDT_F(grain_diameter), FDT_F(tortuosity), FDT_F(tol_force), FDT_F(tol_flow), FDT_F(snapshot_strain[0]),
+        FDT_F(rve.strain_per_step), FDT_F(rve.damping), FDT_F(rve.fd_step), FDT_F(rve.elastic_strain),
+        FDT_F(rve.elastic_tol), FDT_F(cell.radius_min), FDT_F(cell.radius_max), FDT_F(cell.density),
+        FDT_F(cell.friction), FDT_F(cell.contact_modulus), FDT_F(cell.stiffness_ratio), FDT_F(cell.cohesion),
+        FDT_F(cell.cohesion_factor), FDT_F(cell.thickness), FDT_F(cell.damping), FDT_F(cell.dt_safety),
+        FDT_F(cell.density_scaling), FDT_F(cell.skin), FDT_F(cell.overlap_limit), FDT_F(cell.large_factor),
+        FDT_F(cell.packing_friction), FDT_F(cell.packing_pressure), FDT_F(cell.confinement),
+        FDT_F(cell.gas_porosity),
+    };
+    const double bad[3] = { NAN, INFINITY, -INFINITY };
+    int n_fields = (int)(sizeof fields / sizeof fields[0]), refused = 0;
+    for (int f = 0; f < n_fields; f++)
+        for (int b = 0; b < 3; b++) {
+            femdem_scene sc;
+            femdem_scene_default(&sc);
+            sc.n_snapshots = 1;
+            *(double *)((char *)&sc + fields[f].offset) = bad[b];
+            femdem_error err;
+            err.message[0] = 0;
+            femdem_status st = femdem_scene_check(&sc, &err);
+            if (fields[f].inf_ok && b == 1) {
+                CHECK(st == FEMDEM_OK);
+                continue;
+            }
+            /* the message names the field (cell fields without their "cell." prefix) */
+            const char *leaf = strncmp(fields[f].name, "cell.", 5) ? fields[f].name : fields[f].name + 5;
+            char stem[64];
+            snprintf(stem, sizeof stem, "%.*s", (int)strcspn(leaf, "["), leaf);
+            if (st != FEMDEM_ERR_BAD_ARG || !strstr(err.message, stem)) {
+                printf("    %s = %g: %s, '%s'\n", fields[f].name, bad[b], femdem_status_name(st), err.message);
+                return 1;
+            }
+            refused++;
+            if (b == 0 && (f % 8 == 0)) NOTE("%s = nan: %s", fields[f].name, err.message);
+        }
+    NOTE("%d of %d non-finite values refused, each by name", refused, 3 * n_fields);
+    /* rigid fluid */
+    const char *cell = fdt_cell_file();
+    CHECK(cell != NULL);
+    femdem_scene sc;
+    fdt_scene(&sc, cell);
+    sc.condition = FEMDEM_UNDRAINED;
+    sc.weak_points = 0;
+    sc.final_strain = 1e-4;
+    sc.fluid_bulk_modulus = INFINITY;
+    femdem_sim sim;
+    femdem_error err;
+    CHECK(femdem_sim_init(&sim, &sc, NULL, &err) == FEMDEM_OK);
+    if (femdem_sim_step(&sim, &err)) { printf("    K_f = inf: %s\n", err.message); return 1; }
+    double ev = 0;
+    for (int g = 0; g < sim.model.n_points; g++) {
+        const double *H = sim.model.grad_u + 4 * g;
+        ev = fmax(ev, fabs(H[0] + H[3]));
+        CHECK(isfinite(upfem_model_point_pressure(&sim.model, g)));
+    }
+    for (int i = 0; i < 2 * sim.mesh.n_nodes; i++) CHECK(isfinite(sim.model.u[i]));
+    NOTE("K_f = inf: p = %.6g Pa, largest |eps_v| %.3g at eps1 = 1e-4", sim.records[1].p_mean, ev);
+    CHECK(isfinite(sim.records[1].p_mean) && sim.records[1].p_mean > 0);
+    CHECK(ev < 1e-3 * 1e-4);
+    femdem_sim_free(&sim);
+    return 0;
+}
+#undef FDT_F
+
+/* The confinement's ends: sigma3 = 0 (a packing prepared at zero pressure, dry) and
+   200 MPa (undrained): the scene prepares its own small packing at sigma3, runs, and every
+   number that leaves it is finite; the platens hold sigma3 on the sides. A negative
+   confinement is refused. */
+static int test_femdem_confinement_extremes(void)
+{
+    const double s3[2] = { 0.0, 200e6 };
+    for (int k = 0; k < 2; k++) {
+        femdem_scene sc;
+        fdt_scene(&sc, NULL);
+        sc.cell.n_particles = 120;
+        sc.cell.n_large = 2;
+        sc.cell.seed = 11;
+        sc.sigma3 = s3[k];
+        sc.condition = k ? FEMDEM_UNDRAINED : FEMDEM_DRY;
+        sc.final_strain = 3e-4;
+        sc.accept_unconverged = 1;
+        femdem_sim sim;
+        femdem_error err;
+        if (femdem_sim_init(&sim, &sc, NULL, &err) || femdem_sim_run(&sim, &err)) {
+            printf("    sigma3 = %g: %s\n", s3[k], err.message);
+            return 1;
+        }
+        for (int i = 0; i < 2 * sim.mesh.n_nodes; i++) CHECK(isfinite(sim.model.u[i]));
+        for (int i = 0; i < 4 * sim.model.n_points; i++) CHECK(isfinite(sim.model.stress[i]));
+        for (int s = 0; s <= sim.step; s++)
+            CHECK(isfinite(sim.records[s].sigma1_eff) && isfinite(sim.records[s].p_mean));
+        const femdem_record *r = &sim.records[sim.step];
+        NOTE("sigma3 = %g MPa (%s): %d discs, sigma1' = %.6g Pa, sigma3' = %.6g Pa, p = %.6g Pa at eps1 = %.2g", s3[k] / 1e6,
+             k ? "undrained" : "dry", sim.cells.committed[0]->s.n, r->sigma1_eff, r->sigma3_eff, r->p_mean, r->eps1);
+        CHECK(r->sigma1_eff > r->sigma3_eff);
+        CHECK_NEAR(r->sigma3_eff + r->p_mean, s3[k], 0.02 * s3[k] + 1e3);
+        femdem_sim_free(&sim);
+    }
+    femdem_scene sc;
+    femdem_scene_default(&sc);
+    sc.sigma3 = -1e6;
+    femdem_error err;
+    CHECK(femdem_scene_check(&sc, &err) == FEMDEM_ERR_BAD_ARG);
+    NOTE("%s", err.message);
+    return 0;
+}
+
+/* A zero increment: with no time either (the model's first read-out) a cell returns its
+   committed stress bit for bit and runs no DEM step; with time it runs the minimum steps
+   and stays where it was. A scene with no strain rate is refused. */
+static int test_femdem_zero_increment(void)
+{
+    const char *path = fdt_cell_file();
+    CHECK(path != NULL);
+    rve_cell proto = { 0 };
+    CHECK(rve_cell_load_file(&proto, path, NULL) == RVE_OK);
+    femdem_rve_options o;
+    femdem_rve_options_default(&o);
+    femdem_cells fc;
+    CHECK(femdem_cells_init(&fc, 2, &proto, NULL, &o, NULL) == FEMDEM_OK);
+    upfem_material mat = femdem_cells_material(&fc);
+    double dH[8] = { 0 }, s[8], D[32], por[2], s0[4];
+    rve_cell_stress(&proto, s0);
+    CHECK(mat.trial(mat.user, 2, dH, 0.0, s, D, por, NULL) == UPFEM_OK);
+    CHECK(memcmp(s, s0, sizeof s0) == 0 && memcmp(s + 4, s0, sizeof s0) == 0);
+    CHECK(fc.total_dem_steps == 0);
+    CHECK(por[0] == rve_cell_porosity(&proto));
+    CHECK(mat.trial(mat.user, 2, dH, 10.0, s, D, por, NULL) == UPFEM_OK);
+    CHECK(fc.total_dem_steps == 2 * o.min_steps);
+    double drift = 0;
+    for (int k = 0; k < 4; k++) drift = fmax(drift, fabs(s[k] - s0[k]));
+    NOTE("zero increment: no DEM without time; %d steps with time, stress drift %.3g Pa of %.3g Pa", o.min_steps, drift,
+         fabs(s0[0]));
+    for (int k = 0; k < 8; k++) CHECK(isfinite(s[k]));
+    CHECK(drift < 1e-3 * fabs(s0[0]));
+    CHECK(mat.commit(mat.user, 2, NULL) == UPFEM_OK);
+    femdem_cells_free(&fc);
+    rve_cell_free(&proto);
+    femdem_scene sc;
+    femdem_scene_default(&sc);
+    sc.strain_rate = 0;
+    femdem_error err;
+    CHECK(femdem_scene_check(&sc, &err) == FEMDEM_ERR_BAD_ARG);
+    CHECK(strstr(err.message, "strain_rate") != NULL);
+    NOTE("%s", err.message);
+    return 0;
+}
+
+/* A bonded hexagonal lattice answers any small affine increment with the closed-form
+   isotropic stiffness (rve_lattice_stress); the finite-difference tangent of the cells
+   must find it, at the cost of four more DEM runs per trial. */
+static int test_femdem_fd_tangent(void)
+{
+    rve_params p;
+    rve_params_default(&p);
+    p.stiffness_ratio = 0.4;
+    double r = 0.25e-3;
+    rve_cell proto = { 0 };
+    CHECK(!rvet_lattice(&proto, &p, 8, 8, r));
+    double kn = p.contact_modulus * r, ks = p.stiffness_ratio * kn, t = p.thickness;
+    double lam = sqrt(3.0) / 4 * (kn - ks) / t, mu = sqrt(3.0) / 4 * (kn + ks) / t;
+    femdem_rve_options o;
+    femdem_rve_options_default(&o);
+    o.tangent = FEMDEM_TANGENT_FD;
+    o.fd_step = 1e-7;
+    femdem_cells fc;
+    CHECK(femdem_cells_init(&fc, 1, &proto, NULL, &o, NULL) == FEMDEM_OK);
+    upfem_material mat = femdem_cells_material(&fc);
+    double dH[4] = { -2e-6, 5e-7, 5e-7, 1e-6 }, s[4], D[16], por;
+    CHECK(mat.trial(mat.user, 1, dH, 1.0, s, D, &por, NULL) == UPFEM_OK);
+    const double want[16] = { lam + 2 * mu, 0, 0, lam, 0, mu, mu, 0, 0, mu, mu, 0, lam, 0, 0, lam + 2 * mu };
+    double worst = 0;
+    for (int k = 0; k < 16; k++) worst = fmax(worst, fabs(D[k] - want[k]) / (lam + 2 * mu));
+    NOTE("FD tangent of the lattice: D00 %.6g (closed form %.6g), D03 %.6g (%.6g), D11 %.6g (%.6g); worst %.2g of D00",
+         D[0], want[0], D[3], want[3], D[5], want[5], worst);
+    CHECK(worst < 1e-3);
+    CHECK(fc.total_dem_steps == 5 * femdem_rve_steps(&o, dH));
+    femdem_cells_free(&fc);
+    rve_cell_free(&proto);
+    return 0;
+}
+
+/* The elastic shortcut against plain DEM on the same increments, two trials per step as
+   Newton would make them. Committed cells are the same bytes after every commit (the
+   shortcut only skips DEM inside Newton); while the lattice is elastic its trial answers
+   are the DEM's to the lattice's linearity, with fewer DEM steps. With weak bonds the
+   lattice breaks in tension and the check takes it off the shortcut. */
+static int test_femdem_elastic_shortcut(void)
+{
+    for (int weak = 0; weak <= 1; weak++) {
+        rve_params p;
+        rve_params_default(&p);
+        p.stiffness_ratio = 0.4;
+        if (weak) p.cohesion = 1e9;
+        rve_cell proto = { 0 };
+        CHECK(!rvet_lattice(&proto, &p, 8, 8, 0.25e-3));
+        femdem_rve_options o;
+        femdem_rve_options_default(&o);
+        femdem_cells plain, fast;
+        CHECK(femdem_cells_init(&plain, 2, &proto, NULL, &o, NULL) == FEMDEM_OK);
+        o.elastic_shortcut = 1;
+        CHECK(femdem_cells_init(&fast, 2, &proto, NULL, &o, NULL) == FEMDEM_OK);
+        upfem_material a = femdem_cells_material(&plain), b = femdem_cells_material(&fast);
+        /* point 0 compresses and shears, point 1 stretches */
+        double step[8] = { -1e-5, 3e-6, 3e-6, 4e-6, 4e-5, 0, 0, 4e-5 };
+        if (weak) for (int k = 4; k < 8; k++) step[k] *= 5;
+        double worst = 0, change = 0;
+        int n_steps = 12;
+        for (int st = 0; st < n_steps; st++) {
+            for (int it = 0; it < 2; it++) {
+                double dH[8], sa[8], sb[8], Da[32], Db[32], pa[2], pb[2];
+                for (int k = 0; k < 8; k++) dH[k] = (it ? 1.0 : 0.9) * step[k];
+                CHECK(a.trial(a.user, 2, dH, 1.0, sa, Da, pa, NULL) == UPFEM_OK);
+                CHECK(b.trial(b.user, 2, dH, 1.0, sb, Db, pb, NULL) == UPFEM_OK);
+                for (int g = 0; g < 2; g++) {
+                    double s0[4];
+                    rve_cell_stress(plain.committed[g], s0);
+                    if (weak && g == 1) continue; /* breaking: the shortcut's answer may miss, the check says so */
+                    for (int k = 0; k < 4; k++) {
+                        worst = fmax(worst, fabs(sa[4 * g + k] - sb[4 * g + k]));
+                        change = fmax(change, fabs(sa[4 * g + k] - s0[k]));
+                    }
+                }
+            }
+            CHECK(a.commit(a.user, 2, NULL) == UPFEM_OK);
+            CHECK(b.commit(b.user, 2, NULL) == UPFEM_OK);
+            for (int g = 0; g < 2; g++) {
+                size_t na = 0, nb = 0;
+                CHECK(rve_cell_save(plain.committed[g], NULL, 0, &na, NULL) == RVE_OK);
+                CHECK(rve_cell_save(fast.committed[g], NULL, 0, &nb, NULL) == RVE_OK);
+                CHECK(na == nb);
+                unsigned char *ia = malloc(na), *ib = malloc(nb);
+                CHECK(ia && ib);
+                CHECK(rve_cell_save(plain.committed[g], ia, na, &na, NULL) == RVE_OK);
+                CHECK(rve_cell_save(fast.committed[g], ib, nb, &nb, NULL) == RVE_OK);
+                int same = memcmp(ia, ib, na) == 0;
+                free(ia);
+                free(ib);
+                if (!same) { printf("    committed cell %d differs after step %d\n", g, st + 1); return 1; }
+            }
+        }
+        rve_info in;
+        rve_cell_info(plain.committed[1], &in);
+        NOTE("%s bonds: trial answers within %.3g Pa of DEM's (stress change %.3g Pa); DEM steps %lld -> %lld; "
+             "%lld point-steps carried, %lld checks kept, %lld left; point 1 broke %d bonds",
+             weak ? "weak" : "strong", worst, change, plain.total_dem_steps, fast.total_dem_steps, fast.n_shortcut,
+             fast.n_checks, fast.n_left, in.n_broken);
+        CHECK(worst < 1e-3 * change);
+        CHECK(fast.n_shortcut > 0);
+        CHECK(fast.total_dem_steps < plain.total_dem_steps);
+        if (weak) {
+            CHECK(in.n_broken > 0);
+            CHECK(fast.n_left > 0);
+        } else {
+            CHECK(in.n_broken == 0);
+            CHECK(fast.n_left == 0);
+            CHECK(fast.n_shortcut == 2 * (n_steps - 2));
+        }
+        femdem_cells_free(&plain);
+        femdem_cells_free(&fast);
+        rve_cell_free(&proto);
+    }
+    return 0;
+}
+
 static const test_case femdem_tests[] = {
     { "femdem_decompose", test_femdem_decompose },
     { "femdem_dry_has_no_pressure", test_femdem_dry_has_no_pressure },
@@ -510,5 +806,10 @@ static const test_case femdem_tests[] = {
     { "femdem_resume", test_femdem_resume },
     { "femdem_blowup_reported", test_femdem_blowup_reported },
     { "femdem_bad_input", test_femdem_bad_input },
+    { "femdem_nonfinite_inputs", test_femdem_nonfinite_inputs },
+    { "femdem_confinement_extremes", test_femdem_confinement_extremes },
+    { "femdem_zero_increment", test_femdem_zero_increment },
+    { "femdem_fd_tangent", test_femdem_fd_tangent },
+    { "femdem_elastic_shortcut", test_femdem_elastic_shortcut },
     { 0, 0 }
 };
