@@ -100,6 +100,23 @@ int main(int argc, char **argv)
     int n = base.s.n;
     printf("1 thread : %8.2f us/step  %8.3g disc-steps/s  %8.3g contact-updates/s  (%d steps)\n",
            1e6 * dt1 / steps, (double)n * steps / dt1, cs / dt1, steps);
+    /* the tangent and the copy a Newton trial pays besides its DEM steps (at least 2 of them) */
+    double D[16], sum = 0;
+    rve_cell trial = { 0 };
+    int reps = 2000;
+    double tk = now();
+    for (int k = 0; k < reps; k++) {
+        rve_cell_tangent(&c, D);
+        sum += D[0];
+    }
+    double dtan = (now() - tk) / reps;
+    tk = now();
+    for (int k = 0; k < reps; k++)
+        if (rve_cell_copy(&trial, &c, &e)) return 1;
+    double dcopy = (now() - tk) / reps;
+    printf("per trial: tangent %.2f us, copy of the committed cell %.2f us (%.2f and %.2f DEM steps)%s\n", 1e6 * dtan,
+           1e6 * dcopy, dtan / (dt1 / steps), dcopy / (dt1 / steps), isfinite(sum) ? "" : " (non-finite tangent)");
+    rve_cell_free(&trial);
     rve_cell_free(&c);
 
     /* several cells across 2 threads, compared with the same cells run serially */

@@ -8,9 +8,12 @@
    Build: cc -O2 -std=c11 -ffp-contract=off -fopenmp -I. bench/trade.c -llapacke -lm -o build/bench_trade
    Run:   build/bench_trade                 (short: three settings to 0.4 %, about a minute)
           build/bench_trade --full          (every knob to 2 %, about an hour on two cores)
-          build/bench_trade --full --only steps   (one knob: discs, steps, mesh, tol, tangent, shortcut)
+          build/bench_trade --full --only steps,mesh   (some knobs: discs, tol, noise, shortcut, steps,
+                                                  tangent, mesh; --append adds them to DIR/trade.csv;
+                                                  --only none --append redraws the plot)
    Errors: stresses relative to the reference, strains in absolute percentage points, dip in
-   degrees. "error" is the largest of the relative stress errors. */
+   degrees, between |dip| (a band and its mirror image are the same band in a symmetric
+   specimen). "error" is the largest of the relative stress errors. */
 #define _POSIX_C_SOURCE 200809L
 #define RVE_IMPLEMENTATION
 #define UP_FEM_IMPLEMENTATION
@@ -30,35 +33,38 @@ typedef struct setting {
     int tangent;
     int shortcut;
     int reference;            /* 1: the group's most accurate setting */
+    double weak_factor;       /* cohesion factor of the weak points (the paper's 0.8) */
 } setting;
 
 /* the defaults' row; every group below starts from it */
 #define BASE "base", 800, 1e-5, 0, 6, 10, 1e-3, FEMDEM_TANGENT_CONTACT, 0
 
 static const setting full_settings[] = {
-    { "discs", "~200 discs", 215, 1e-5, 0, 6, 10, 1e-3, FEMDEM_TANGENT_CONTACT, 0, 0 },
-    { "discs", "~400 discs", 430, 1e-5, 0, 6, 10, 1e-3, FEMDEM_TANGENT_CONTACT, 0, 0 },
-    { "discs", BASE, 1 },
-    { "tol", "tol 1e-2", 800, 1e-5, 0, 6, 10, 1e-2, FEMDEM_TANGENT_CONTACT, 0, 0 },
-    { "tol", BASE, 0 },
-    { "tol", "tol 1e-4", 800, 1e-5, 0, 6, 10, 1e-4, FEMDEM_TANGENT_CONTACT, 0, 1 },
-    { "shortcut", BASE, 1 },
-    { "shortcut", "elastic shortcut", 800, 1e-5, 0, 6, 10, 1e-3, FEMDEM_TANGENT_CONTACT, 1, 0 },
-    { "steps", BASE, 0 },
-    { "steps", "2x DEM steps", 800, 5e-6, 0, 6, 10, 1e-3, FEMDEM_TANGENT_CONTACT, 0, 0 },
-    { "steps", "+10 relax steps", 800, 1e-5, 10, 6, 10, 1e-3, FEMDEM_TANGENT_CONTACT, 0, 0 },
-    { "steps", "4x DEM steps", 800, 2.5e-6, 0, 6, 10, 1e-3, FEMDEM_TANGENT_CONTACT, 0, 1 },
-    { "tangent", BASE, 0 },
-    { "tangent", "FD tangent", 800, 1e-5, 0, 6, 10, 1e-3, FEMDEM_TANGENT_FD, 0, 1 },
-    { "mesh", BASE, 0 },
-    { "mesh", "9x15 mesh", 800, 1e-5, 0, 9, 15, 1e-3, FEMDEM_TANGENT_CONTACT, 0, 0 },
-    { "mesh", "12x20 mesh", 800, 1e-5, 0, 12, 20, 1e-3, FEMDEM_TANGENT_CONTACT, 0, 1 },
+    { "discs", "~200 discs", 215, 1e-5, 0, 6, 10, 1e-3, FEMDEM_TANGENT_CONTACT, 0, 0, 0.8 },
+    { "discs", "~400 discs", 430, 1e-5, 0, 6, 10, 1e-3, FEMDEM_TANGENT_CONTACT, 0, 0, 0.8 },
+    { "discs", BASE, 1, 0.8 },
+    { "tol", "tol 1e-2", 800, 1e-5, 0, 6, 10, 1e-2, FEMDEM_TANGENT_CONTACT, 0, 0, 0.8 },
+    { "tol", BASE, 0, 0.8 },
+    { "tol", "tol 1e-4", 800, 1e-5, 0, 6, 10, 1e-4, FEMDEM_TANGENT_CONTACT, 0, 1, 0.8 },
+    { "noise", BASE, 1, 0.8 },
+    { "noise", "weak x (1+1e-6)", 800, 1e-5, 0, 6, 10, 1e-3, FEMDEM_TANGENT_CONTACT, 0, 0, 0.8 * (1 + 1e-6) },
+    { "shortcut", BASE, 1, 0.8 },
+    { "shortcut", "elastic shortcut", 800, 1e-5, 0, 6, 10, 1e-3, FEMDEM_TANGENT_CONTACT, 1, 0, 0.8 },
+    { "steps", BASE, 0, 0.8 },
+    { "steps", "2x DEM steps", 800, 5e-6, 0, 6, 10, 1e-3, FEMDEM_TANGENT_CONTACT, 0, 0, 0.8 },
+    { "steps", "+10 relax steps", 800, 1e-5, 10, 6, 10, 1e-3, FEMDEM_TANGENT_CONTACT, 0, 0, 0.8 },
+    { "steps", "4x DEM steps", 800, 2.5e-6, 0, 6, 10, 1e-3, FEMDEM_TANGENT_CONTACT, 0, 1, 0.8 },
+    { "tangent", BASE, 0, 0.8 },
+    { "tangent", "FD tangent", 800, 1e-5, 0, 6, 10, 1e-3, FEMDEM_TANGENT_FD, 0, 1, 0.8 },
+    { "mesh", BASE, 0, 0.8 },
+    { "mesh", "9x15 mesh", 800, 1e-5, 0, 9, 15, 1e-3, FEMDEM_TANGENT_CONTACT, 0, 0, 0.8 },
+    { "mesh", "12x20 mesh", 800, 1e-5, 0, 12, 20, 1e-3, FEMDEM_TANGENT_CONTACT, 0, 1, 0.8 },
 };
 
 static const setting short_settings[] = {
-    { "short", BASE, 1 },
-    { "short", "~200 discs", 215, 1e-5, 0, 6, 10, 1e-3, FEMDEM_TANGENT_CONTACT, 0, 0 },
-    { "short", "elastic shortcut", 800, 1e-5, 0, 6, 10, 1e-3, FEMDEM_TANGENT_CONTACT, 1, 0 },
+    { "short", BASE, 1, 0.8 },
+    { "short", "~200 discs", 215, 1e-5, 0, 6, 10, 1e-3, FEMDEM_TANGENT_CONTACT, 0, 0, 0.8 },
+    { "short", "elastic shortcut", 800, 1e-5, 0, 6, 10, 1e-3, FEMDEM_TANGENT_CONTACT, 1, 0, 0.8 },
 };
 
 typedef struct result {
@@ -67,6 +73,8 @@ typedef struct result {
     double mean_res, dem_share;
     double peak, peak_eps, s1[2], p[2], dip;
     long long shortcut, left;
+    int failed;               /* 1: the run stopped early; the fields hold what it reached */
+    double stop_eps;
 } result;
 
 static double wall_now(void)
@@ -108,16 +116,21 @@ static int run_one(const setting *st, double final_strain, result *r)
     sc.rve.tangent = st->tangent;
     sc.rve.elastic_shortcut = st->shortcut;
     sc.tol_force = st->tol;
+    sc.weak_factor = st->weak_factor;
     sc.quiet = 1;
     sc.plots = 0;
     sc.checkpoint_every = 0;
     double w0 = wall_now(), c0 = cpu_now();
     femdem_sim sim;
     femdem_error err;
-    if (femdem_sim_init(&sim, &sc, NULL, &err) || femdem_sim_run(&sim, &err)) {
+    if (femdem_sim_init(&sim, &sc, NULL, &err)) {
         fprintf(stderr, "bench_trade: %s: %s\n", st->label, err.message);
         return -1;
     }
+    /* a run that stops early is a result too: its row shows where */
+    r->failed = femdem_sim_run(&sim, &err) != FEMDEM_OK;
+    r->stop_eps = sim.records[sim.step].eps1;
+    if (r->failed) printf("bench_trade: %s stopped at eps1 = %.3f %%: %s\n", st->label, 100 * r->stop_eps, err.message);
     r->wall = wall_now() - w0;
     r->cpu = cpu_now() - c0;
     r->discs = sim.cells.committed[0]->s.n;
@@ -130,6 +143,7 @@ static int run_one(const setting *st, double final_strain, result *r)
         r->mean_res += sim.records[k].res_force / sim.step;
         dem += sim.records[k].time_dem;
     }
+    if (sim.step == 0) r->mean_res = 0;
     r->dem_share = dem / r->wall;
     int pk = femdem_sim_peak_step(&sim);
     r->peak = sim.records[pk].sigma1_eff;
@@ -139,7 +153,7 @@ static int run_one(const setting *st, double final_strain, result *r)
         r->s1[i] = rec ? rec->sigma1_eff : NAN;
         r->p[i] = rec ? rec->p_mean : NAN;
     }
-    r->dip = final_strain >= 0.02 ? sim.records[sim.step].dip_total : NAN;
+    r->dip = at_strain(&sim, 0.02) ? sim.records[sim.step].dip_total : NAN;
     r->shortcut = sim.cells.n_shortcut;
     r->left = sim.cells.n_left;
     femdem_sim_free(&sim);
@@ -148,16 +162,29 @@ static int run_one(const setting *st, double final_strain, result *r)
 
 static double rel(double a, double b) { return fabs(a - b) / fabs(b); }
 
+/* 1 when knob is one of the comma-separated names in list */
+static int knob_listed(const char *list, const char *knob)
+{
+    size_t n = strlen(knob);
+    for (const char *p = list; *p;) {
+        size_t len = strcspn(p, ",");
+        if (len == n && !strncmp(p, knob, n)) return 1;
+        p += len + (p[len] == ',');
+    }
+    return 0;
+}
+
 int main(int argc, char **argv)
 {
-    int full = 0;
+    int full = 0, append = 0;
     const char *only = NULL, *out = "build/trade";
     ex_option opts[] = {
         { "--full", EX_FLAG, &full, "every knob to 2 % (about an hour on two cores)", 0, 0 },
-        { "--only", EX_STRING, &only, "one knob: discs, steps, mesh, tol, tangent, shortcut", 0, 0 },
+        { "--only", EX_STRING, &only, "knobs, comma-separated: discs, tol, noise, shortcut, steps, tangent, mesh", 0, 0 },
+        { "--append", EX_FLAG, &append, "add the rows to an existing DIR/trade.csv (the plot shows them all)", 0, 0 },
         { "--out", EX_STRING, &out, "folder for trade.csv and pareto.png", 0, 0 },
     };
-    int rc = ex_parse(argc, argv, opts, (int)(sizeof opts / sizeof opts[0]), "usage: bench_trade [--full] [--only KNOB] [--out DIR]");
+    int rc = ex_parse(argc, argv, opts, (int)(sizeof opts / sizeof opts[0]), "usage: bench_trade [--full] [--only KNOB,...] [--append] [--out DIR]");
     if (rc) return rc > 0 ? 0 : 2;
     const setting *set = full ? full_settings : short_settings;
     int n = full ? (int)(sizeof full_settings / sizeof *set) : (int)(sizeof short_settings / sizeof *set);
@@ -165,11 +192,13 @@ int main(int argc, char **argv)
     if (ex_mkdir_p(out)) { fprintf(stderr, "bench_trade: cannot create '%s'\n", out); return 1; }
     char path[4200];
     snprintf(path, sizeof path, "%s/trade.csv", out);
-    FILE *csv = fopen(path, "w");
+    FILE *old = append ? fopen(path, "r") : NULL;
+    if (old) fclose(old);
+    FILE *csv = fopen(path, old ? "a" : "w");
     if (!csv) { fprintf(stderr, "bench_trade: cannot write '%s'\n", path); return 1; }
-    fprintf(csv, "knob,setting,reference,discs,mesh,wall_s,cpu_s,dem_share,unconverged,mean_res,shortcut_answers,"
+    if (!old) fprintf(csv, "knob,setting,reference,discs,mesh,wall_s,cpu_s,dem_share,unconverged,mean_res,shortcut_answers,"
                  "cells_left,peak_sigma1,peak_eps1,sigma1_1pc,p_1pc,sigma1_2pc,p_2pc,dip_2pc,err_peak,err_peak_eps,"
-                 "err_sigma1_1pc,err_p_1pc,err_sigma1_2pc,err_p_2pc,err_dip,error\n");
+                 "err_sigma1_1pc,err_p_1pc,err_sigma1_2pc,err_p_2pc,err_dip,error,stopped_at_eps1\n");
     printf("bench_trade: undrained 40 MPa scene to %.1f %%; errors against each knob's reference (*)\n", 100 * final_strain);
     printf("%-9s %-17s %5s %6s %8s %7s %5s | %6s %5s %6s %6s %6s %6s %5s | %7s %6s %6s %6s %6s %6s %5s %7s\n", "knob",
            "setting", "discs", "mesh", "wall s", "cpu s", "unc", "peak", "eps", "s1@1", "p@1", "s1@2", "p@2", "dip",
@@ -180,7 +209,7 @@ int main(int argc, char **argv)
     for (int i = 0; i < n;) {
         int j = i;
         while (j < n && !strcmp(set[j].knob, set[i].knob)) j++;
-        if (only && strcmp(only, set[i].knob)) { i = j; continue; }
+        if (only && !knob_listed(only, set[i].knob)) { i = j; continue; }
         int ref = i;
         for (int k = i; k < j; k++) {
             int is_base = !strcmp(set[k].label, "base");
@@ -193,10 +222,13 @@ int main(int argc, char **argv)
         for (int k = i; k < j; k++) {
             const result *r = &res[k];
             double e[7] = { rel(r->peak, R->peak), 100 * fabs(r->peak_eps - R->peak_eps), rel(r->s1[0], R->s1[0]),
-                            rel(r->p[0], R->p[0]), rel(r->s1[1], R->s1[1]), rel(r->p[1], R->p[1]), fabs(r->dip - R->dip) };
+                            rel(r->p[0], R->p[0]), rel(r->s1[1], R->s1[1]), rel(r->p[1], R->p[1]), fabs(fabs(r->dip) - fabs(R->dip)) };
+            /* over the measures the reference has; NaN when this run fell short of one */
             double worst = e[0];
-            for (int q = 2; q < 6; q++)
-                if (e[q] > worst) worst = e[q];
+            for (int q = 2; q < 6; q++) {
+                double want = q % 2 ? R->p[(q - 2) / 2] : R->s1[(q - 2) / 2];
+                if (!isnan(want) && (e[q] > worst || isnan(e[q]))) worst = e[q];
+            }
             char mesh[32];
             snprintf(mesh, sizeof mesh, "%dx%d", set[k].nx, set[k].ny);
             printf("%-9s %-16s%s %5d %6s %8.1f %7.1f %5d | %6.2f %5.3f %6.2f %6.2f %6.2f %6.2f %5.1f | %6.2f%% %6.3f %5.2f%% "
@@ -205,10 +237,10 @@ int main(int argc, char **argv)
                    r->peak * 1e-6, 100 * r->peak_eps, r->s1[0] * 1e-6, r->p[0] * 1e-6, r->s1[1] * 1e-6, r->p[1] * 1e-6,
                    r->dip, 100 * e[0], e[1], 100 * e[2], 100 * e[3], 100 * e[4], 100 * e[5], e[6], 100 * worst);
             fprintf(csv, "%s,%s,%d,%d,%s,%.2f,%.2f,%.3f,%d,%.4g,%lld,%lld,%.6g,%.6g,%.6g,%.6g,%.6g,%.6g,%.4g,%.4g,%.4g,%.4g,"
-                         "%.4g,%.4g,%.4g,%.4g,%.4g\n",
+                         "%.4g,%.4g,%.4g,%.4g,%.4g,%.4g\n",
                     set[k].knob, set[k].label, k == ref, r->discs, mesh, r->wall, r->cpu, r->dem_share, r->unconverged,
                     r->mean_res, r->shortcut, r->left, r->peak, r->peak_eps, r->s1[0], r->p[0], r->s1[1], r->p[1], r->dip,
-                    e[0], e[1], e[2], e[3], e[4], e[5], e[6], worst);
+                    e[0], e[1], e[2], e[3], e[4], e[5], e[6], worst, r->failed ? r->stop_eps : NAN);
             fflush(csv);
         }
         fflush(stdout);
@@ -219,13 +251,17 @@ int main(int argc, char **argv)
         char script[16384];
         snprintf(script, sizeof script,
                  "set terminal pngcairo size 900,600\nset output '%s/pareto.png'\nset datafile separator ','\n"
-                 "set logscale xy\nset xlabel 'wall time of the scene (s)'\nset ylabel 'error against the reference (%%)'\n"
-                 "set title 'speed against accuracy (undrained 40 MPa, %.1f %% axial strain)'\nset key outside right\n"
-                 "set grid\nplot for [g in 'discs tol shortcut steps tangent mesh short'] '%s/trade.csv' "
-                 "using (strcol(1) eq g && $3 == 0 ? $6 : 1/0):(100*$27) with points pt 7 ps 1.5 title g, "
-                 "'%s/trade.csv' using ($3 == 1 ? 1/0 : $6):(100*$27):2 with labels offset 0,1 "
-                 "font ',8' notitle\n",
-                 out, 100 * final_strain, out, out);
+                 "set logscale xy\nset xlabel 'wall time of the scene (s)'\n"
+                 "set ylabel 'largest stress error against the reference (%%; 0 drawn at 0.1)'\nset yrange [0.05:200]\n"
+                 "set title 'speed against accuracy (undrained 40 MPa, %.1f %% axial strain; open: references)'\n"
+                 "set key outside right\nset grid\nf(e) = e > 1e-3 ? 100 * e : 0.1\n"
+                 "groups = 'discs tol noise shortcut steps tangent mesh short'\nfile = '%s/trade.csv'\n"
+                 "plot for [i = 1:words(groups)] file using (strcol(1) eq word(groups, i) && $3 == 0 ? $6 : 1/0):(f($27)) "
+                 "with points pt 7 ps 1.5 lc i title word(groups, i), "
+                 "for [i = 1:words(groups)] file using (strcol(1) eq word(groups, i) && $3 == 1 ? $6 : 1/0):(f($27)) "
+                 "with points pt 6 ps 2 lc i notitle, "
+                 "file using 6:(f($27)):2 with labels offset 0,1 font ',8' noenhanced notitle\n",
+                 out, 100 * final_strain, out);
         snprintf(path, sizeof path, "%s/pareto.gp", out);
         FILE *gp = fopen(path, "w");
         if (gp) {
