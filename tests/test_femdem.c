@@ -44,6 +44,15 @@ static void fdt_scene(femdem_scene *sc, const char *cell)
     sc->checkpoint_every = 0;
 }
 
+/* One undrained load step of 1e-4 on the uniform (no weak points) 2x3 scene. */
+static void fdt_undrained_step(femdem_scene *sc, const char *cell)
+{
+    fdt_scene(sc, cell);
+    sc->condition = FEMDEM_UNDRAINED;
+    sc->weak_points = 0;
+    sc->final_strain = 1e-4;
+}
+
 static int test_femdem_dry_has_no_pressure(void)
 {
     const char *cell = fdt_cell_file();
@@ -265,10 +274,7 @@ static int test_femdem_undrained_pressure(void)
     const char *cell = fdt_cell_file();
     CHECK(cell != NULL);
     femdem_scene sc;
-    fdt_scene(&sc, cell);
-    sc.condition = FEMDEM_UNDRAINED;
-    sc.weak_points = 0;
-    sc.final_strain = 1e-4;
+    fdt_undrained_step(&sc, cell);
     sc.tol_force = 1e-8;
     sc.tol_flow = 1e-10;
     sc.max_iterations = 60;
@@ -572,10 +578,7 @@ static int test_femdem_nonfinite_inputs(void)
     const char *cell = fdt_cell_file();
     CHECK(cell != NULL);
     femdem_scene sc;
-    fdt_scene(&sc, cell);
-    sc.condition = FEMDEM_UNDRAINED;
-    sc.weak_points = 0;
-    sc.final_strain = 1e-4;
+    fdt_undrained_step(&sc, cell);
     sc.fluid_bulk_modulus = INFINITY;
     femdem_sim sim;
     femdem_error err;
@@ -691,8 +694,8 @@ static int test_femdem_fd_tangent(void)
     double r = 0.25e-3;
     rve_cell proto = { 0 };
     CHECK(!rvet_lattice(&proto, &p, 8, 8, r));
-    double kn = p.contact_modulus * r, ks = p.stiffness_ratio * kn, t = p.thickness;
-    double lam = sqrt(3.0) / 4 * (kn - ks) / t, mu = sqrt(3.0) / 4 * (kn + ks) / t;
+    double lam, mu;
+    rvet_lattice_moduli(&p, r, &lam, &mu);
     femdem_rve_options o;
     femdem_rve_options_default(&o);
     o.tangent = FEMDEM_TANGENT_FD;

@@ -59,6 +59,30 @@ static int rvet_lattice(rve_cell *c, const rve_params *p, int nx, int ny, double
     return st != RVE_OK;
 }
 
+/* Closed-form Lame moduli of the bonded hexagonal lattice of discs of radius r. */
+static void rvet_lattice_moduli(const rve_params *p, double r, double *lam, double *mu)
+{
+    double kn = p->contact_modulus * r, ks = p->stiffness_ratio * kn, t = p->thickness;
+    *lam = sqrt(3.0) / 4 * (kn - ks) / t;
+    *mu = sqrt(3.0) / 4 * (kn + ks) / t;
+}
+
+/* One DEM step of the affine strain eps on a stress-free lattice: the cell's stress in s,
+   the closed form in want. */
+static int rvet_lattice_strain(rve_cell *c, const rve_params *p, double r, const double eps[4], double s[4],
+                               double want[4])
+{
+    if (rve_cell_deform(c, eps, 1, NULL) != RVE_OK) return 1;
+    double lam, mu, tr = eps[0] + eps[3];
+    rvet_lattice_moduli(p, r, &lam, &mu);
+    rve_cell_stress(c, s);
+    want[0] = lam * tr + 2 * mu * eps[0];
+    want[1] = 2 * mu * eps[1];
+    want[2] = 2 * mu * eps[2];
+    want[3] = lam * tr + 2 * mu * eps[3];
+    return 0;
+}
+
 /* A small prepared packing (the paper's recipe at reduced size). */
 static int rvet_small_cell(rve_cell *c, uint64_t seed, int n_particles, double confinement)
 {
@@ -379,13 +403,11 @@ static int test_rve_lattice_stress(void)
     rve_cell c = { 0 };
     double eps[4] = { 3e-7, 1e-7, 1e-7, -2e-7 };
     CHECK(!rvet_lattice(&c, &p, 8, 8, r));
-    CHECK(rve_cell_deform(&c, eps, 1, NULL) == RVE_OK);
-    double kn = p.contact_modulus * r, ks = p.stiffness_ratio * kn, t = p.thickness;
-    double lam = sqrt(3.0) / 4 * (kn - ks) / t, mu = sqrt(3.0) / 4 * (kn + ks) / t;
-    double tr = eps[0] + eps[3], s[4];
-    rve_cell_stress(&c, s);
-    double want[4] = { lam * tr + 2 * mu * eps[0], 2 * mu * eps[1], 2 * mu * eps[2], lam * tr + 2 * mu * eps[3] };
+    double s[4], want[4], lam, mu;
+    CHECK(rvet_lattice_strain(&c, &p, r, eps, s, want) == 0);
     for (int a = 0; a < 4; a++) CHECK_NEAR(s[a], want[a], 1e-5 * fabs(want[0]));
+    rvet_lattice_moduli(&p, r, &lam, &mu);
+    double kn = p.contact_modulus * r, ks = p.stiffness_ratio * kn;
     double nu = lam / (lam + 2 * mu);
     NOTE("sigma = %.6g %.6g %.6g Pa, closed form %.6g %.6g %.6g Pa; nu = %.4f = (kn-ks)/(3kn+ks) = %.4f",
          s[0], s[1], s[3], want[0], want[1], want[3], nu, (kn - ks) / (3 * kn + ks));
@@ -1033,13 +1055,8 @@ static int test_rve_size_extremes(void)
     double r = 0.25e-3;
     CHECK(!rvet_lattice(&c, &p, 50, 100, r));
     CHECK(c.s.n == 5000);
-    double eps[4] = { 3e-7, 1e-7, 1e-7, -2e-7 };
-    CHECK(rve_cell_deform(&c, eps, 1, NULL) == RVE_OK);
-    double kn = p.contact_modulus * r, ks = p.stiffness_ratio * kn, t = p.thickness;
-    double lam = sqrt(3.0) / 4 * (kn - ks) / t, mu = sqrt(3.0) / 4 * (kn + ks) / t;
-    double tr = eps[0] + eps[3], s[4];
-    rve_cell_stress(&c, s);
-    double want[4] = { lam * tr + 2 * mu * eps[0], 2 * mu * eps[1], 2 * mu * eps[2], lam * tr + 2 * mu * eps[3] };
+    double eps[4] = { 3e-7, 1e-7, 1e-7, -2e-7 }, s[4], want[4], t = p.thickness;
+    CHECK(rvet_lattice_strain(&c, &p, r, eps, s, want) == 0);
     for (int a = 0; a < 4; a++) CHECK_NEAR(s[a], want[a], 1e-5 * fabs(want[0]));
     /* 200 more steps of a growing affine strain: no resultant builds up on any disc */
     double d2[4] = { 1e-5, 0, 0, -1e-5 };
