@@ -1377,6 +1377,13 @@ RVE_API rve_status rve_cell_init_discs(rve_cell *cell, const rve_params *p, cons
     memset(&t, 0, sizeof t);
     if ((st = rve__alloc(&t, n, 8 * n + 64 + n_contacts, err))) return st;
     st = rve__setup(&t, p, h, n, x, y, r, n_contacts, ci, cj, bonded, tan(p->friction), err);
+    /* discs on top of each other give no contact normal: refused, not a NaN stress later */
+    if (!st && t.s.max_overlap > 0)
+        st = rve__fail(err, RVE_ERR_BAD_ARG, "discs overlap by %.3g of r1 + r2, beyond params.overlap_limit = %.3g (coincident or misplaced discs)", rve__max_overlap(&t), p->overlap_limit);
+    if (!st) {
+        rve_error ve;
+        if (rve_cell_validate(&t, &ve)) st = rve__fail(err, RVE_ERR_BAD_ARG, "discs: %s", ve.message);
+    }
     if (st) { rve_cell_free(&t); return st; }
     rve__commit(cell, &t);
     return RVE_OK;

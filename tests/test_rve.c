@@ -886,6 +886,21 @@ static int test_rve_bad_input(void)
     CHECK(rve_cell_init_discs(&c, &p, hs, 1, xs, xs, rs, 0, NULL, NULL, NULL, &e) == RVE_ERR_BAD_ARG);
     NOTE("%s", e.message);
     RVET_UNCHANGED();
+    /* two discs on the same spot (no contact normal), directly and from an exchange file */
+    double xc[2] = { 2e-3, 2e-3 }, rc[2] = { 1e-4, 1e-4 };
+    CHECK(rve_cell_init_discs(&c, &p, h, 2, xc, xc, rc, 0, NULL, NULL, NULL, &e) == RVE_ERR_BAD_ARG);
+    NOTE("%s", e.message);
+    CHECK(strstr(e.message, "overlap") != NULL);
+    RVET_UNCHANGED();
+    const char *cpath = "build/test_rve_coincident.txt";
+    FILE *cf = fopen(cpath, "w");
+    CHECK(cf);
+    fprintf(cf, "cell 69 0 0 2.9e7\nthickness 2\ndiscs 2\n0 0 3\n0 0 3\n");
+    fclose(cf);
+    CHECK(rve_cell_import(&c, &p, cpath, 0, &e) != RVE_OK);
+    NOTE("%s", e.message);
+    remove(cpath);
+    RVET_UNCHANGED();
     /* an exchange file with a contact to a disc that does not exist */
     const char *xpath = "build/test_rve_bad_exchange.txt";
     FILE *xf = fopen(xpath, "w");
