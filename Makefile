@@ -2,7 +2,7 @@
 CC       ?= cc
 CFLAGS   ?= -O2
 CFLAGS   += -std=c11 -Wall -Wextra -ffp-contract=off -fopenmp
-SANFLAGS  = -O1 -g -fno-omit-frame-pointer -fsanitize=address,undefined -fno-sanitize-recover=undefined
+SANFLAGS  = -O1 -g -fno-omit-frame-pointer -fsanitize=address,undefined,float-cast-overflow -fno-sanitize-recover=undefined,float-cast-overflow
 LDLIBS    = -llapacke -lm
 HEADERS   = rve.h up_fem.h femdem.h
 

@@ -680,7 +680,8 @@ static rve_status rve__rebuild(rve_cell *c, rve_error *err)
         sx[i] = s1; sy[i] = s2;
     }
     int m = 0;
-    int nb1 = (int)(w1 / cut), nb2 = (int)(w2 / cut);
+    /* capped before the conversion: a huge cell would overflow int */
+    int nb1 = (int)fmin(w1 / cut, (double)c->bin_cap), nb2 = (int)fmin(w2 / cut, (double)c->bin_cap);
     while ((long)nb1 * nb2 > c->bin_cap) { if (nb1 > nb2) nb1--; else nb2--; }
     if (nb1 >= 3 && nb2 >= 3) {
         int nbin = nb1 * nb2;

@@ -901,6 +901,14 @@ static int test_rve_bad_input(void)
     NOTE("%s", e.message);
     remove(cpath);
     RVET_UNCHANGED();
+    /* an absurdly tall cell (2e96 m): its neighbour grid is capped, no integer overflow */
+    {
+        rve_cell tall = { 0 };
+        double ht[4] = { 69, 0, 0, 2e96 }, xt[1] = { 0 }, yt[1] = { 0.7 }, rt[1] = { 3 };
+        CHECK(rve_cell_init_discs(&tall, &p, ht, 1, xt, yt, rt, 0, NULL, NULL, NULL, &e) == RVE_OK);
+        CHECK(rve_cell_validate(&tall, &e) == RVE_OK);
+        rve_cell_free(&tall);
+    }
     /* an exchange file with a contact to a disc that does not exist */
     const char *xpath = "build/test_rve_bad_exchange.txt";
     FILE *xf = fopen(xpath, "w");
