@@ -101,8 +101,8 @@ typedef struct femdem_rve_options {
     double damping;           /* local damping of every cell, [0, 1); < 0 = keep the
                                  cell's own (default -1) */
     int tangent;              /* FEMDEM_TANGENT_CONTACT (default), _SECANT or _FD */
-    double fd_step;           /* perturbation of each dH component for FEMDEM_TANGENT_FD and
-                                 the elastic shortcut's tangent; default 1e-5 */
+    double fd_step;           /* perturbation of each dH component for FEMDEM_TANGENT_FD;
+                                 default 1e-5 */
     int elastic_shortcut;     /* 1: a cell that is still elastic answers Newton's trials from
                                  its path secant and runs DEM once per step (see below);
                                  default 0 */
@@ -157,7 +157,7 @@ typedef struct femdem_cells {
     double *last_stress;      /* per point: stress of the last trial (4 each) */
     double *secant;           /* per point: the secant tangent (16 each) */
     /* finite differences and the elastic shortcut */
-    rve_cell *scratch;        /* one work cell per thread (n_scratch), or NULL */
+    rve_cell *scratch;        /* FEMDEM_TANGENT_FD: one work cell per thread (n_scratch), else NULL */
     int n_scratch;
     int *ran;                 /* per point: 1 when the last trial ran DEM, 2 when it was still
                                  (no time, no deformation: nothing to commit) */
@@ -457,6 +457,17 @@ static int femdem__max_threads(void)
 #endif
 }
 
+/* The work cells sized like the committed ones, so that the trials allocate nothing. */
+static femdem_status femdem__fill_scratch(femdem_cells *fc, femdem_error *err)
+{
+    for (int k = 0; k < fc->n_scratch; k++) {
+        rve_error re;
+        if (rve_cell_copy(&fc->scratch[k], fc->committed[0], &re))
+            return femdem__fail(err, FEMDEM_ERR_NO_MEMORY, "work cell %d: %s", k, re.message);
+    }
+    return FEMDEM_OK;
+}
+
 /* The arrays of n_points cells (the cells themselves still empty). */
 static femdem_status femdem__cells_alloc(femdem_cells *t, int n_points, const femdem_rve_options *opt, femdem_error *err)
 {
@@ -471,7 +482,7 @@ static femdem_status femdem__cells_alloc(femdem_cells *t, int n_points, const fe
     t->message = (char (*)[256])calloc(np, 256);
     t->dem_steps = (long long *)calloc(np, sizeof(long long));
     t->last_dH = (double *)calloc(48 * np, sizeof(double));
-    if (opt->tangent == FEMDEM_TANGENT_FD || opt->elastic_shortcut) {
+    if (opt->tangent == FEMDEM_TANGENT_FD) {
         t->n_scratch = femdem__max_threads();
         t->scratch = (rve_cell *)calloc((size_t)t->n_scratch, sizeof(rve_cell));
     }
@@ -523,12 +534,9 @@ FEMDEM_API femdem_status femdem_cells_init(femdem_cells *fc, int n_points, const
                                 "cell of Gauss point %d: %s", g, re.message);
         }
     }
-    for (int k = 0; k < t.n_scratch; k++) {
-        rve_error re;
-        if (rve_cell_copy(&t.scratch[k], t.committed[0], &re)) {
-            femdem_cells_free(&t);
-            return femdem__fail(err, FEMDEM_ERR_NO_MEMORY, "work cell %d: %s", k, re.message);
-        }
+    if ((fs = femdem__fill_scratch(&t, err))) {
+        femdem_cells_free(&t);
+        return fs;
     }
     *fc = t;
     return FEMDEM_OK;
@@ -732,10 +740,11 @@ static rve_status femdem__shortcut_commit(femdem_cells *fc, int g, rve_error *re
             return RVE_OK;
         }
         femdem__carry(fc, g, dH, pred, NULL);
+        int steps = femdem_rve_steps(opt, P);
         rve_status st = rve_cell_copy(t, c, re);
-        if (!st) st = femdem__run_cell(t, P, femdem_rve_steps(opt, P), opt, re);
+        if (!st) st = femdem__run_cell(t, P, steps, opt, re);
         if (st) return st;
-        counts[3] += femdem_rve_steps(opt, P) + opt->relax_steps;
+        counts[3] += steps + opt->relax_steps;
         fc->ran[g] = 1;
     } else if (el == 2) {
         for (int i = 0; i < 4; i++) {
@@ -1763,11 +1772,7 @@ static femdem_status femdem__restore_checkpoint(femdem_sim *s, const char *path,
         else if (rve_cell_restore(fc->committed[g], buf, (size_t)gs, &re) || rve_cell_copy(fc->trial[g], fc->committed[g], &re))
             fs = femdem__fail(err, FEMDEM_ERR_BAD_FILE, "'%s': cell %d: %s", path, g, re.message);
     }
-    for (int k = 0; k < fc->n_scratch && !fs; k++) {
-        rve_error re;
-        if (rve_cell_copy(&fc->scratch[k], fc->committed[0], &re))
-            fs = femdem__fail(err, FEMDEM_ERR_NO_MEMORY, "work cell %d: %s", k, re.message);
-    }
+    if (!fs) fs = femdem__fill_scratch(fc, err);
     uint64_t want = h, got_h;
     if (!fs && (fread(&got_h, sizeof got_h, 1, f) != 1 || got_h != want))
         fs = femdem__fail(err, FEMDEM_ERR_BAD_FILE, "'%s': checksum mismatch (damaged)", path);

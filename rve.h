@@ -72,9 +72,10 @@
      large discs and of the rattlers (no contact); isotropic confinement to
      params.confinement; reference state set. The geometry up to the removal is built at
      a fixed 10 mm thickness so that a seed gives the same packing whatever t is.
-     Default (seed 6, 800 + 16 discs; the large ones are 2 % of the standard ones at any size): 744 discs, porosity 0.326 at 40 MPa, coordination
-     3.71, about 2.5 s. With t = 6.71 mm its unconfined compression gives E = 11.0 GPa
-     (Table 2: 11.0) and UCS = 39.9 MPa (Table 2: 24.9). UCS is a prediction, not tuned:
+     Default (seed 6, 800 + 16 discs; the large ones are 2 % of the standard ones at any
+     size): 744 discs, porosity 0.326 at 40 MPa, coordination 3.71, about 2.5 s. With
+     t = 6.71 mm its unconfined compression gives E = 11.0 GPa (Table 2: 11.0) and
+     UCS = 39.9 MPa (Table 2: 24.9). UCS is a prediction, not tuned:
      a bond fails at a contact strain near c / (2 E_c) = 3.6e-3, which fixes
      UCS / E near 3.6e-3 whatever t is; the paper's 2.3e-3 must come from a detail it
      does not state. Seeds scatter: E t over seeds 1-14 spans about 4.4e7-9.5e7 N/m,

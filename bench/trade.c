@@ -69,7 +69,7 @@ static const setting short_settings[] = {
 
 typedef struct result {
     double wall, cpu;
-    int discs, steps, unconverged;
+    int discs, unconverged;
     double mean_res, dem_share;
     double peak, peak_eps, s1[2], p[2], dip;
     long long shortcut, left;
@@ -134,7 +134,6 @@ static int run_one(const setting *st, double final_strain, result *r)
     r->wall = wall_now() - w0;
     r->cpu = cpu_now() - c0;
     r->discs = sim.cells.committed[0]->s.n;
-    r->steps = sim.step;
     r->unconverged = 0;
     r->mean_res = 0;
     double dem = 0;
@@ -143,7 +142,6 @@ static int run_one(const setting *st, double final_strain, result *r)
         r->mean_res += sim.records[k].res_force / sim.step;
         dem += sim.records[k].time_dem;
     }
-    if (sim.step == 0) r->mean_res = 0;
     r->dem_share = dem / r->wall;
     int pk = femdem_sim_peak_step(&sim);
     r->peak = sim.records[pk].sigma1_eff;

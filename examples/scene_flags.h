@@ -58,7 +58,7 @@ static inline int scene_parse(int argc, char **argv, args *a, const char *usage)
         { "--damping", EX_DOUBLE, &sc->rve.damping, "local damping of the cells (< 0: the cell's own)", -1, 0.999 },
         { "--tangent", EX_STRING, &a->tangent, "cell tangent: contact | secant | fd", 0, 0 },
         { "--fd-step", EX_DOUBLE, &sc->rve.fd_step, "finite-difference perturbation of dH", 1e-12, 0.009 },
-        { "--elastic-shortcut", EX_INT, &sc->rve.elastic_shortcut, "1 = elastic cells answer from a measured tangent", 0, 1 },
+        { "--elastic-shortcut", EX_INT, &sc->rve.elastic_shortcut, "1 = elastic cells answer Newton from their path secant", 0, 1 },
         { "--elastic-strain", EX_DOUBLE, &sc->rve.elastic_strain, "largest dH carried by the tangent before a DEM check", 0, 0.09 },
         { "--elastic-tol", EX_DOUBLE, &sc->rve.elastic_tol, "allowed mismatch of the check (fraction of the stress change)", 1e-12, 1e3 },
         { "--tol", EX_DOUBLE, &sc->tol_force, "relative force residual tolerance", 1e-16, 1 },
