@@ -131,14 +131,36 @@ typedef struct femdem_error {
    response: for each of the four components of dH the committed cell is run again with
    that component raised by fd_step (the same DEM steps), so the tangent is the relaxed,
    damage-aware slope of the actual increment; it costs four more DEM runs per
-   evaluation. */
+   evaluation. RELAXED (quasi-static cells only, the default): the cell's relaxed tangent
+   (rve_cell_tangent_relaxed: the contact stiffness condensed over the discs' own motions,
+   about 3000 DEM steps' work), computed once for the packing and again for a cell only
+   when tangent_refresh more of its bonds have broken; between those, every first trial
+   of a step corrects it (rank one) so that it maps that trial's increment onto the
+   stress change the settled cell gave, as long as no bond broke in it. */
 typedef enum femdem_tangent {
     FEMDEM_TANGENT_CONTACT = 0,
     FEMDEM_TANGENT_SECANT = 1,
-    FEMDEM_TANGENT_FD = 2
+    FEMDEM_TANGENT_FD = 2,
+    FEMDEM_TANGENT_RELAXED = 3
 } femdem_tangent;
 
 /* DEM work per evaluation of a cell.
+
+   Quasi-static cells (quasi_static = true, the default). A trial deforms the cell by its
+   increment (strain_per_step per DEM step) and then lets it settle at fixed shape until
+   its stress is at rest: every component moved by at most settle_tol x the stress scale
+   (the largest |stress| component of the committed cells, at least 1 kPa) over the last
+   settle_window DEM steps, or settle_max steps were spent; such a point is reported as
+   still settling and Newton does not converge on it. The answer is then the cell's
+   equilibrium for that increment, whatever the number of DEM steps it was spread over.
+   The first trial of each try of a step starts from the committed cell; later trials go
+   on from the previous trial's settled state by the difference of the increments (warm
+   start), and a trial whose increment moved by at most reuse_strain since the last
+   settled answer reuses that answer. Before the cells are copied, the packing itself is
+   brought to rest (at most 10 settle_max steps). The reference rule
+   (femdem_rve_options_reference) is the reference implementation's: no settling, 1e-5
+   per DEM step, the contact tangent; its answers are partly dynamic and depend on the
+   DEM steps per increment.
 
    The elastic shortcut (elastic_shortcut = true). Without it every Newton iteration runs
    DEM in every cell. With it, a cell whose step broke no bond gets a path secant: the
@@ -154,16 +176,29 @@ typedef enum femdem_tangent {
    committed stress of a carried step is the prediction, off the DEM answer by at most
    elastic_tol of its change; the next step starts from DEM. */
 typedef struct femdem_rve_options {
+    bool quasi_static;        /* cells answer at rest (see above); default true */
+    int settle_window;        /* DEM steps per rest check, >= 1; default 50 */
+    double settle_tol;        /* rest: stress moved by at most this fraction of the stress
+                                 scale over a window, > 0; default 1e-4 */
+    int settle_max;           /* DEM steps of settling per answer before the point is
+                                 reported as still settling, >= settle_window; default 5000 */
+    double reuse_strain;      /* a trial whose increment moved by at most this (max |dH_ij|)
+                                 since the cell's last settled answer reuses it, >= 0;
+                                 default 1e-6 */
+    int tangent_refresh;      /* FEMDEM_TANGENT_RELAXED: new relaxed tangent of a cell after
+                                 this many more broken bonds, >= 1; default 10 */
     double strain_per_step;   /* largest |dH_ij| per DEM step; steps = max(min_steps,
-                                 round(max|dH| / strain_per_step)); default 1e-5 (the
-                                 reference implementation's rule) */
+                                 round(max|dH| / strain_per_step)); default 2.5e-6 (1e-5,
+                                 the reference implementation's rule, in the reference
+                                 options) */
     int min_steps;            /* default 2 */
     int max_steps;            /* cap per evaluation, default 1000000 */
     int relax_steps;          /* extra DEM steps at fixed cell shape after the increment
                                  (relaxation towards equilibrium), default 0 */
     double damping;           /* local damping of every cell, [0, 1); < 0 = keep the
                                  cell's own (default -1) */
-    femdem_tangent tangent;   /* default FEMDEM_TANGENT_CONTACT */
+    femdem_tangent tangent;   /* default FEMDEM_TANGENT_RELAXED (reference: _CONTACT); _SECANT
+                                 and _FD need quasi_static = false, _RELAXED needs it true */
     double fd_step;           /* perturbation of each dH component for FEMDEM_TANGENT_FD;
                                  default 1e-5 */
     bool elastic_shortcut;    /* a cell that is still elastic answers Newton's trials from
@@ -207,10 +242,29 @@ typedef struct femdem_cells {
     long long n_shortcut;     /* point-steps answered by the shortcut (DEM once, at commit) */
     long long n_checks;       /* checks at commit that kept a cell on the shortcut */
     long long n_left;         /* checks that took a cell off it */
+    /* quasi-static cells (NULL arrays otherwise) */
+    double qs_scale;          /* Pa, the stress scale of settle_tol */
+    double *qs_D, *qs_Dc;     /* per point: tangent (16), this try's and the committed one */
+    int *qs_tangent_at, *qs_tangent_at_c; /* broken bonds at the last relaxed tangent */
+    double *qs_H;             /* per point: the increment the trial cell stands at (4) */
+    double *qs_s;             /* per point: its settled stress (4) and porosity (1) */
+    int *qs_state;            /* per point: 0 = nothing run in this try, 1 = the trial cell
+                                 holds this try's answer, 2 = still (answer = committed) */
+    int *qs_moving;           /* per point: 1 when the last answer hit settle_max */
+    long long (*qs_count)[5]; /* per point, last trial: deform steps, settle steps, answers,
+                                 reuses, relaxed tangents */
+    long long n_answers;      /* settled answers (DEM runs) since the start */
+    long long n_reused;       /* trials that reused an answer */
+    long long n_settle_steps; /* DEM steps spent settling */
+    long long n_capped;       /* answers that hit settle_max */
+    long long n_relaxed;      /* relaxed tangents computed after the packing's */
 } femdem_cells;
 
 FEMDEM_API const char *femdem_status_name(femdem_status code);
 FEMDEM_API void femdem_rve_options_default(femdem_rve_options *opt);
+/* The reference implementation's rule: dynamic cells (no settling), 1e-5 per DEM step,
+   the contact tangent. */
+FEMDEM_API void femdem_rve_options_reference(femdem_rve_options *opt);
 /* DEM steps the options give for an increment. */
 FEMDEM_API int femdem_rve_steps(const femdem_rve_options *opt, const double dH[4]);
 
@@ -283,11 +337,12 @@ typedef struct femdem_scene {
     double tol_force;         /* relative force residual (against the largest force term,
                                  i.e. the confinement scale); default 1e-3 */
     double tol_flow;          /* relative flow residual; default 1e-5 */
-    int max_iterations;       /* Newton iterations per try; default 10 */
+    int max_iterations;       /* Newton iterations per try; default 60 (10 in the reference
+                                 rule, femdem_scene_reference_rule) */
     int max_cuts;             /* step halvings; default 0: halving does not help where
                                  single bond breaks make the response discontinuous */
     upfem_relaxation relaxation; /* Newton corrections: UPFEM_RELAX_NONE or UPFEM_RELAX_AITKEN
-                                 (default Aitken; see up_fem.h) */
+                                 (default none; Aitken in the reference rule; see up_fem.h) */
     bool accept_unconverged;  /* a sub-step still unconverged after max_cuts halvings is
                                  committed at its best iterate and recorded (converged = 0
                                  in global.csv, its residual in steps.csv); false: the run
@@ -321,6 +376,11 @@ typedef struct femdem_record {
     double res_force, res_flow;
     int cuts;
     double time_dem, time_assembly, time_solve;
+    /* the cells' work since the start (steps.csv shows each step's share): DEM steps,
+       of them settling, settled answers, reused answers, relaxed tangents; and the
+       points still settling at the step's last iteration */
+    long long dem_steps, settle_steps, dem_answers, reused, relaxed_tangents;
+    int unsettled;
     double dip_active;        /* deg, orientation of the band active in this step (top 10 %
                                  of the eps_q increment), from horizontal, signed */
     double dip_total;         /* deg, the same for the accumulated eps_q */
@@ -371,6 +431,9 @@ typedef struct femdem_point_measures {
 #define FEMDEM_PROGRESS_SECONDS 5.0
 
 FEMDEM_API void femdem_scene_default(femdem_scene *sc);
+/* The reference implementation's rule on a scene: femdem_rve_options_reference, 10
+   Newton iterations, Aitken relaxation. */
+FEMDEM_API void femdem_scene_reference_rule(femdem_scene *sc);
 FEMDEM_API femdem_status femdem_scene_check(const femdem_scene *sc, femdem_error *err);
 /* Builds, in *sim, the mesh, the model, the boundary conditions and the cells from the
    scene (copied): the packing is scene->packing, or loaded from scene->cell_file, or
@@ -502,8 +565,15 @@ FEMDEM_API const char *femdem_status_name(femdem_status code)
     return names[code];
 }
 
-FEMDEM_API void femdem_rve_options_default(femdem_rve_options *opt)
+FEMDEM_API void femdem_rve_options_reference(femdem_rve_options *opt)
 {
+    memset(opt, 0, sizeof *opt);
+    opt->quasi_static = false;
+    opt->settle_window = 50;
+    opt->settle_tol = 1e-4;
+    opt->settle_max = 5000;
+    opt->reuse_strain = 1e-6;
+    opt->tangent_refresh = 10;
     opt->strain_per_step = 1e-5;
     opt->min_steps = 2;
     opt->max_steps = 1000000;
@@ -514,6 +584,14 @@ FEMDEM_API void femdem_rve_options_default(femdem_rve_options *opt)
     opt->elastic_shortcut = false;
     opt->elastic_strain = 0;
     opt->elastic_tol = 0.05;
+}
+
+FEMDEM_API void femdem_rve_options_default(femdem_rve_options *opt)
+{
+    femdem_rve_options_reference(opt);
+    opt->quasi_static = true;
+    opt->strain_per_step = 2.5e-6;
+    opt->tangent = FEMDEM_TANGENT_RELAXED;
 }
 
 FEMDEM_API int femdem_rve_steps(const femdem_rve_options *opt, const double dH[4])
@@ -537,8 +615,29 @@ static femdem_status femdem__check_options(const femdem_rve_options *o, femdem_e
     if (o->relax_steps < 0) return femdem__fail(err, FEMDEM_ERR_BAD_ARG, "rve.relax_steps = %d: must be >= 0", o->relax_steps);
     if (!(isfinite(o->damping) && o->damping < 1))
         return femdem__fail(err, FEMDEM_ERR_BAD_ARG, "rve.damping = %g: must be < 1 (negative keeps the cell's)", o->damping);
-    if (o->tangent != FEMDEM_TANGENT_CONTACT && o->tangent != FEMDEM_TANGENT_SECANT && o->tangent != FEMDEM_TANGENT_FD)
-        return femdem__fail(err, FEMDEM_ERR_BAD_ARG, "rve.tangent = %d: FEMDEM_TANGENT_CONTACT, _SECANT or _FD", (int)o->tangent);
+    if (o->tangent != FEMDEM_TANGENT_CONTACT && o->tangent != FEMDEM_TANGENT_SECANT && o->tangent != FEMDEM_TANGENT_FD &&
+        o->tangent != FEMDEM_TANGENT_RELAXED)
+        return femdem__fail(err, FEMDEM_ERR_BAD_ARG, "rve.tangent = %d: FEMDEM_TANGENT_CONTACT, _SECANT, _FD or _RELAXED",
+                            (int)o->tangent);
+    if (o->quasi_static && (o->tangent == FEMDEM_TANGENT_SECANT || o->tangent == FEMDEM_TANGENT_FD))
+        return femdem__fail(err, FEMDEM_ERR_BAD_ARG, "rve.tangent = %s needs rve.quasi_static = false",
+                            o->tangent == FEMDEM_TANGENT_FD ? "FEMDEM_TANGENT_FD" : "FEMDEM_TANGENT_SECANT");
+    if (!o->quasi_static && o->tangent == FEMDEM_TANGENT_RELAXED)
+        return femdem__fail(err, FEMDEM_ERR_BAD_ARG, "rve.tangent = FEMDEM_TANGENT_RELAXED needs rve.quasi_static = true");
+    if (o->quasi_static && o->relax_steps > 0)
+        return femdem__fail(err, FEMDEM_ERR_BAD_ARG, "rve.relax_steps = %d needs rve.quasi_static = false (quasi-static "
+                            "cells settle instead)", o->relax_steps);
+    if (o->quasi_static && o->elastic_shortcut)
+        return femdem__fail(err, FEMDEM_ERR_BAD_ARG, "rve.elastic_shortcut needs rve.quasi_static = false");
+    if (o->settle_window < 1 || o->settle_max < o->settle_window)
+        return femdem__fail(err, FEMDEM_ERR_BAD_ARG, "rve.settle_window = %d, settle_max = %d: need 1 <= window <= max",
+                            o->settle_window, o->settle_max);
+    if (!(isfinite(o->settle_tol) && o->settle_tol > 0 && o->settle_tol < 1))
+        return femdem__fail(err, FEMDEM_ERR_BAD_ARG, "rve.settle_tol = %g: must be in (0, 1)", o->settle_tol);
+    if (!(isfinite(o->reuse_strain) && o->reuse_strain >= 0 && o->reuse_strain < 0.01))
+        return femdem__fail(err, FEMDEM_ERR_BAD_ARG, "rve.reuse_strain = %g: must be in [0, 0.01)", o->reuse_strain);
+    if (o->tangent_refresh < 1)
+        return femdem__fail(err, FEMDEM_ERR_BAD_ARG, "rve.tangent_refresh = %d: must be >= 1", o->tangent_refresh);
     if (!(isfinite(o->fd_step) && o->fd_step > 0 && o->fd_step < 0.01))
         return femdem__fail(err, FEMDEM_ERR_BAD_ARG, "rve.fd_step = %g: must be in (0, 0.01)", o->fd_step);
     if (!(isfinite(o->elastic_strain) && o->elastic_strain >= 0 && o->elastic_strain < 0.1))
@@ -565,6 +664,9 @@ FEMDEM_API void femdem_cells_free(femdem_cells *fc)
     femdem__free(fc->message);
     femdem__free(fc->dem_steps);
     femdem__free(fc->last_dH);
+    femdem__free(fc->qs_D);
+    femdem__free(fc->qs_tangent_at);
+    femdem__free(fc->qs_count);
     memset(fc, 0, sizeof *fc);
 }
 
@@ -606,8 +708,13 @@ static femdem_status femdem__cells_alloc(femdem_cells *t, int n_points, const fe
         t->n_scratch = femdem__max_threads();
         t->scratch = (rve_cell *)femdem__calloc((size_t)t->n_scratch, sizeof(rve_cell));
     }
+    if (opt->quasi_static) {
+        t->qs_D = (double *)femdem__calloc(41 * np, sizeof(double));
+        t->qs_tangent_at = (int *)femdem__calloc(4 * np, sizeof(int));
+        t->qs_count = (long long (*)[5])femdem__calloc(np, sizeof *t->qs_count);
+    }
     if (!t->storage || !t->committed || !t->trial || !t->status || !t->message || !t->dem_steps || !t->last_dH ||
-        (t->n_scratch && !t->scratch)) {
+        (t->n_scratch && !t->scratch) || (opt->quasi_static && (!t->qs_D || !t->qs_tangent_at || !t->qs_count))) {
         femdem_cells_free(t);
         return femdem__fail(err, FEMDEM_ERR_NO_MEMORY, "cells for %d points", n_points);
     }
@@ -618,9 +725,81 @@ static femdem_status femdem__cells_alloc(femdem_cells *t, int n_points, const fe
     t->pending = t->last_dH + 24 * np;
     t->trial_dH = t->last_dH + 28 * np;
     t->elastic_D = t->last_dH + 32 * np;
+    if (opt->quasi_static) {
+        t->qs_Dc = t->qs_D + 16 * np;
+        t->qs_H = t->qs_D + 32 * np;
+        t->qs_s = t->qs_D + 36 * np;
+        t->qs_tangent_at_c = t->qs_tangent_at + np;
+        t->qs_state = t->qs_tangent_at + 2 * np;
+        t->qs_moving = t->qs_tangent_at + 3 * np;
+    }
     for (int g = 0; g < n_points; g++) {
         t->committed[g] = &t->storage[2 * g];
         t->trial[g] = &t->storage[2 * g + 1];
+    }
+    return FEMDEM_OK;
+}
+
+/* The stress scale of the rest check: the largest |stress| component of the committed
+   cells, at least 1 kPa. */
+static void femdem__qs_rescale(femdem_cells *fc)
+{
+    if (!fc->opt.quasi_static) return;
+    double scale = 1e3;
+    for (int g = 0; g < fc->n_points; g++) {
+        double s[4];
+        rve_cell_stress(fc->committed[g], s);
+        for (int i = 0; i < 4; i++) scale = fmax(scale, fabs(s[i]));
+    }
+    fc->qs_scale = scale;
+}
+
+static rve_settle femdem__qs_rule(const femdem_cells *fc, int max_steps)
+{
+    rve_settle rule = { fc->opt.settle_window, fc->opt.settle_tol * fc->qs_scale, max_steps };
+    return rule;
+}
+
+/* The tangent a quasi-static cell starts from: the relaxed one (the contact tangent if
+   the condensation fails), or the contact tangent when the options ask for it. */
+static bool femdem__qs_start_tangent(const femdem_rve_options *opt, const rve_cell *cell, double D[16])
+{
+    if (opt->tangent == FEMDEM_TANGENT_RELAXED) {
+        rve_error re;
+        bool ok = rve_cell_tangent_relaxed(cell, D, NULL, &re) == RVE_OK;
+        for (int k = 0; k < 16 && ok; k++) ok = isfinite(D[k]);
+        if (ok) return true;
+    }
+    rve_cell_tangent(cell, D);
+    return false;
+}
+
+/* Quasi-static cells: the prototype copied to base and brought to rest (at most 10
+   settle_max steps; a packing still moving then is used as it is, and its first trials
+   settle it further), every point's starting tangent and the stress scale. */
+static femdem_status femdem__qs_packing(femdem_cells *t, const rve_cell *prototype, rve_cell *base, femdem_error *err)
+{
+    rve_error re;
+    rve_status st = rve_cell_copy(base, prototype, &re);
+    if (!st && t->opt.damping >= 0) st = rve_cell_set_damping(base, t->opt.damping, &re);
+    if (st) return femdem__fail(err, st == RVE_ERR_NO_MEMORY ? FEMDEM_ERR_NO_MEMORY : FEMDEM_ERR_CELL, "packing: %s", re.message);
+    double s[4], scale = 1e3;
+    rve_cell_stress(base, s);
+    for (int i = 0; i < 4; i++) scale = fmax(scale, fabs(s[i]));
+    t->qs_scale = scale;
+    rve_settle rule = femdem__qs_rule(t, 10 * t->opt.settle_max);
+    int steps = 0;
+    bool settled = false;
+    if ((st = rve_cell_settle(base, &rule, &steps, &settled, &re)))
+        return femdem__fail(err, FEMDEM_ERR_CELL, "packing, brought to rest: %s", re.message);
+    t->total_dem_steps += steps;
+    t->n_settle_steps += steps;
+    double D[16];
+    femdem__qs_start_tangent(&t->opt, base, D);
+    int broken = rve_cell_broken_bonds(base);
+    for (int g = 0; g < t->n_points; g++) {
+        memcpy(t->qs_Dc + 16 * (size_t)g, D, sizeof D);
+        t->qs_tangent_at_c[g] = broken;
     }
     return FEMDEM_OK;
 }
@@ -642,9 +821,19 @@ FEMDEM_API femdem_status femdem_cells_init(femdem_cells *fc, int n_points, const
     femdem_cells t;
     fs = femdem__cells_alloc(&t, n_points, opt, err);
     if (fs) return fs;
+    const rve_cell *source = prototype;
+    if (opt->quasi_static) {
+        /* the packing at rest once, in the last trial cell (copied over below) */
+        if ((fs = femdem__qs_packing(&t, prototype, t.trial[n_points - 1], err))) {
+            femdem_cells_free(&t);
+            return fs;
+        }
+        source = t.trial[n_points - 1];
+    }
     for (int g = 0; g < n_points; g++) {
         rve_error re;
-        rve_status st = rve_cell_copy(t.committed[g], prototype, &re);
+        /* the trial cell of the last point is written last: the settled source until then */
+        rve_status st = rve_cell_copy(t.committed[g], source, &re);
         if (!st && cohesion_factor && cohesion_factor[g] != 1.0)
             st = rve_cell_scale_cohesion(t.committed[g], cohesion_factor[g], &re);
         if (!st && opt->damping >= 0) st = rve_cell_set_damping(t.committed[g], opt->damping, &re);
@@ -659,6 +848,7 @@ FEMDEM_API femdem_status femdem_cells_init(femdem_cells *fc, int n_points, const
         femdem_cells_free(&t);
         return fs;
     }
+    femdem__qs_rescale(&t);
     *fc = t;
     return FEMDEM_OK;
 }
@@ -827,6 +1017,145 @@ static void femdem__point_trial(femdem_cells *fc, int g, const double dH[4], dou
     femdem__trial_tangent(fc, g, dH, s, still, Dfd, D);
 }
 
+/* ---- quasi-static cells ---- */
+
+/* Point g's trial cell deformed by inc and brought to rest; the DEM steps, the answer and
+   whether it settled go to the point's counters. */
+static rve_status femdem__qs_run(femdem_cells *fc, int g, const double inc[4], rve_error *re)
+{
+    long long *count = fc->qs_count[g];
+    int steps = femdem_rve_steps(&fc->opt, inc);
+    rve_status st = rve_cell_deform(fc->trial[g], inc, steps, re);
+    count[0] += steps;
+    if (st) return st;
+    rve_settle rule = femdem__qs_rule(fc, fc->opt.settle_max);
+    int settle_steps = 0;
+    bool settled = false;
+    st = rve_cell_settle(fc->trial[g], &rule, &settle_steps, &settled, re);
+    count[1] += settle_steps;
+    count[2]++;
+    fc->qs_moving[g] = !settled;
+    return st;
+}
+
+/* Point g's tangent after a settled answer s to the increment dH (see FEMDEM_TANGENT_RELAXED). */
+static void femdem__qs_tangent(femdem_cells *fc, int g, const double dH[4], const double s[4], bool first)
+{
+    rve_cell *t = fc->trial[g], *c = fc->committed[g];
+    double *D = fc->qs_D + 16 * (size_t)g;
+    if (fc->opt.tangent != FEMDEM_TANGENT_RELAXED) {
+        rve_cell_tangent(t, D);
+        return;
+    }
+    int broken = rve_cell_broken_bonds(t);
+    if (broken - fc->qs_tangent_at[g] >= fc->opt.tangent_refresh) {
+        double Dn[16];
+        fc->qs_tangent_at[g] = broken;
+        if (femdem__qs_start_tangent(&fc->opt, t, Dn)) {
+            memcpy(D, Dn, sizeof Dn);
+            fc->qs_count[g][4]++;
+        }
+        return;
+    }
+    /* rank-one correction along the step's first increment, unless bonds broke in it
+       (a jump is no slope) or it is too small to be measured against the rest check */
+    double m = 0, hh = 0, sc[4];
+    for (int k = 0; k < 4; k++) {
+        m = fmax(m, fabs(dH[k]));
+        hh += dH[k] * dH[k];
+    }
+    if (!first || m < 1e-5 || broken != rve_cell_broken_bonds(c)) return;
+    rve_cell_stress(c, sc);
+    for (int i = 0; i < 4; i++) {
+        double r = s[i] - sc[i];
+        for (int k = 0; k < 4; k++) r -= D[4 * i + k] * dH[k];
+        for (int k = 0; k < 4; k++) D[4 * i + k] += r * dH[k] / hh;
+    }
+}
+
+/* One point's quasi-static trial (see femdem_rve_options). Writes only the point's slots. */
+static void femdem__qs_point_trial(femdem_cells *fc, int g, const double dH[4], double s[4], double D[16],
+                                   double *porosity)
+{
+    long long *count = fc->qs_count[g];
+    double *H = fc->qs_H + 4 * (size_t)g, *answer = fc->qs_s + 5 * (size_t)g;
+    const double *Dg = fc->qs_D + 16 * (size_t)g;
+    memset(count, 0, sizeof fc->qs_count[g]);
+    fc->status[g] = 0;
+    fc->dem_steps[g] = 0;
+    rve_error re;
+    re.message[0] = 0;
+    rve_status st;
+    bool first = fc->qs_state[g] != 1;
+    if (first) {
+        if (dH[0] == 0 && dH[1] == 0 && dH[2] == 0 && dH[3] == 0) {
+            /* no deformation: the committed cell at rest is the answer, nothing to commit */
+            rve_cell_stress(fc->committed[g], s);
+            *porosity = rve_cell_porosity(fc->committed[g]);
+            memcpy(D, Dg, sizeof(double) * 16);
+            fc->qs_state[g] = 2;
+            fc->qs_moving[g] = 0;
+            fc->ran[g] = FEMDEM__STILL;
+            return;
+        }
+        st = rve_cell_copy(fc->trial[g], fc->committed[g], &re);
+        if (!st) st = femdem__qs_run(fc, g, dH, &re);
+    } else {
+        double inc[4], moved = 0;
+        for (int k = 0; k < 4; k++) {
+            inc[k] = dH[k] - H[k];
+            moved = fmax(moved, fabs(inc[k]));
+        }
+        if (moved <= fc->opt.reuse_strain && !fc->qs_moving[g]) {
+            memcpy(s, answer, sizeof(double) * 4);
+            *porosity = answer[4];
+            memcpy(D, Dg, sizeof(double) * 16);
+            count[3] = 1;
+            fc->ran[g] = FEMDEM__RAN;
+            return;
+        }
+        st = femdem__qs_run(fc, g, inc, &re);
+    }
+    fc->ran[g] = FEMDEM__RAN;
+    fc->qs_state[g] = 1;
+    fc->dem_steps[g] = count[0] + count[1];
+    if (st) {
+        fc->status[g] = (int)st;
+        fc->qs_state[g] = 0;
+        snprintf(fc->message[g], sizeof fc->message[g], "%s", re.message);
+        return;
+    }
+    memcpy(H, dH, sizeof(double) * 4);
+    rve_cell_stress(fc->trial[g], s);
+    *porosity = rve_cell_porosity(fc->trial[g]);
+    memcpy(answer, s, sizeof(double) * 4);
+    answer[4] = *porosity;
+    femdem__qs_tangent(fc, g, dH, s, first);
+    memcpy(D, Dg, sizeof(double) * 16);
+}
+
+/* A new try of a step: every trial cell starts again from its committed state, with the
+   committed tangent. */
+static void femdem__cells_begin(void *user)
+{
+    femdem_cells *fc = (femdem_cells *)user;
+    if (!fc->opt.quasi_static) return;
+    size_t np = (size_t)fc->n_points;
+    memset(fc->qs_state, 0, sizeof(int) * np);
+    memset(fc->qs_moving, 0, sizeof(int) * np);
+    memcpy(fc->qs_D, fc->qs_Dc, sizeof(double) * 16 * np);
+    memcpy(fc->qs_tangent_at, fc->qs_tangent_at_c, sizeof(int) * np);
+}
+
+static int femdem__cells_unsettled(void *user)
+{
+    const femdem_cells *fc = (const femdem_cells *)user;
+    int n = 0;
+    if (fc->opt.quasi_static)
+        for (int g = 0; g < fc->n_points; g++) n += fc->qs_state[g] == 1 && fc->qs_moving[g];
+    return n;
+}
+
 /* The lowest failing point of the last evaluation as the solver's error. */
 static upfem_status femdem__report(const femdem_cells *fc, const char *stage, upfem_error *err)
 {
@@ -866,11 +1195,21 @@ static upfem_status femdem__cells_trial(void *user, int n, const double *grad_du
         tid = omp_get_thread_num();
 #endif
         rve_cell *work = fc->scratch ? &fc->scratch[tid] : NULL;
-        femdem__point_trial(fc, g, grad_du + 4 * g, dt, work, stress + 4 * g, tangent + 16 * g, porosity + g);
+        if (fc->opt.quasi_static) femdem__qs_point_trial(fc, g, grad_du + 4 * g, stress + 4 * g, tangent + 16 * g, porosity + g);
+        else femdem__point_trial(fc, g, grad_du + 4 * g, dt, work, stress + 4 * g, tangent + 16 * g, porosity + g);
     }
     fc->n_trials++;
     fc->time_dem += femdem__now() - t0;
     for (int g = 0; g < n; g++) fc->total_dem_steps += fc->dem_steps[g];
+    if (fc->opt.quasi_static)
+        for (int g = 0; g < n; g++) {
+            const long long *c = fc->qs_count[g];
+            fc->n_settle_steps += c[1];
+            fc->n_answers += c[2];
+            fc->n_capped += c[2] ? fc->qs_moving[g] : 0;
+            fc->n_reused += c[3];
+            fc->n_relaxed += c[4];
+        }
     upfem_status st = femdem__report(fc, "", err);
     fc->trial_valid = st == UPFEM_OK;
     return st;
@@ -973,8 +1312,14 @@ static upfem_status femdem__cells_commit(void *user, int n, upfem_error *err)
             rve_cell *c = fc->committed[g];
             fc->committed[g] = fc->trial[g];
             fc->trial[g] = c;
+            if (fc->opt.quasi_static) {
+                memcpy(fc->qs_Dc + 16 * (size_t)g, fc->qs_D + 16 * (size_t)g, sizeof(double) * 16);
+                fc->qs_tangent_at_c[g] = fc->qs_tangent_at[g];
+                fc->qs_state[g] = 0; /* the trial cell is the old committed one now */
+            }
         }
     }
+    femdem__qs_rescale(fc);
     fc->trial_valid = false;
     fc->n_trials = 0;
     return UPFEM_OK;
@@ -982,7 +1327,7 @@ static upfem_status femdem__cells_commit(void *user, int n, upfem_error *err)
 
 FEMDEM_API upfem_material femdem_cells_material(femdem_cells *fc)
 {
-    upfem_material m = { femdem__cells_trial, femdem__cells_commit, fc };
+    upfem_material m = { femdem__cells_trial, femdem__cells_commit, fc, femdem__cells_begin, femdem__cells_unsettled };
     return m;
 }
 
@@ -1071,14 +1416,21 @@ FEMDEM_API void femdem_scene_default(femdem_scene *sc)
     femdem_rve_options_default(&sc->rve);
     sc->tol_force = 1e-3;
     sc->tol_flow = 1e-5;
-    sc->max_iterations = 10;
+    sc->max_iterations = 60;
     sc->max_cuts = 0;
     sc->accept_unconverged = true;
-    sc->relaxation = UPFEM_RELAX_AITKEN;
+    sc->relaxation = UPFEM_RELAX_NONE;
     sc->checkpoint_every = 10;
     sc->n_history = 2;
     sc->history_points[0] = -1;
     sc->history_points[1] = -1;
+}
+
+FEMDEM_API void femdem_scene_reference_rule(femdem_scene *sc)
+{
+    femdem_rve_options_reference(&sc->rve);
+    sc->max_iterations = 10;
+    sc->relaxation = UPFEM_RELAX_AITKEN;
 }
 
 FEMDEM_API femdem_status femdem_scene_check(const femdem_scene *sc, femdem_error *err)
@@ -1359,6 +1711,13 @@ static void femdem__record(femdem_sim *sim, int step)
     r->time_dem = m->last.time_material;
     r->time_assembly = m->last.time_assembly;
     r->time_solve = m->last.time_solve;
+    const femdem_cells *fc = &sim->cells;
+    r->dem_steps = fc->total_dem_steps;
+    r->settle_steps = fc->n_settle_steps;
+    r->dem_answers = fc->n_answers;
+    r->reused = fc->n_reused;
+    r->relaxed_tangents = fc->n_relaxed;
+    r->unsettled = m->last.unsettled;
     r->wall_s = sim->wall_used + (femdem__now() - sim->wall_start);
 }
 
@@ -1565,7 +1924,9 @@ static void femdem__progress(femdem_sim *sim)
     double per = sim->step > 0 ? r->wall_s / sim->step : 0;
     double eta = per * (sim->n_steps - sim->step);
     char note[96] = "";
-    if (!r->converged) snprintf(note, sizeof note, " NOT CONVERGED (force res %.1e)", r->res_force);
+    if (!r->converged && r->unsettled)
+        snprintf(note, sizeof note, " NOT CONVERGED (force res %.1e, %d points settling)", r->res_force, r->unsettled);
+    else if (!r->converged) snprintf(note, sizeof note, " NOT CONVERGED (force res %.1e)", r->res_force);
     else if (r->cuts) snprintf(note, sizeof note, " (%d cuts)", r->cuts);
     femdem__say(sim, "step %d/%d  eps1 %.3f %%  sigma1' %.2f MPa  p %.3f MPa  N_g %.2e  %s  iters %d%s  ETA %.0f s",
                 sim->step, sim->n_steps, 100 * r->eps1, r->sigma1_eff / 1e6, r->p_mean / 1e6, r->N_g, stage,
@@ -1616,7 +1977,7 @@ FEMDEM_API femdem_status femdem_sim_run(femdem_sim *sim, femdem_error *err)
 /* ---- save and resume ---- */
 
 #define FEMDEM__MAGIC 0x4b434446u /* "FDCK" */
-#define FEMDEM__CKPT_VERSION 4u
+#define FEMDEM__CKPT_VERSION 5u
 #define FEMDEM__FNV_START 1469598103934665603ull
 
 static uint64_t femdem__fnv(uint64_t h, const void *data, size_t n)
@@ -1637,7 +1998,9 @@ static uint64_t femdem__scene_key(const femdem_scene *sc)
                    (double)sc->rve.min_steps, (double)sc->rve.max_steps, (double)sc->rve.relax_steps, sc->rve.damping,
                    (double)sc->rve.tangent, sc->rve.fd_step, (double)sc->rve.elastic_shortcut,
                    sc->rve.elastic_strain, sc->rve.elastic_tol, sc->tol_force, sc->tol_flow, (double)sc->max_iterations,
-                   (double)sc->max_cuts, (double)sc->accept_unconverged, (double)sc->relaxation };
+                   (double)sc->max_cuts, (double)sc->accept_unconverged, (double)sc->relaxation,
+                   (double)sc->rve.quasi_static, (double)sc->rve.settle_window, sc->rve.settle_tol,
+                   (double)sc->rve.settle_max, sc->rve.reuse_strain, (double)sc->rve.tangent_refresh };
     return femdem__fnv(FEMDEM__FNV_START, v, sizeof v);
 }
 
@@ -1686,16 +2049,17 @@ typedef struct femdem__block {
     size_t n;
 } femdem__block;
 
-#define FEMDEM__N_BLOCKS 11
+#define FEMDEM__N_BLOCKS 13
+#define FEMDEM__N_COUNTERS 9
 
 /* The image's blocks after its header and scene key, in their order: the one list the
    writer and the reader both walk. ints (step, next snapshot, initial contacts, 0), wall
    and counters (the shortcut's) are the caller's. */
-static void femdem__blocks(const femdem_sim *s, int ints[4], double *wall, long long counters[3],
+static void femdem__blocks(const femdem_sim *s, int ints[4], double *wall, long long counters[FEMDEM__N_COUNTERS],
                            femdem__block b[FEMDEM__N_BLOCKS])
 {
     const femdem_cells *fc = &s->cells;
-    size_t np = 4 * (size_t)s->mesh.n_elems;
+    size_t np = 4 * (size_t)s->mesh.n_elems, nq = s->scene.rve.quasi_static ? np : 0;
     const femdem__block list[FEMDEM__N_BLOCKS] = {
         { ints, sizeof(int) * 4 },
         { wall, sizeof *wall },
@@ -1707,7 +2071,9 @@ static void femdem__blocks(const femdem_sim *s, int ints[4], double *wall, long 
         { fc->elastic, sizeof(int) * np },
         { fc->pending, sizeof(double) * 4 * np },
         { fc->elastic_D, sizeof(double) * 16 * np },
-        { counters, sizeof(long long) * 3 },
+        { counters, sizeof(long long) * FEMDEM__N_COUNTERS },
+        { fc->qs_Dc, sizeof(double) * 16 * nq },
+        { fc->qs_tangent_at_c, sizeof(int) * nq },
     };
     memcpy(b, list, sizeof list);
 }
@@ -1723,7 +2089,9 @@ static femdem_status femdem__save_to(const femdem_sim *sim, femdem__stream *w, f
     uint64_t key = femdem__scene_key(&sim->scene);
     int ints[4] = { sim->step, sim->next_snapshot, sim->total_initial_contacts, 0 };
     double wall = sim->wall_used + (femdem__now() - sim->wall_start);
-    long long counters[3] = { fc->n_shortcut, fc->n_checks, fc->n_left };
+    long long counters[FEMDEM__N_COUNTERS] = { fc->n_shortcut, fc->n_checks,      fc->n_left,
+                                               fc->total_dem_steps, fc->n_settle_steps, fc->n_answers,
+                                               fc->n_reused,        fc->n_capped,      fc->n_relaxed };
     femdem__block b[FEMDEM__N_BLOCKS];
     femdem__blocks(sim, ints, &wall, counters, b);
     femdem__put(w, hdr, sizeof hdr);
@@ -1792,6 +2160,11 @@ static femdem_status femdem__check_resumed(const femdem_sim *s, const int ints[4
         for (int k = 0; k < 4; k++) bad |= !(fabs(fc->pending[4 * g + k]) <= s->scene.rve.elastic_strain);
         for (int k = 0; k < 16; k++) bad |= !isfinite(fc->elastic_D[16 * g + k]);
         if (bad) return femdem__fail(err, FEMDEM_ERR_BAD_FILE, "'%s': bad shortcut state of Gauss point %d", name, g);
+        if (fc->opt.quasi_static) {
+            bad = fc->qs_tangent_at_c[g] < 0;
+            for (int k = 0; k < 16; k++) bad |= !isfinite(fc->qs_Dc[16 * g + k]);
+            if (bad) return femdem__fail(err, FEMDEM_ERR_BAD_FILE, "'%s': bad tangent of Gauss point %d", name, g);
+        }
     }
     if (ints[0] < 0 || ints[0] > s->n_steps || ints[1] < 0 || ints[1] > FEMDEM_MAX_SNAPSHOTS)
         return femdem__fail(err, FEMDEM_ERR_BAD_FILE, "'%s': bad step counters", name);
@@ -1845,7 +2218,7 @@ static femdem_status femdem__resume_from(femdem_sim *s, femdem__stream *r, const
     if (fs) return fs;
     int ints[4];
     double wall;
-    long long counters[3];
+    long long counters[FEMDEM__N_COUNTERS];
     femdem__block b[FEMDEM__N_BLOCKS];
     femdem__blocks(s, ints, &wall, counters, b);
     for (int k = 0; k < FEMDEM__N_BLOCKS; k++) femdem__get(r, b[k].p, b[k].n);
@@ -1854,6 +2227,12 @@ static femdem_status femdem__resume_from(femdem_sim *s, femdem__stream *r, const
     fc->n_shortcut = counters[0];
     fc->n_checks = counters[1];
     fc->n_left = counters[2];
+    fc->total_dem_steps = counters[3];
+    fc->n_settle_steps = counters[4];
+    fc->n_answers = counters[5];
+    fc->n_reused = counters[6];
+    fc->n_capped = counters[7];
+    fc->n_relaxed = counters[8];
     s->step = ints[0];
     s->next_snapshot = ints[1];
     s->total_initial_contacts = ints[2];
@@ -1871,6 +2250,7 @@ static femdem_status femdem__resume_from(femdem_sim *s, femdem__stream *r, const
     }
     femdem__free(buf);
     if (!fs) fs = femdem__fill_scratch(fc, err);
+    if (!fs) femdem__qs_rescale(fc);
     uint64_t want = r->hash, got;
     if (!fs && !femdem__get(r, &got, sizeof got)) fs = femdem__fail(err, FEMDEM_ERR_BAD_FILE, "'%s' is truncated", name);
     if (!fs && got != want) fs = femdem__fail(err, FEMDEM_ERR_BAD_FILE, "'%s': checksum mismatch (damaged)", name);
@@ -2078,11 +2458,15 @@ FEMDEM_API femdem_status femdem_sim_write_global(const femdem_sim *sim, femdem_e
     snprintf(tmp, sizeof tmp, "%s.tmp", path);
     f = fopen(tmp, "w");
     if (!f) return femdem__fail(err, FEMDEM_ERR_IO, "cannot write '%s'", tmp);
-    fprintf(f, "step,eps1,res_force,res_flow,cuts,dem_s,assembly_s,solve_s,band_dip_active,band_dip_total\n");
+    fprintf(f, "step,eps1,res_force,res_flow,cuts,dem_s,assembly_s,solve_s,band_dip_active,band_dip_total,"
+               "dem_steps,settle_steps,dem_answers,reused,relaxed_tangents,unsettled\n");
     for (int k = 1; k <= sim->step; k++) {
-        const femdem_record *r = &sim->records[k];
-        fprintf(f, "%d,%.8g,%.3g,%.3g,%d,%.4f,%.4f,%.4f,%.1f,%.1f\n", r->step, r->eps1, r->res_force, r->res_flow, r->cuts,
-                r->time_dem, r->time_assembly, r->time_solve, r->dip_active, r->dip_total);
+        const femdem_record *r = &sim->records[k], *q = &sim->records[k - 1];
+        fprintf(f, "%d,%.8g,%.3g,%.3g,%d,%.4f,%.4f,%.4f,%.1f,%.1f,%lld,%lld,%lld,%lld,%lld,%d\n", r->step, r->eps1,
+                r->res_force, r->res_flow, r->cuts, r->time_dem, r->time_assembly, r->time_solve, r->dip_active,
+                r->dip_total, r->dem_steps - q->dem_steps, r->settle_steps - q->settle_steps,
+                r->dem_answers - q->dem_answers, r->reused - q->reused, r->relaxed_tangents - q->relaxed_tangents,
+                r->unsettled);
     }
     if (fclose(f) || rename(tmp, path)) return femdem__fail(err, FEMDEM_ERR_IO, "error writing '%s'", path);
     return FEMDEM_OK;

@@ -169,6 +169,12 @@ typedef struct upfem_material {
                           upfem_error *err);
     upfem_status (*commit)(void *user, int n_points, upfem_error *err);
     void *user;
+    /* Optional (NULL = absent). begin: a new try of a (sub)step starts from the committed
+       state (before its first trial). unsettled: how many points' last trial answers are not
+       yet at rest (a quasi-static material still relaxing); an iteration converges only
+       when it is 0, so Newton never stops on an answer that would still move. */
+    void (*begin)(void *user);
+    int (*unsettled)(void *user);
 } upfem_material;
 
 typedef enum upfem_relaxation { UPFEM_RELAX_NONE = 0, UPFEM_RELAX_AITKEN = 1 } upfem_relaxation;
@@ -219,6 +225,7 @@ typedef struct upfem_step_info {
     double res_force;       /* last relative force residual */
     double res_flow;        /* last relative flow residual (0 when dry) */
     double corr_u, corr_p;  /* last relative corrections */
+    int unsettled;          /* points not at rest at the last iteration (material.unsettled) */
     double time_material, time_assembly, time_solve; /* wall seconds */
 } upfem_step_info;
 
@@ -941,7 +948,7 @@ UPFEM_API upfem_status upfem_elastic_init(upfem_elastic *el, int n_points, doubl
 
 UPFEM_API upfem_material upfem_elastic_material(upfem_elastic *el)
 {
-    upfem_material m = { upfem__elastic_trial, upfem__elastic_commit, el };
+    upfem_material m = { upfem__elastic_trial, upfem__elastic_commit, el, NULL, NULL };
     return m;
 }
 
@@ -1223,6 +1230,7 @@ UPFEM_API upfem_status upfem_model_init(upfem_model *model, const upfem_mesh *me
             m.point_w[g] = det;
         }
     /* initial state: the material's committed stress and porosity */
+    if (mat.begin) mat.begin(mat.user);
     st = mat.trial(mat.user, np, m.grad_du, 0.0, m.stress, m.tangent, m.porosity, err);
     if (st) goto fail_reported;
     st = upfem__check_material_output(&m, m.stress, m.tangent, m.porosity, err);
@@ -1989,6 +1997,14 @@ static void upfem__update(upfem_model *m, double *cu, double *cp)
     }
 }
 
+/* ", N material points still settling" for messages, or "" */
+static const char *upfem__settling_note(int unsettled, char note[64])
+{
+    note[0] = 0;
+    if (unsettled > 0) snprintf(note, 64, ", %d material points still settling", unsettled);
+    return note;
+}
+
 /* Newton iterations from the committed state to the fraction f1 of the step. The first
    solve is a predictor with the committed tangent and the prescribed increments; every
    later iteration evaluates the material at the trial state. */
@@ -1996,9 +2012,11 @@ static upfem_status upfem__substep(upfem_model *m, double f1, double dt_sub, int
                                    upfem_step_info *info, upfem_error *err)
 {
     double best = INFINITY;
+    char note[64];
     const upfem_params *par = &m->par;
     size_t nn = (size_t)m->n_nodes;
     double omega = 1.0;
+    if (m->mat.begin) m->mat.begin(m->mat.user);
     memcpy(m->u_trial, m->u, sizeof(double) * 2 * nn);
     memcpy(m->p_trial, m->p, sizeof(double) * nn);
     upfem__apply_prescribed(m, f1);
@@ -2045,14 +2063,15 @@ static upfem_status upfem__substep(upfem_model *m, double f1, double dt_sub, int
         upfem__residual_norms(m, &rf, &rp);
         info->res_force = rf;
         info->res_flow = rp;
+        info->unsettled = m->mat.unsettled ? m->mat.unsettled(m->mat.user) : 0;
         if (par->log_iterations)
-            upfem__log(m, "  iteration %d: force residual %.3e, flow residual %.3e, corrections u %.2e p %.2e", it, rf, rp,
-                       info->corr_u, info->corr_p);
+            upfem__log(m, "  iteration %d: force residual %.3e, flow residual %.3e, corrections u %.2e p %.2e%s", it, rf,
+                       rp, info->corr_u, info->corr_p, upfem__settling_note(info->unsettled, note));
         if (isnan(rf) || isnan(rp)) return upfem__fail(err, UPFEM_ERR_NOT_CONVERGED, "residual is NaN");
         int ok = rf <= par->tol_force && rp <= par->tol_flow;
         if (ok && par->tol_correction > 0)
             ok = info->corr_u <= par->tol_correction && info->corr_p <= par->tol_correction;
-        if (ok) return UPFEM_OK;
+        if (ok && info->unsettled == 0) return UPFEM_OK;
         double score = fmax(rf / par->tol_force, rp / par->tol_flow);
         if (final_try && par->accept_unconverged && score < best) {
             best = score;
@@ -2075,8 +2094,8 @@ static upfem_status upfem__substep(upfem_model *m, double f1, double dt_sub, int
                 return UPFEM_OK;
             }
             return upfem__fail(err, UPFEM_ERR_NOT_CONVERGED,
-                               "%d iterations: force residual %.3g (tol %.3g), flow residual %.3g (tol %.3g)",
-                               it, rf, par->tol_force, rp, par->tol_flow);
+                               "%d iterations: force residual %.3g (tol %.3g), flow residual %.3g (tol %.3g)%s",
+                               it, rf, par->tol_force, rp, par->tol_flow, upfem__settling_note(info->unsettled, note));
         }
         st = upfem__solve(m, err);
         info->time_solve += upfem__now() - t2;

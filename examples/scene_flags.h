@@ -15,8 +15,9 @@
 typedef struct args {
     femdem_scene sc;
     const char *mesh, *condition, *platens, *snapshots, *resume, *cell_file, *out, *history, *tangent;
+    const char *rule, *relaxation;
     int threads, no_plots, quiet;
-    int weak, shortcut, accept;  /* the scene's bool fields, parsed as 0 or 1 */
+    int weak, shortcut, accept, quasi_static; /* the scene's bool fields, parsed as 0 or 1 */
     /* the flags in effect: the command line's, or after --resume those of DIR/command.txt */
     int argc;
     char **argv;
@@ -67,7 +68,29 @@ static inline void scene__defaults(args *a)
     a->platens = "smooth";
     a->snapshots = "0.0035,0.01,0.02";
     a->history = "-1,-1";
-    a->tangent = "contact";
+    a->rule = "quasi-static";
+}
+
+static inline const char *scene__tangent_name(femdem_tangent t)
+{
+    return t == FEMDEM_TANGENT_RELAXED ? "relaxed" : t == FEMDEM_TANGENT_FD ? "fd" : t == FEMDEM_TANGENT_SECANT ? "secant"
+                                                                                                                  : "contact";
+}
+
+/* --rule, read before the other flags so that they override it and --help shows its
+   values: quasi-static (the library's defaults) or reference (femdem_scene_reference_rule). */
+static inline int scene__rule(int argc, char **argv, args *a)
+{
+    for (int i = 1; i + 1 < argc; i++)
+        if (!strcmp(argv[i], "--rule")) a->rule = argv[i + 1];
+    if (!strcmp(a->rule, "reference")) femdem_scene_reference_rule(&a->sc);
+    else if (strcmp(a->rule, "quasi-static")) {
+        fprintf(stderr, "--rule '%s': quasi-static or reference\n", a->rule);
+        return -1;
+    }
+    a->tangent = scene__tangent_name(a->sc.rve.tangent);
+    a->relaxation = a->sc.relaxation == UPFEM_RELAX_AITKEN ? "aitken" : "none";
+    return 0;
 }
 
 static inline int scene__list_double(const char *flag, const char *text, double *v, int *n, int cap)
@@ -94,11 +117,13 @@ static inline int scene_parse(int argc, char **argv, args *a, const scene_progra
     scene__defaults(a);
     a->out = prog->out;
     if (prog->defaults) prog->defaults(a);
+    if (scene__rule(argc, argv, a)) return -1;
     femdem_scene *sc = &a->sc;
     double seed = (double)sc->cell.seed;
     a->weak = sc->weak_points;
     a->shortcut = sc->rve.elastic_shortcut;
     a->accept = sc->accept_unconverged;
+    a->quasi_static = sc->rve.quasi_static;
     const ex_option all[] = {
         { "--mesh", EX_STRING, &a->mesh, "elements NXxNY", 0, 0 },
         { "--width", EX_DOUBLE, &sc->width, "specimen width (m)", 1e-6, 1e3 },
@@ -123,11 +148,20 @@ static inline int scene_parse(int argc, char **argv, args *a, const scene_progra
         { "--large", EX_INT, &sc->cell.n_large, "pre-inserted large discs removed after bonding (default -1: particles / 50)", -1, 100000 },
         { "--seed", EX_DOUBLE, &seed, "packing seed", 0, 9e15 },
         { "--thickness", EX_DOUBLE, &sc->cell.thickness, "out-of-plane thickness of the discs (m)", 1e-12, 1e3 },
+        { "--rule", EX_STRING, &a->rule, "the cells' and Newton's settings: quasi-static (cells answer at rest, relaxed "
+                                         "tangent) | reference (the reference implementation's: dynamic cells, 1e-5 per DEM "
+                                         "step, contact tangent, 10 iterations, Aitken); the flags below override it", 0, 0 },
+        { "--quasi-static", EX_INT, &a->quasi_static, "1 = cells settle to rest after each increment", 0, 1 },
+        { "--settle-window", EX_INT, &sc->rve.settle_window, "DEM steps per rest check", 1, 100000000 },
+        { "--settle-tol", EX_DOUBLE, &sc->rve.settle_tol, "rest: stress moved by at most this fraction of the stress scale over a window", 1e-12, 0.999 },
+        { "--settle-max", EX_INT, &sc->rve.settle_max, "DEM steps of settling before a point counts as still settling", 1, 100000000 },
+        { "--reuse-strain", EX_DOUBLE, &sc->rve.reuse_strain, "a trial whose increment moved less reuses the last answer", 0, 0.009 },
+        { "--tangent-refresh", EX_INT, &sc->rve.tangent_refresh, "new relaxed tangent after this many more broken bonds", 1, 100000000 },
         { "--strain-per-step", EX_DOUBLE, &sc->rve.strain_per_step, "largest strain per DEM step", 1e-15, 1 },
         { "--min-steps", EX_INT, &sc->rve.min_steps, "least DEM steps per cell evaluation", 1, 100000000 },
         { "--relax-steps", EX_INT, &sc->rve.relax_steps, "extra DEM steps at fixed shape per evaluation", 0, 100000000 },
         { "--damping", EX_DOUBLE, &sc->rve.damping, "local damping of the cells (default -1: the cell's own)", -1, 0.999 },
-        { "--tangent", EX_STRING, &a->tangent, "cell tangent: contact | secant | fd", 0, 0 },
+        { "--tangent", EX_STRING, &a->tangent, "cell tangent: relaxed | contact | secant | fd", 0, 0 },
         { "--fd-step", EX_DOUBLE, &sc->rve.fd_step, "finite-difference perturbation of dH", 1e-12, 0.009 },
         { "--elastic-shortcut", EX_INT, &a->shortcut, "1 = elastic cells answer Newton from their path secant", 0, 1 },
         { "--elastic-strain", EX_DOUBLE, &sc->rve.elastic_strain, "largest dH carried by the tangent before a DEM check", 0, 0.09 },
@@ -135,6 +169,7 @@ static inline int scene_parse(int argc, char **argv, args *a, const scene_progra
         { "--tol", EX_DOUBLE, &sc->tol_force, "relative force residual tolerance", 1e-16, 1 },
         { "--tol-flow", EX_DOUBLE, &sc->tol_flow, "relative flow residual tolerance", 1e-16, 1 },
         { "--max-iters", EX_INT, &sc->max_iterations, "Newton iterations per try", 1, 10000 },
+        { "--relaxation", EX_STRING, &a->relaxation, "Newton corrections: none | aitken", 0, 0 },
         { "--max-cuts", EX_INT, &sc->max_cuts, "step halvings before giving up", 0, 30 },
         { "--accept-unconverged", EX_INT, &a->accept, "1 = keep going past an unconverged step (recorded), 0 = stop", 0, 1 },
         { "--snapshots", EX_STRING, &a->snapshots, "comma-separated axial strains of the field snapshots", 0, 0 },
@@ -169,6 +204,7 @@ static inline int scene_parse(int argc, char **argv, args *a, const scene_progra
     sc->weak_points = a->weak;
     sc->rve.elastic_shortcut = a->shortcut;
     sc->accept_unconverged = a->accept;
+    sc->rve.quasi_static = a->quasi_static;
     sc->log = a->quiet ? NULL : scene_log_stderr;
     int nx, ny;
     char extra;
@@ -188,7 +224,11 @@ static inline int scene_parse(int argc, char **argv, args *a, const scene_progra
     if (!strcmp(a->tangent, "contact")) sc->rve.tangent = FEMDEM_TANGENT_CONTACT;
     else if (!strcmp(a->tangent, "secant")) sc->rve.tangent = FEMDEM_TANGENT_SECANT;
     else if (!strcmp(a->tangent, "fd")) sc->rve.tangent = FEMDEM_TANGENT_FD;
-    else { fprintf(stderr, "--tangent '%s': contact, secant or fd\n", a->tangent); return -1; }
+    else if (!strcmp(a->tangent, "relaxed")) sc->rve.tangent = FEMDEM_TANGENT_RELAXED;
+    else { fprintf(stderr, "--tangent '%s': relaxed, contact, secant or fd\n", a->tangent); return -1; }
+    if (!strcmp(a->relaxation, "none")) sc->relaxation = UPFEM_RELAX_NONE;
+    else if (!strcmp(a->relaxation, "aitken")) sc->relaxation = UPFEM_RELAX_AITKEN;
+    else { fprintf(stderr, "--relaxation '%s': none or aitken\n", a->relaxation); return -1; }
     if (scene__list_double("--snapshots", a->snapshots, sc->snapshot_strain, &sc->n_snapshots, FEMDEM_MAX_SNAPSHOTS)) return -1;
     sc->n_history = 0;
     for (const char *s = a->history; *s;) {

@@ -161,7 +161,7 @@ static int test_femdem_elastic_solution(void)
             rve_cell c = { 0 };
             CHECK(rve_cell_copy(&c, &proto, NULL) == RVE_OK);
             femdem_rve_options o;
-            femdem_rve_options_default(&o);
+            femdem_rve_options_reference(&o);
             const double zero[4] = { 0, 0, 0, 0 };
             CHECK(rve_cell_deform(&c, dH, femdem_rve_steps(&o, dH), NULL) == RVE_OK);
             CHECK(rve_cell_deform(&c, zero, FDT_RELAX, NULL) == RVE_OK);
@@ -188,6 +188,7 @@ static int test_femdem_elastic_solution(void)
     /* coupled run */
     femdem_scene sc;
     fdt_scene(&sc, cell_path);
+    femdem_scene_reference_rule(&sc); /* dynamic cells + relaxation steps, as the probes above */
     sc.weak_points = 0;
     sc.platens = FEMDEM_ROUGH;
     sc.final_strain = 3e-4;
@@ -208,7 +209,7 @@ static int test_femdem_elastic_solution(void)
     l.porosity = rve_cell_porosity(&proto);
     l.H = (double *)calloc(8 * (size_t)l.n, sizeof(double));
     l.H_trial = l.H + 4 * l.n;
-    upfem_material mat = { fdt_linear_trial, fdt_linear_commit, &l };
+    upfem_material mat = { fdt_linear_trial, fdt_linear_commit, &l, NULL, NULL };
     upfem_model m = { 0 };
     upfem_params par = sim.model.par;
     par.tol_force = 1e-10;
@@ -273,6 +274,7 @@ static int test_femdem_undrained_pressure(void)
     CHECK(cell != NULL);
     femdem_scene sc;
     fdt_undrained_step(&sc, cell);
+    femdem_scene_reference_rule(&sc); /* a tolerance far below the quasi-static cells' rest check */
     sc.tol_force = 1e-8;
     sc.tol_flow = 1e-10;
     sc.max_iterations = 60;
@@ -356,10 +358,12 @@ static int test_femdem_resume(void)
     femdem_sim a, b;
     femdem_error err;
     char ck[128], pa[128], pb[128];
-    /* plain, then with the elastic shortcut (its per-cell state is in the checkpoint) */
+    /* quasi-static cells (their tangents are in the checkpoint), then the reference rule
+       with the elastic shortcut (its per-cell state is in the checkpoint) */
     for (int shortcut = 0; shortcut <= 1; shortcut++) {
     /* a loose check and a carried increment, so that cells are on the shortcut and
        carry pending strain across the checkpoint */
+    if (shortcut) femdem_scene_reference_rule(&sc);
     sc.rve.elastic_shortcut = shortcut;
     sc.rve.elastic_tol = shortcut ? 0.5 : 0.05;
     sc.rve.elastic_strain = shortcut ? 2.5e-4 : 0;
@@ -399,9 +403,13 @@ static int test_femdem_resume(void)
     fclose(fa);
     fclose(fb);
     CHECK(a.cells.n_shortcut == b.cells.n_shortcut && a.cells.n_left == b.cells.n_left);
+    CHECK(a.cells.n_answers == b.cells.n_answers && a.cells.n_settle_steps == b.cells.n_settle_steps);
+    CHECK(a.cells.total_dem_steps == b.cells.total_dem_steps && a.cells.n_relaxed == b.cells.n_relaxed);
+    if (!shortcut) CHECK(a.cells.n_answers > 0 && a.cells.n_settle_steps > 0);
     if (shortcut) CHECK(a.cells.n_shortcut > 0);
-    NOTE("%s: resumed at step 3 of %d: identical u, p, records and %d history lines; %lld point-steps carried by "
-         "the shortcut, %lld checks kept, %lld left", shortcut ? "elastic shortcut" : "plain", a.n_steps, lines,
+    NOTE("%s: resumed at step 3 of %d: identical u, p, records and %d history lines; %lld settled answers, %lld "
+         "point-steps carried by the shortcut, %lld checks kept, %lld left",
+         shortcut ? "reference rule, elastic shortcut" : "quasi-static", a.n_steps, lines, a.cells.n_answers,
          a.cells.n_shortcut, a.cells.n_checks, a.cells.n_left);
     if (!shortcut) {
         femdem_sim_free(&a);
@@ -768,6 +776,7 @@ static int test_femdem_packing_fits_sigma3(void)
     for (int k = 0; k < 2; k++) {
         femdem_scene sc;
         fdt_scene(&sc, NULL);
+        femdem_scene_reference_rule(&sc); /* the cells are the packing's bytes (no settling) */
         sc.packing = &c;
         sc.sigma3 = s3[k];
         sc.weak_points = 0;
@@ -824,36 +833,51 @@ static int test_femdem_packing_fits_sigma3(void)
     return 0;
 }
 
-/* A zero increment: with no time either (the model's first read-out) a cell returns its
-   committed stress bit for bit and runs no DEM step; with time it runs the minimum steps
-   and stays where it was. A scene with no strain rate is refused. */
+/* A zero increment. Reference rule: with no time either (the model's first read-out) a
+   cell returns its committed stress bit for bit and runs no DEM step; with time it runs
+   the minimum steps and stays where it was. Quasi-static cells: the cells start from the
+   packing brought to rest, and a zero increment answers with that state bit for bit,
+   with or without time, and no DEM step. A scene with no strain rate is refused. */
 static int test_femdem_zero_increment(void)
 {
     const char *path = fdt_cell_file();
     CHECK(path != NULL);
     rve_cell proto = { 0 };
     CHECK(rve_cell_load_file(&proto, path, NULL) == RVE_OK);
+    for (int qs = 0; qs <= 1; qs++) {
     femdem_rve_options o;
-    femdem_rve_options_default(&o);
+    if (qs) femdem_rve_options_default(&o);
+    else femdem_rve_options_reference(&o);
     femdem_cells fc;
     CHECK(femdem_cells_init(&fc, 2, &proto, NULL, &o, NULL) == FEMDEM_OK);
+    long long at_init = fc.total_dem_steps;
+    CHECK(qs ? at_init >= o.settle_window : at_init == 0);
     upfem_material mat = femdem_cells_material(&fc);
     double dH[8] = { 0 }, s[8], D[32], por[2], s0[4];
-    rve_cell_stress(&proto, s0);
+    rve_cell_stress(fc.committed[0], s0);
+    if (mat.begin) mat.begin(mat.user);
     CHECK(mat.trial(mat.user, 2, dH, 0.0, s, D, por, NULL) == UPFEM_OK);
     CHECK(memcmp(s, s0, sizeof s0) == 0 && memcmp(s + 4, s0, sizeof s0) == 0);
-    CHECK(fc.total_dem_steps == 0);
-    CHECK(por[0] == rve_cell_porosity(&proto));
+    CHECK(fc.total_dem_steps == at_init);
+    CHECK(por[0] == rve_cell_porosity(fc.committed[0]));
     CHECK(mat.trial(mat.user, 2, dH, 10.0, s, D, por, NULL) == UPFEM_OK);
-    CHECK(fc.total_dem_steps == 2 * o.min_steps);
+    CHECK(fc.total_dem_steps == at_init + (qs ? 0 : 2 * o.min_steps));
     double drift = 0;
     for (int k = 0; k < 4; k++) drift = fmax(drift, fabs(s[k] - s0[k]));
-    NOTE("zero increment: no DEM without time; %d steps with time, stress drift %.3g Pa of %.3g Pa", o.min_steps, drift,
-         fabs(s0[0]));
+    if (qs) {
+        double p0[4];
+        rve_cell_stress(&proto, p0);
+        NOTE("quasi-static: the packing brought to rest in %lld DEM steps (stress moved by %.3g Pa); a zero increment "
+             "then runs no DEM, with or without time", at_init, fabs(s0[0] - p0[0]));
+        CHECK(drift == 0 && (!mat.unsettled || mat.unsettled(mat.user) == 0));
+    } else
+        NOTE("reference rule: no DEM without time; %d steps with time, stress drift %.3g Pa of %.3g Pa", o.min_steps,
+             drift, fabs(s0[0]));
     for (int k = 0; k < 8; k++) CHECK(isfinite(s[k]));
     CHECK(drift < 1e-3 * fabs(s0[0]));
     CHECK(mat.commit(mat.user, 2, NULL) == UPFEM_OK);
     femdem_cells_free(&fc);
+    }
     rve_cell_free(&proto);
     femdem_scene sc;
     femdem_scene_default(&sc);
@@ -862,6 +886,93 @@ static int test_femdem_zero_increment(void)
     CHECK(femdem_scene_check(&sc, &err) == FEMDEM_ERR_BAD_ARG);
     CHECK(strstr(err.message, "strain_rate") != NULL);
     NOTE("%s", err.message);
+    return 0;
+}
+
+/* The answer of a quasi-static cell does not depend on how many DEM steps its increment
+   was spread over (beyond the rest check's tolerance), while the reference rule's
+   dynamic answer does: one increment of 2e-4 axial compression with 10 and with 100 DEM
+   steps, from the same committed cell. */
+static int qs_answer(const rve_cell *proto, int quasi_static, double strain_per_step, double s[4], double *tol,
+                     long long *steps)
+{
+    femdem_rve_options o;
+    if (quasi_static) femdem_rve_options_default(&o);
+    else femdem_rve_options_reference(&o);
+    o.strain_per_step = strain_per_step;
+    femdem_cells fc;
+    CHECK(femdem_cells_init(&fc, 1, proto, NULL, &o, NULL) == FEMDEM_OK);
+    upfem_material mat = femdem_cells_material(&fc);
+    double dH[4] = { 0, 0, 0, -2e-4 }, D[16], por;
+    if (mat.begin) mat.begin(mat.user);
+    long long before = fc.total_dem_steps;
+    CHECK(mat.trial(mat.user, 1, dH, 1.0, s, D, &por, NULL) == UPFEM_OK);
+    CHECK(!mat.unsettled || mat.unsettled(mat.user) == 0);
+    *tol = o.settle_tol * fc.qs_scale;
+    *steps = fc.total_dem_steps - before;
+    for (int k = 0; k < 16; k++) CHECK(isfinite(D[k]));
+    femdem_cells_free(&fc);
+    return 0;
+}
+
+static int test_femdem_quasi_static_answer(void)
+{
+    const char *path = fdt_cell_file();
+    CHECK(path != NULL);
+    rve_cell proto = { 0 };
+    CHECK(rve_cell_load_file(&proto, path, NULL) == RVE_OK);
+    double gap[2], tol = 0;
+    for (int qs = 0; qs <= 1; qs++) {
+        double s10[4], s100[4], t;
+        long long n10, n100;
+        CHECK(qs_answer(&proto, qs, 2e-5, s10, &t, &n10) == 0);
+        CHECK(qs_answer(&proto, qs, 2e-6, s100, &t, &n100) == 0);
+        if (qs) tol = t;
+        gap[qs] = 0;
+        for (int k = 0; k < 4; k++) gap[qs] = fmax(gap[qs], fabs(s10[k] - s100[k]));
+        NOTE("%s: 10 and 100 DEM steps for the increment (%lld and %lld steps in all) give sigma_yy %.6g and %.6g MPa: "
+             "%.3g Pa apart", qs ? "quasi-static" : "reference rule", n10, n100, -s10[3] / 1e6, -s100[3] / 1e6, gap[qs]);
+    }
+    NOTE("rest check: %.3g Pa (settle_tol x stress scale)", tol);
+    CHECK(gap[1] <= 2 * tol);
+    CHECK(gap[0] > 10 * gap[1]);
+    rve_cell_free(&proto);
+    return 0;
+}
+
+/* After the peak: the 2x3 undrained scene on the test cell, 25 load steps of 2e-4 to
+   0.5 %, well past its peak. Every load step must converge (force residual below the
+   tolerance with every cell at rest), and the peak must lie inside the run with a
+   softening after it. */
+static int test_femdem_post_peak_converges(void)
+{
+    const char *cell = fdt_cell_file();
+    CHECK(cell != NULL);
+    femdem_scene sc;
+    fdt_scene(&sc, cell);
+    sc.condition = FEMDEM_UNDRAINED;
+    sc.dt = 20;
+    sc.final_strain = 0.005;
+    sc.accept_unconverged = 1;
+    femdem_sim sim;
+    femdem_error err;
+    CHECK(femdem_sim_init(&sim, &sc, &err) == FEMDEM_OK);
+    if (femdem_sim_run(&sim, &err)) { printf("    %s\n", err.message); return 1; }
+    int converged = 0, its = 0, peak = femdem_sim_peak_step(&sim);
+    for (int k = 1; k <= sim.n_steps; k++) {
+        converged += sim.records[k].converged;
+        its += sim.records[k].newton_iters;
+    }
+    const femdem_record *rp = &sim.records[peak], *rl = &sim.records[sim.n_steps];
+    NOTE("%d of %d load steps converged, %.2f iterations each; peak %.4g MPa at %.3f %%, %.4g MPa at %.2f %%; "
+         "%lld settled answers, %lld DEM steps (%lld settling), %lld reused, %lld relaxed tangents",
+         converged, sim.n_steps, (double)its / sim.n_steps, rp->sigma1_eff / 1e6, 100 * rp->eps1, rl->sigma1_eff / 1e6,
+         100 * rl->eps1, sim.cells.n_answers, sim.cells.total_dem_steps, sim.cells.n_settle_steps, sim.cells.n_reused,
+         sim.cells.n_relaxed);
+    CHECK(converged == sim.n_steps);
+    CHECK(peak > 1 && peak < sim.n_steps);
+    CHECK(rl->sigma1_eff < 0.95 * rp->sigma1_eff);
+    femdem_sim_free(&sim);
     return 0;
 }
 
@@ -879,7 +990,7 @@ static int test_femdem_fd_tangent(void)
     double lam, mu;
     rvet_lattice_moduli(&p, r, &lam, &mu);
     femdem_rve_options o;
-    femdem_rve_options_default(&o);
+    femdem_rve_options_reference(&o);
     o.tangent = FEMDEM_TANGENT_FD;
     o.fd_step = 1e-7;
     femdem_cells fc;
@@ -914,7 +1025,7 @@ static int test_femdem_elastic_shortcut(void)
         rve_cell proto = { 0 };
         CHECK(!rvet_lattice(&proto, &p, 8, 8, 0.25e-3));
         femdem_rve_options o;
-        femdem_rve_options_default(&o);
+        femdem_rve_options_reference(&o);
         femdem_cells plain, fast;
         CHECK(femdem_cells_init(&plain, 2, &proto, NULL, &o, NULL) == FEMDEM_OK);
         o.elastic_shortcut = 1;
@@ -996,6 +1107,8 @@ static const test_case femdem_tests[] = {
     { "femdem_confinement_extremes", test_femdem_confinement_extremes },
     { "femdem_packing_fits_sigma3", test_femdem_packing_fits_sigma3 },
     { "femdem_zero_increment", test_femdem_zero_increment },
+    { "femdem_quasi_static_answer", test_femdem_quasi_static_answer },
+    { "femdem_post_peak_converges", test_femdem_post_peak_converges },
     { "femdem_fd_tangent", test_femdem_fd_tangent },
     { "femdem_elastic_shortcut", test_femdem_elastic_shortcut },
     { 0, 0 }

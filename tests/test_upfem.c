@@ -483,7 +483,7 @@ static int test_upfem_step_cutting(void)
     par.max_cuts = 4;
     picky pk = { { 0 }, 1.1e-3, 0 };
     CHECK(upfem_elastic_init(&pk.el, 16, 1e9, 0.2, 0.3, NULL, NULL) == UPFEM_OK);
-    upfem_material mat = { picky_trial, picky_commit, &pk };
+    upfem_material mat = { picky_trial, picky_commit, &pk, NULL, NULL };
     upfem_model m = { 0 };
     CHECK(upfem_model_init(&m, &mesh, &par, mat, NULL) == UPFEM_OK);
     int nodes[32];
@@ -738,7 +738,7 @@ static int test_upfem_accept_unconverged(void)
         par.accept_unconverged = accept;
         jumpy j = { { 0 }, 1e-3 };
         CHECK(upfem_elastic_init(&j.el, 4, 1e9, 0.0, 0.3, NULL, NULL) == UPFEM_OK);
-        upfem_material mat = { jumpy_trial, jumpy_commit, &j };
+        upfem_material mat = { jumpy_trial, jumpy_commit, &j, NULL, NULL };
         upfem_model m = { 0 };
         CHECK(upfem_model_init(&m, &mesh, &par, mat, NULL) == UPFEM_OK);
         int nodes[8];
@@ -770,6 +770,102 @@ static int test_upfem_accept_unconverged(void)
     return 0;
 }
 
+
+/* A material that answers elastically but says its points are still settling for the first
+   `settle_after - 1` trials after each begin: Newton must go on iterating until they settle,
+   call begin once per try, and give up with a message naming them when they never settle. */
+typedef struct settling {
+    upfem_elastic el;
+    int settle_after, trials, begins;
+} settling;
+
+static upfem_status settling_trial(void *user, int n, const double *grad_du, double dt, double *stress,
+                                   double *tangent, double *porosity, upfem_error *err)
+{
+    settling *s = (settling *)user;
+    s->trials++;
+    return upfem_elastic_material(&s->el).trial(&s->el, n, grad_du, dt, stress, tangent, porosity, err);
+}
+
+static upfem_status settling_commit(void *user, int n, upfem_error *err)
+{
+    settling *s = (settling *)user;
+    return upfem_elastic_material(&s->el).commit(&s->el, n, err);
+}
+
+static void settling_begin(void *user)
+{
+    settling *s = (settling *)user;
+    s->trials = 0;
+    s->begins++;
+}
+
+static int settling_unsettled(void *user)
+{
+    settling *s = (settling *)user;
+    return s->settle_after > 0 && s->trials >= s->settle_after ? 0 : 4;
+}
+
+static int settling_run(int settle_after, int with_callbacks, upfem_status *st, int *iterations, int *begins,
+                        int *unsettled, char *message)
+{
+    upfem_mesh mesh = { 0 };
+    CHECK(upfem_mesh_rectangle(&mesh, 1.0, 1.0, 1, 1, NULL) == UPFEM_OK);
+    upfem_params par;
+    upfem_params_default(&par);
+    par.dry = 1;
+    par.max_cuts = 0;
+    par.max_iterations = 8;
+    settling s = { { 0 }, settle_after, 0, 0 };
+    CHECK(upfem_elastic_init(&s.el, 4, 1e9, 0.0, 0.3, NULL, NULL) == UPFEM_OK);
+    upfem_material mat = { settling_trial, settling_commit, &s, NULL, NULL };
+    if (with_callbacks) {
+        mat.begin = settling_begin;
+        mat.unsettled = settling_unsettled;
+    }
+    upfem_model m = { 0 };
+    CHECK(upfem_model_init(&m, &mesh, &par, mat, NULL) == UPFEM_OK);
+    int nodes[8];
+    int n = upfem_mesh_nodes_where(&mesh, 1, 0.0, 1e-12, nodes, 8);
+    CHECK(upfem_model_fix_nodes(&m, n, nodes, 1, 0.0, NULL) == UPFEM_OK);
+    CHECK(upfem_model_fix(&m, nodes[0], 0, 0.0, NULL) == UPFEM_OK);
+    n = upfem_mesh_nodes_where(&mesh, 1, 1.0, 1e-12, nodes, 8);
+    int tie;
+    CHECK(upfem_model_add_tie(&m, n, nodes, 1, &tie, NULL) == UPFEM_OK);
+    CHECK(upfem_model_set_tie_force(&m, tie, -1e6, NULL) == UPFEM_OK);
+    int begins_at_init = s.begins;
+    upfem_error err;
+    err.message[0] = 0;
+    *st = upfem_model_step(&m, 1.0, &err);
+    *iterations = m.last.iterations;
+    *begins = s.begins - begins_at_init;
+    *unsettled = m.last.unsettled;
+    snprintf(message, 512, "%s", err.message);
+    if (with_callbacks) CHECK(begins_at_init == 1);
+    upfem_model_free(&m);
+    upfem_elastic_free(&s.el);
+    upfem_mesh_free(&mesh);
+    return 0;
+}
+
+static int test_upfem_settling_material(void)
+{
+    upfem_status st;
+    int its_plain, its_settling, begins, unsettled;
+    char msg[512];
+    CHECK(settling_run(0, 0, &st, &its_plain, &begins, &unsettled, msg) == 0);
+    CHECK(st == UPFEM_OK && unsettled == 0);
+    CHECK(settling_run(3, 1, &st, &its_settling, &begins, &unsettled, msg) == 0);
+    NOTE("linear material: %d iterations; settling after 3 trials: %d iterations, %d begin(s)", its_plain,
+         its_settling, begins);
+    CHECK(st == UPFEM_OK && unsettled == 0 && begins == 1);
+    CHECK(its_settling == its_plain + 2);
+    CHECK(settling_run(-1, 1, &st, &its_settling, &begins, &unsettled, msg) == 0);
+    NOTE("never settling: %s: %s", upfem_status_name(st), msg);
+    CHECK(st == UPFEM_ERR_NOT_CONVERGED && unsettled == 4);
+    CHECK(strstr(msg, "4 material points still settling") != NULL);
+    return 0;
+}
 
 /* Extremes of permeability, fluid stiffness and time step on the Terzaghi column: never a
    NaN; the undrained limit (k dt -> 0) gives the undrained pressure below the boundary
@@ -993,6 +1089,7 @@ static const test_case upfem_tests[] = {
     { "upfem_gravity_hydrostatic", test_upfem_gravity_hydrostatic },
     { "upfem_step_cutting", test_upfem_step_cutting },
     { "upfem_accept_unconverged", test_upfem_accept_unconverged },
+    { "upfem_settling_material", test_upfem_settling_material },
     { "upfem_loads_in_place", test_upfem_loads_in_place },
     { "upfem_checkpoint", test_upfem_checkpoint },
     { "upfem_extremes", test_upfem_extremes },
