@@ -1,16 +1,18 @@
 /* bench_trade: the speed-accuracy trade of the multiscale scene. Each knob is moved one at
    a time from the defaults (the paper's undrained biaxial scene at sigma3 = 40 MPa, smooth
-   platens, weak points; 6x10 mesh so that the whole sweep runs in about an hour on two
-   cores) and every run is compared with the most accurate setting of the same knob:
-   peak sigma1_eff and its axial strain, sigma1_eff and p at 1 % and 2 %, band dip at 2 %.
+   platens, weak points, quasi-static cells; 6x10 mesh) and every run is compared with the
+   most accurate setting of the same knob: peak sigma1_eff and its axial strain, sigma1_eff
+   and p at half the final strain and at the end, band dip at the end. The "rule" group
+   sets the reference implementation's rule (dynamic cells) beside the defaults.
    Prints a table; writes DIR/trade.csv and, with gnuplot, DIR/pareto.png (error against
    wall time).
    Build: cc -O2 -std=c11 -ffp-contract=off -fopenmp -I. bench/trade.c -llapacke -lm -o build/bench_trade
    Run:   build/bench_trade                 (short: three settings to 0.4 %, about a minute)
-          build/bench_trade --full          (every knob to 2 %, about an hour on two cores)
-          build/bench_trade --full --only steps,mesh   (some knobs: discs, tol, noise, shortcut, steps,
-                                                  tangent, mesh; --append adds them to DIR/trade.csv;
-                                                  --only none --append redraws the plot)
+          build/bench_trade --full          (every knob to 2 %: hours on two cores)
+          build/bench_trade --full --strain 0.006 --only tol,settle   (some knobs: tol, settle, steps,
+                                                  rule, noise, discs, mesh, to 0.6 %; --append adds
+                                                  them to DIR/trade.csv; --only none --append redraws
+                                                  the plot)
    Errors: stresses relative to the reference, strains in absolute percentage points, dip in
    degrees, between |dip| (a band and its mirror image are the same band in a symmetric
    specimen). "error" is the largest of the relative stress errors. */
@@ -22,57 +24,60 @@
 #include "examples/example_util.h"
 #include <time.h>
 
+/* One run: the scene's defaults (quasi-static cells, 800 discs inserted, 6x10, tolerance
+   1e-3) with the fields given; a zero field keeps the default. */
 typedef struct setting {
     const char *knob;         /* group: its rows are compared with its reference */
     const char *label;
+    int reference;            /* 1: the group's most accurate setting */
+    int rule;                 /* 0: quasi-static cells (the defaults); 1: the reference rule */
     int particles;            /* discs inserted when preparing (after rattlers: ~93 %) */
     double strain_per_step;
-    int relax_steps;
+    double settle_tol;
     int nx, ny;
     double tol;
-    int tangent;
-    int shortcut;
-    int reference;            /* 1: the group's most accurate setting */
     double weak_factor;       /* cohesion factor of the weak points (the paper's 0.8) */
 } setting;
 
-/* the defaults' row; every group below starts from it */
-#define BASE "base", 800, 1e-5, 0, 6, 10, 1e-3, FEMDEM_TANGENT_CONTACT, 0
+#define BASE(knob, ref) { knob, "base", ref, 0, 0, 0, 0, 0, 0, 0, 0 }
 
 static const setting full_settings[] = {
-    { "discs", "~200 discs", 215, 1e-5, 0, 6, 10, 1e-3, FEMDEM_TANGENT_CONTACT, 0, 0, 0.8 },
-    { "discs", "~400 discs", 430, 1e-5, 0, 6, 10, 1e-3, FEMDEM_TANGENT_CONTACT, 0, 0, 0.8 },
-    { "discs", BASE, 1, 0.8 },
-    { "tol", "tol 1e-2", 800, 1e-5, 0, 6, 10, 1e-2, FEMDEM_TANGENT_CONTACT, 0, 0, 0.8 },
-    { "tol", BASE, 0, 0.8 },
-    { "tol", "tol 1e-4", 800, 1e-5, 0, 6, 10, 1e-4, FEMDEM_TANGENT_CONTACT, 0, 1, 0.8 },
-    { "noise", BASE, 1, 0.8 },
-    { "noise", "weak x (1+1e-6)", 800, 1e-5, 0, 6, 10, 1e-3, FEMDEM_TANGENT_CONTACT, 0, 0, 0.8 * (1 + 1e-6) },
-    { "shortcut", BASE, 1, 0.8 },
-    { "shortcut", "elastic shortcut", 800, 1e-5, 0, 6, 10, 1e-3, FEMDEM_TANGENT_CONTACT, 1, 0, 0.8 },
-    { "steps", BASE, 0, 0.8 },
-    { "steps", "2x DEM steps", 800, 5e-6, 0, 6, 10, 1e-3, FEMDEM_TANGENT_CONTACT, 0, 0, 0.8 },
-    { "steps", "+10 relax steps", 800, 1e-5, 10, 6, 10, 1e-3, FEMDEM_TANGENT_CONTACT, 0, 0, 0.8 },
-    { "steps", "4x DEM steps", 800, 2.5e-6, 0, 6, 10, 1e-3, FEMDEM_TANGENT_CONTACT, 0, 1, 0.8 },
-    { "tangent", BASE, 0, 0.8 },
-    { "tangent", "FD tangent", 800, 1e-5, 0, 6, 10, 1e-3, FEMDEM_TANGENT_FD, 0, 1, 0.8 },
-    { "mesh", BASE, 0, 0.8 },
-    { "mesh", "9x15 mesh", 800, 1e-5, 0, 9, 15, 1e-3, FEMDEM_TANGENT_CONTACT, 0, 0, 0.8 },
-    { "mesh", "12x20 mesh", 800, 1e-5, 0, 12, 20, 1e-3, FEMDEM_TANGENT_CONTACT, 0, 1, 0.8 },
+    BASE("tol", 0),
+    { .knob = "tol", .label = "tol 1e-2", .tol = 1e-2 },
+    { .knob = "tol", .label = "tol 1e-4", .reference = 1, .tol = 1e-4 },
+    BASE("settle", 0),
+    { .knob = "settle", .label = "settle tol 3e-4", .settle_tol = 3e-4 },
+    { .knob = "settle", .label = "settle tol 3e-5", .reference = 1, .settle_tol = 3e-5 },
+    BASE("steps", 0),
+    { .knob = "steps", .label = "1e-5 per step", .strain_per_step = 1e-5 },
+    { .knob = "steps", .label = "1.25e-6 per step", .reference = 1, .strain_per_step = 1.25e-6 },
+    BASE("rule", 1),
+    { .knob = "rule", .label = "reference rule", .rule = 1 },
+    { .knob = "rule", .label = "ref., tol 1e-4", .rule = 1, .tol = 1e-4 },
+    { .knob = "rule", .label = "ref., 2.5e-6/step", .rule = 1, .strain_per_step = 2.5e-6 },
+    BASE("noise", 1),
+    { .knob = "noise", .label = "weak x (1+1e-6)", .weak_factor = 0.8 * (1 + 1e-6) },
+    { .knob = "discs", .label = "~200 discs", .particles = 215 },
+    { .knob = "discs", .label = "~400 discs", .particles = 430 },
+    BASE("discs", 1),
+    BASE("mesh", 0),
+    { .knob = "mesh", .label = "9x15 mesh", .nx = 9, .ny = 15 },
+    { .knob = "mesh", .label = "12x20 mesh", .reference = 1, .nx = 12, .ny = 20 },
 };
 
 static const setting short_settings[] = {
-    { "short", BASE, 1, 0.8 },
-    { "short", "~200 discs", 215, 1e-5, 0, 6, 10, 1e-3, FEMDEM_TANGENT_CONTACT, 0, 0, 0.8 },
-    { "short", "elastic shortcut", 800, 1e-5, 0, 6, 10, 1e-3, FEMDEM_TANGENT_CONTACT, 1, 0, 0.8 },
+    BASE("short", 1),
+    { .knob = "short", .label = "~200 discs", .particles = 215 },
+    { .knob = "short", .label = "reference rule", .rule = 1 },
 };
 
 typedef struct result {
     double wall, cpu;
     int discs, unconverged;
+    double iterations;        /* Newton iterations per load step */
+    long long cell_steps;     /* DEM steps of all cells */
     double mean_res, dem_share;
     double peak, peak_eps, s1[2], p[2], dip;
-    long long shortcut, left;
     int failed;               /* 1: the run stopped early; the fields hold what it reached */
     double stop_eps;
 } result;
@@ -105,18 +110,21 @@ static int run_one(const setting *st, double final_strain, result *r)
 {
     femdem_scene sc;
     femdem_scene_default(&sc);
-    sc.nx = st->nx;
-    sc.ny = st->ny;
+    sc.nx = 6;
+    sc.ny = 10;
     sc.condition = FEMDEM_UNDRAINED;
     sc.sigma3 = 40e6;
     sc.final_strain = final_strain;
-    sc.cell.n_particles = st->particles;
-    sc.rve.strain_per_step = st->strain_per_step;
-    sc.rve.relax_steps = st->relax_steps;
-    sc.rve.tangent = st->tangent;
-    sc.rve.elastic_shortcut = st->shortcut;
-    sc.tol_force = st->tol;
-    sc.weak_factor = st->weak_factor;
+    if (st->rule) femdem_scene_reference_rule(&sc);
+    if (st->particles) sc.cell.n_particles = st->particles;
+    if (st->strain_per_step > 0) sc.rve.strain_per_step = st->strain_per_step;
+    if (st->settle_tol > 0) sc.rve.settle_tol = st->settle_tol;
+    if (st->nx) {
+        sc.nx = st->nx;
+        sc.ny = st->ny;
+    }
+    if (st->tol > 0) sc.tol_force = st->tol;
+    if (st->weak_factor > 0) sc.weak_factor = st->weak_factor;
     sc.checkpoint_every = 0;
     double w0 = wall_now(), c0 = cpu_now();
     femdem_sim sim;
@@ -136,9 +144,12 @@ static int run_one(const setting *st, double final_strain, result *r)
     r->discs = cell.n_discs;
     r->unconverged = 0;
     r->mean_res = 0;
+    r->iterations = 0;
+    r->cell_steps = sim.cells.total_dem_steps;
     double dem = 0;
     for (int k = 1; k <= sim.step; k++) {
         r->unconverged += !sim.records[k].converged;
+        r->iterations += (double)sim.records[k].newton_iters / sim.step;
         r->mean_res += sim.records[k].res_force / sim.step;
         dem += sim.records[k].time_dem;
     }
@@ -147,13 +158,11 @@ static int run_one(const setting *st, double final_strain, result *r)
     r->peak = sim.records[pk].sigma1_eff;
     r->peak_eps = sim.records[pk].eps1;
     for (int i = 0; i < 2; i++) {
-        const femdem_record *rec = at_strain(&sim, 0.01 * (i + 1));
+        const femdem_record *rec = at_strain(&sim, 0.5 * final_strain * (i + 1));
         r->s1[i] = rec ? rec->sigma1_eff : NAN;
         r->p[i] = rec ? rec->p_mean : NAN;
     }
-    r->dip = at_strain(&sim, 0.02) ? sim.records[sim.step].dip_total : NAN;
-    r->shortcut = sim.cells.n_shortcut;
-    r->left = sim.cells.n_left;
+    r->dip = at_strain(&sim, final_strain) ? sim.records[sim.step].dip_total : NAN;
     femdem_sim_free(&sim);
     return 0;
 }
@@ -175,18 +184,20 @@ static int knob_listed(const char *list, const char *knob)
 int main(int argc, char **argv)
 {
     int full = 0, append = 0;
+    double strain = 0;
     const char *only = NULL, *out = "build/trade";
     ex_option opts[] = {
-        { "--full", EX_FLAG, &full, "every knob to 2 % (about an hour on two cores)", 0, 0 },
-        { "--only", EX_STRING, &only, "knobs, comma-separated: discs, tol, noise, shortcut, steps, tangent, mesh", 0, 0 },
+        { "--full", EX_FLAG, &full, "every knob (to 2 % unless --strain)", 0, 0 },
+        { "--strain", EX_DOUBLE, &strain, "final axial strain (default 0.02 with --full, 0.004 without)", 1e-4, 0.2 },
+        { "--only", EX_STRING, &only, "knobs, comma-separated: tol, settle, steps, rule, noise, discs, mesh", 0, 0 },
         { "--append", EX_FLAG, &append, "add the rows to an existing DIR/trade.csv (the plot shows them all)", 0, 0 },
         { "--out", EX_STRING, &out, "folder for trade.csv and pareto.png", 0, 0 },
     };
-    int rc = ex_parse(argc, argv, opts, (int)(sizeof opts / sizeof opts[0]), "usage: bench_trade [--full] [--only KNOB,...] [--append] [--out DIR]");
+    int rc = ex_parse(argc, argv, opts, (int)(sizeof opts / sizeof opts[0]), "usage: bench_trade [--full] [--strain S] [--only KNOB,...] [--append] [--out DIR]");
     if (rc) return rc > 0 ? 0 : 2;
     const setting *set = full ? full_settings : short_settings;
     int n = full ? (int)(sizeof full_settings / sizeof *set) : (int)(sizeof short_settings / sizeof *set);
-    double final_strain = full ? 0.02 : 0.004;
+    double final_strain = strain > 0 ? strain : full ? 0.02 : 0.004;
     if (ex_mkdir_p(out)) { fprintf(stderr, "bench_trade: cannot create '%s'\n", out); return 1; }
     char path[4200];
     snprintf(path, sizeof path, "%s/trade.csv", out);
@@ -194,13 +205,13 @@ int main(int argc, char **argv)
     if (old) fclose(old);
     FILE *csv = fopen(path, old ? "a" : "w");
     if (!csv) { fprintf(stderr, "bench_trade: cannot write '%s'\n", path); return 1; }
-    if (!old) fprintf(csv, "knob,setting,reference,discs,mesh,wall_s,cpu_s,dem_share,unconverged,mean_res,shortcut_answers,"
-                 "cells_left,peak_sigma1,peak_eps1,sigma1_1pc,p_1pc,sigma1_2pc,p_2pc,dip_2pc,err_peak,err_peak_eps,"
-                 "err_sigma1_1pc,err_p_1pc,err_sigma1_2pc,err_p_2pc,err_dip,error,stopped_at_eps1\n");
+    if (!old) fprintf(csv, "knob,setting,reference,discs,mesh,wall_s,cpu_s,dem_share,unconverged,mean_res,iterations,"
+                 "cell_steps,peak_sigma1,peak_eps1,sigma1_half,p_half,sigma1_end,p_end,dip_end,err_peak,err_peak_eps,"
+                 "err_sigma1_half,err_p_half,err_sigma1_end,err_p_end,err_dip,error,stopped_at_eps1,final_strain\n");
     printf("bench_trade: undrained 40 MPa scene to %.1f %%; errors against each knob's reference (*)\n", 100 * final_strain);
-    printf("%-9s %-17s %5s %6s %8s %7s %5s | %6s %5s %6s %6s %6s %6s %5s | %7s %6s %6s %6s %6s %6s %5s %7s\n", "knob",
-           "setting", "discs", "mesh", "wall s", "cpu s", "unc", "peak", "eps", "s1@1", "p@1", "s1@2", "p@2", "dip",
-           "e_peak", "e_eps", "e_s1@1", "e_p@1", "e_s1@2", "e_p@2", "e_dip", "error");
+    printf("%-9s %-17s %5s %6s %8s %7s %5s %5s | %6s %5s %6s %6s %6s %6s %5s | %7s %6s %6s %6s %6s %6s %5s %7s\n",
+           "knob", "setting", "discs", "mesh", "wall s", "cpu s", "unc", "its", "peak", "eps", "s1@h", "p@h", "s1@end",
+           "p@end", "dip", "e_peak", "e_eps", "e_s1@h", "e_p@h", "e_s1@e", "e_p@e", "e_dip", "error");
     /* the runs of each group, then the rows once its reference is known; the base runs once */
     result res[64], base;
     int have_base = 0;
@@ -228,17 +239,17 @@ int main(int argc, char **argv)
                 if (!isnan(want) && (e[q] > worst || isnan(e[q]))) worst = e[q];
             }
             char mesh[32];
-            snprintf(mesh, sizeof mesh, "%dx%d", set[k].nx, set[k].ny);
-            printf("%-9s %-16s%s %5d %6s %8.1f %7.1f %5d | %6.2f %5.3f %6.2f %6.2f %6.2f %6.2f %5.1f | %6.2f%% %6.3f %5.2f%% "
+            snprintf(mesh, sizeof mesh, "%dx%d", set[k].nx ? set[k].nx : 6, set[k].nx ? set[k].ny : 10);
+            printf("%-9s %-16s%s %5d %6s %8.1f %7.1f %5d %5.2f | %6.2f %5.3f %6.2f %6.2f %6.2f %6.2f %5.1f | %6.2f%% %6.3f %5.2f%% "
                    "%5.2f%% %5.2f%% %5.2f%% %5.1f %6.2f%%\n",
                    set[k].knob, set[k].label, k == ref ? "*" : " ", r->discs, mesh, r->wall, r->cpu, r->unconverged,
-                   r->peak * 1e-6, 100 * r->peak_eps, r->s1[0] * 1e-6, r->p[0] * 1e-6, r->s1[1] * 1e-6, r->p[1] * 1e-6,
+                   r->iterations, r->peak * 1e-6, 100 * r->peak_eps, r->s1[0] * 1e-6, r->p[0] * 1e-6, r->s1[1] * 1e-6, r->p[1] * 1e-6,
                    r->dip, 100 * e[0], e[1], 100 * e[2], 100 * e[3], 100 * e[4], 100 * e[5], e[6], 100 * worst);
-            fprintf(csv, "%s,%s,%d,%d,%s,%.2f,%.2f,%.3f,%d,%.4g,%lld,%lld,%.6g,%.6g,%.6g,%.6g,%.6g,%.6g,%.4g,%.4g,%.4g,%.4g,"
-                         "%.4g,%.4g,%.4g,%.4g,%.4g,%.4g\n",
+            fprintf(csv, "%s,%s,%d,%d,%s,%.2f,%.2f,%.3f,%d,%.4g,%.3f,%lld,%.6g,%.6g,%.6g,%.6g,%.6g,%.6g,%.4g,%.4g,%.4g,%.4g,"
+                         "%.4g,%.4g,%.4g,%.4g,%.4g,%.4g,%.4g\n",
                     set[k].knob, set[k].label, k == ref, r->discs, mesh, r->wall, r->cpu, r->dem_share, r->unconverged,
-                    r->mean_res, r->shortcut, r->left, r->peak, r->peak_eps, r->s1[0], r->p[0], r->s1[1], r->p[1], r->dip,
-                    e[0], e[1], e[2], e[3], e[4], e[5], e[6], worst, r->failed ? r->stop_eps : NAN);
+                    r->mean_res, r->iterations, r->cell_steps, r->peak, r->peak_eps, r->s1[0], r->p[0], r->s1[1], r->p[1], r->dip,
+                    e[0], e[1], e[2], e[3], e[4], e[5], e[6], worst, r->failed ? r->stop_eps : NAN, final_strain);
             fflush(csv);
         }
         fflush(stdout);
@@ -257,7 +268,7 @@ int main(int argc, char **argv)
                  "set ylabel 'largest stress error against the reference (%%; 0 drawn at 0.1)'\nset yrange [0.05:200]\n"
                  "set title 'speed against accuracy (undrained 40 MPa, %.1f %% axial strain; open: references)'\n"
                  "set key outside right\nset grid\nf(e) = e > 1e-3 ? 100 * e : 0.1\n"
-                 "groups = 'discs tol noise shortcut steps tangent mesh short'\nfile = %s\n"
+                 "groups = 'tol settle steps rule noise discs mesh short'\nfile = %s\n"
                  "plot for [i = 1:words(groups)] file using (strcol(1) eq word(groups, i) && $3 == 0 ? $6 : 1/0):(f($27)) "
                  "with points pt 7 ps 1.5 lc i title word(groups, i), "
                  "for [i = 1:words(groups)] file using (strcol(1) eq word(groups, i) && $3 == 1 ? $6 : 1/0):(f($27)) "

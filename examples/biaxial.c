@@ -116,8 +116,14 @@ int main(int argc, char **argv)
            100 * at, last->sigma1_eff / 1e6, last->p_mean / 1e6);
     char since[64] = "";
     if (sim.start_step > 0) snprintf(since, sizeof since, " since the resume at step %d", sim.start_step);
-    printf("biaxial: %lld DEM cell-steps and %.1f s in DEM%s; %.1f s in total\n", sim.cells.total_dem_steps,
+    const femdem_record *first = &sim.records[sim.start_step];
+    printf("biaxial: %lld DEM cell-steps and %.1f s in DEM%s; %.1f s in total\n", last->dem_steps - first->dem_steps,
            sim.cells.time_dem, since, last->wall_s);
+    if (sc->rve.quasi_static)
+        printf("biaxial: cells: %lld settled answers (%lld DEM steps of settling, %lld answers at settle_max), %lld "
+               "reused, %lld relaxed tangents%s\n", last->dem_answers - first->dem_answers,
+               last->settle_steps - first->settle_steps, sim.cells.n_capped, last->reused - first->reused,
+               last->relaxed_tangents - first->relaxed_tangents, since);
     static const char *const names[] = { "global.csv", "steps.csv", "history.csv", "checkpoint.bin", "cell.rve",
                                          "command.txt", NULL };
     char list[8192];

@@ -108,7 +108,7 @@ expect "mesh_dependency --threads 1: honoured" 0 --has "on 1 thread" -- \
 
 # ---- item 12: help defaults, the written files, the counts of a resumed run ----
 expect "biaxial --help: the defaults of --snapshots, --tangent, --history" 0 \
-    --has "--snapshots .*\(default 0\.0035,0\.01,0\.02\)" --has "--tangent .*\(default contact\)" \
+    --has "--snapshots .*\(default 0\.0035,0\.01,0\.02\)" --has "--tangent .*\(default relaxed\)" \
     --has "--history .*\(default -1,-1\)" --lacks "--(snapshots|tangent|history) .*default none" -- "$B/biaxial" --help
 expect "biaxial without snapshots or checkpoints: says so" 0 --has "wrote .*global\.csv" --lacks "snapshot|checkpoint" -- \
     "$B/biaxial" --mesh 1x1 --cell "$T/c30/cell.rve" --strain 1e-4 --no-plots --quiet --snapshots 0.4 --checkpoint-every 0 \
