@@ -1418,6 +1418,294 @@ static int test_rve_force_kernel(void)
     return 0;
 }
 
+
+/* ---- settling and the relaxed tangent ------------------------------------------------- */
+
+/* The ~200-disc prepared cell (the paper's recipe at a quarter size, 193 discs at 40 MPa),
+   settled tightly. */
+static int rvet_settled_cell(rve_cell *c)
+{
+    rve_params p;
+    rve_params_default(&p);
+    p.n_particles = 200;
+    rve_error e;
+    if (rve_cell_prepare(c, &p, &e)) { NOTE("prepare: %s", e.message); return 1; }
+    rve_settle tight = { 1000, 2.0, 1000000 };
+    bool ok = false;
+    if (rve_cell_settle(c, &tight, NULL, &ok, &e)) { NOTE("settle: %s", e.message); return 1; }
+    return !ok;
+}
+
+static double rvet_stress_diff(const rve_cell *a, const rve_cell *b)
+{
+    double sa[4], sb[4], m = 0;
+    rve_cell_stress(a, sa);
+    rve_cell_stress(b, sb);
+    for (int k = 0; k < 4; k++) m = fmax(m, fabs(sa[k] - sb[k]));
+    return m;
+}
+
+/* A trial increment spread over 10 or over 100 DEM steps: the answers differ by the
+   dynamics until the cells settle at fixed shape, then agree within a few tol. Bad
+   settings are refused by name with the cell untouched; the cap gives settled = false. */
+static int test_rve_settle(void)
+{
+    rve_cell c = { 0 }, a = { 0 }, b = { 0 };
+    CHECK(rvet_settled_cell(&c) == 0);
+    rve_settle s;
+    rve_settle_default(&s);
+    CHECK(s.window == 50 && s.tol == 4e3 && s.max_steps == 5000);
+    const double dH[3][4] = { { 0, 0, 0, -1e-4 }, { 0, 5e-5, 5e-5, 0 }, { -1e-4, 0, 0, 1e-4 } };
+    for (int t = 0; t < 3; t++) {
+        CHECK(rve_cell_copy(&a, &c, NULL) == RVE_OK);
+        CHECK(rve_cell_copy(&b, &c, NULL) == RVE_OK);
+        CHECK(rve_cell_deform(&a, dH[t], 10, NULL) == RVE_OK);
+        CHECK(rve_cell_deform(&b, dH[t], 100, NULL) == RVE_OK);
+        const double before = rvet_stress_diff(&a, &b);
+        int na = -1, nb = -1;
+        bool oa = false, ob = false;
+        CHECK(rve_cell_settle(&a, &s, &na, &oa, NULL) == RVE_OK);
+        CHECK(rve_cell_settle(&b, &s, &nb, &ob, NULL) == RVE_OK);
+        const double after = rvet_stress_diff(&a, &b);
+        NOTE("dH %d: 10 against 100 steps differ by %.4g Pa unsettled, %.4g Pa settled (%d and %d steps; tol %.3g Pa)",
+             t, before, after, na, nb, s.tol);
+        CHECK(oa && ob);
+        CHECK(na >= s.window && na % s.window == 0 && na <= s.max_steps);
+        CHECK(nb >= s.window && nb % s.window == 0 && nb <= s.max_steps);
+        CHECK(after <= 3 * s.tol);
+        CHECK(before > 30 * after);
+    }
+    /* the cap: a criterion no window meets; whole windows only, so 120 steps run 100 */
+    rve_settle strict = { 50, 1e-9, 120 };
+    int n = -1;
+    bool ok = true;
+    CHECK(rve_cell_copy(&a, &c, NULL) == RVE_OK);
+    CHECK(rve_cell_deform(&a, dH[0], 10, NULL) == RVE_OK);
+    CHECK(rve_cell_settle(&a, &strict, &n, &ok, NULL) == RVE_OK);
+    CHECK(!ok && n == 100);
+    CHECK(a.s.steps == c.s.steps + 110);
+    CHECK(rve_cell_settle(&a, &strict, NULL, NULL, NULL) == RVE_OK); /* both outputs optional */
+    /* bad settings: refused, the field named, the cell and the outputs untouched */
+    size_t n0 = 0, n1 = 0;
+    unsigned char *img0 = rvet_image(&a, &n0);
+    CHECK(img0 != NULL);
+    const rve_settle bad[5] = { { 0, 4e3, 5000 }, { 50, 0, 5000 }, { 50, NAN, 5000 }, { 50, INFINITY, 5000 }, { 50, 4e3, 49 } };
+    const char *const field[5] = { "settle.window", "settle.tol", "settle.tol", "settle.tol", "settle.max_steps" };
+    for (int k = 0; k < 5; k++) {
+        rve_error e;
+        memset(&e, 0, sizeof e);
+        n = -7;
+        ok = true;
+        CHECK(rve_cell_settle(&a, &bad[k], &n, &ok, &e) == RVE_ERR_BAD_ARG);
+        CHECK(e.code == RVE_ERR_BAD_ARG && strstr(e.message, field[k]) != NULL);
+        CHECK(n == -7 && ok);
+    }
+    CHECK(rve_cell_settle(&a, NULL, &n, &ok, NULL) == RVE_ERR_BAD_ARG);
+    rve_cell z = { 0 };
+    CHECK(rve_cell_settle(&z, &s, &n, &ok, NULL) == RVE_ERR_BAD_ARG);
+    unsigned char *img1 = rvet_image(&a, &n1);
+    CHECK(img1 != NULL && n0 == n1 && memcmp(img0, img1, n0) == 0);
+    free(img0);
+    free(img1);
+    /* a cell that blows up while settling returns the step's error */
+    rve_error e;
+    CHECK(rve_cell_copy(&b, &c, NULL) == RVE_OK);
+    b.vx[0] = 1e4;
+    CHECK(rve_cell_settle(&b, &s, &n, &ok, &e) == RVE_ERR_DIVERGED);
+    NOTE("blow-up: %s", e.message);
+    rve_cell_free(&a);
+    rve_cell_free(&b);
+    rve_cell_free(&c);
+    return 0;
+}
+
+/* Settled finite difference of the stress: +-h on each component of H over 20 steps,
+   each side settled tightly. */
+static int rvet_settled_fd(const rve_cell *c, double h, double Dfd[16])
+{
+    rve_cell w = { 0 };
+    rve_settle tight = { 1000, 2.0, 1000000 };
+    for (int kl = 0; kl < 4; kl++) {
+        double sp[4], sm[4];
+        for (int sg = -1; sg <= 1; sg += 2) {
+            double dH[4] = { 0, 0, 0, 0 };
+            bool ok = false;
+            dH[kl] = sg * h;
+            if (rve_cell_copy(&w, c, NULL) || rve_cell_deform(&w, dH, 20, NULL) ||
+                rve_cell_settle(&w, &tight, NULL, &ok, NULL) || !ok || w.s.n_broken != c->s.n_broken) {
+                rve_cell_free(&w);
+                return 1;
+            }
+            rve_cell_stress(&w, sg > 0 ? sp : sm);
+        }
+        for (int ab = 0; ab < 4; ab++) Dfd[4 * ab + kl] = (sp[ab] - sm[ab]) / (2 * h);
+    }
+    rve_cell_free(&w);
+    return 0;
+}
+
+/* The relaxed tangent: a lattice against its closed form, the contact stiffness against
+   one DEM step's force response, a prepared cell against the finite difference of the
+   settled cell, symmetry, softer than the affine tangent, the info and the error paths. */
+static int test_rve_tangent_relaxed(void)
+{
+    rve_params p;
+    rve_params_default(&p);
+    rve_cell c = { 0 }, w = { 0 };
+    rve_relaxed_info info;
+    rve_error e;
+    double D[16], Da[16];
+    /* triangular lattices, 6 x 6 discs: every disc is a centre of symmetry, so the relaxed
+       tangent is the closed form; with k_t = 0 the rotations carry no stiffness and go */
+    const double r = 0.25e-3;
+    for (int variant = 0; variant < 2; variant++) {
+        p.stiffness_ratio = variant ? 0.0 : 1.0;
+        CHECK(rvet_lattice(&c, &p, 6, 6, r) == 0);
+        double lam, mu;
+        rvet_lattice_moduli(&p, r, &lam, &mu);
+        CHECK(rve_cell_tangent_relaxed(&c, D, &info, &e) == RVE_OK);
+        const double want[16] = { lam + 2 * mu, 0, 0, lam, 0, mu, mu, 0, 0, mu, mu, 0, lam, 0, 0, lam + 2 * mu };
+        double emax = 0;
+        for (int k = 0; k < 16; k++) emax = fmax(emax, fabs(D[k] - want[k]));
+        NOTE("lattice k_t/k_n = %g: lambda + 2 mu %.6g GPa, mu %.6g GPa, max |D - closed form| = %.2e of lambda + 2 mu; "
+             "%d unknowns, half band %d", p.stiffness_ratio, D[0] * 1e-9, D[5] * 1e-9, emax / want[0], info.n_unknowns,
+             info.half_band);
+        CHECK(emax <= 1e-10 * want[0]);
+        CHECK(info.n_unknowns == (variant ? 2 * 35 : 3 * 36 - 2));
+        CHECK(info.half_band > 0 && info.half_band < info.n_unknowns && info.geometric);
+        rve_cell_free(&c);
+    }
+    rve_params_default(&p);
+    /* the prepared cell */
+    CHECK(rvet_settled_cell(&c) == 0);
+    memset(&info, 0, sizeof info);
+    CHECK(rve_cell_tangent_relaxed(&c, D, &info, &e) == RVE_OK);
+    rve_cell_tangent(&c, Da);
+    int sliding = 0;
+    for (int k = 0; k < c.s.n_pairs; k++)
+        sliding += c.pair.state[k] == 1 && fabs(c.pair.fs[k]) >= c.pair.fn[k] * c.s.tanphi * (1 - 1e-9);
+    NOTE("%d discs, %d pairs (%d sliding): %d unknowns, half band %d, geometric stiffness %s", c.s.n, c.s.n_pairs,
+         sliding, info.n_unknowns, info.half_band, info.geometric ? "kept" : "dropped");
+    CHECK(info.n_unknowns > 2 * c.s.n && info.n_unknowns <= 3 * c.s.n - 2);
+    CHECK(info.half_band >= 2 && info.half_band < info.n_unknowns && info.geometric);
+    /* K and B against the step's own forces: the discs moved by the solved fluctuation
+       under a small G come out in equilibrium; moved affinely they do not */
+    {
+        rve__relax_work rw;
+        memset(&rw, 0, sizeof rw);
+        int nrc, nd, hb;
+        CHECK(rve__relax_setup(&c, &rw, &nrc, &nd, &hb, NULL) == RVE_OK);
+        double *band = malloc(sizeof(double) * ((size_t)nd * ((size_t)hb + 1) + 5 * (size_t)nd));
+        CHECK(band != NULL);
+        rw.rhs = band + (size_t)nd * ((size_t)hb + 1);
+        rw.diag = rw.rhs + 4 * (size_t)nd;
+        rve__relax_assemble(&rw, nrc, nd, hb, true, band);
+        for (int j = 0; j < nd; j++) rw.diag[j] = band[((size_t)hb + 1) * (size_t)j];
+        CHECK(rve__band_cholesky(band, rw.diag, nd, hb) < 0);
+        rve__band_solve(band, nd, hb, rw.rhs);
+        const double eps = 1e-7;
+        for (int ed = 0; ed < 4; ed++) {
+            double res[2];
+            for (int with = 0; with < 2; with++) {
+                CHECK(rve_cell_copy(&w, &c, NULL) == RVE_OK);
+                rve_cell_set_at_rest(&w);
+                const double dt = w.s.dt;
+                for (int i = 0; i < w.s.n && with; i++) {
+                    if (rw.dof[i] >= 0) {
+                        w.vx[i] = -eps * rw.rhs[4 * rw.dof[i] + ed] / dt;
+                        w.vy[i] = -eps * rw.rhs[4 * (rw.dof[i] + 1) + ed] / dt;
+                    }
+                    if (rw.rdof[i] >= 0) w.om[i] = -eps * rw.rhs[4 * rw.rdof[i] + ed] / dt;
+                }
+                double G[4] = { 0, 0, 0, 0 };
+                G[ed] = eps; /* F = I: the cell's reference state, so dH = G */
+                CHECK(rve_cell_deform(&w, G, 1, NULL) == RVE_OK);
+                double num = 0;
+                for (int i = 0; i < w.s.n; i++) {
+                    if (!rw.kept[i]) continue;
+                    const double gx = w.fx[i] - c.fx[i], gy = w.fy[i] - c.fy[i], gt = (w.tq[i] - c.tq[i]) / w.r[i];
+                    num += gx * gx + gy * gy + gt * gt;
+                }
+                res[with] = sqrt(num);
+            }
+            NOTE("G_%d = %g: force change on the kept discs %.3g N moved affinely, %.3g N with the fluctuation (ratio %.2e)",
+                 ed, eps, res[0], res[1], res[1] / res[0]);
+            /* about 2e-3 (the turning of the shear force and the lever arms' change are
+               left out of K to keep it symmetric); without the geometric stiffness 4-5e-3 */
+            CHECK(res[1] < 3.5e-3 * res[0]);
+        }
+        free(band);
+        RVE_FREE(rw.block);
+    }
+    /* against the finite difference of the settled cell */
+    double Dfd[16], dmax = 0, emax = 0;
+    CHECK(rvet_settled_fd(&c, 1e-5, Dfd) == 0);
+    for (int k = 0; k < 16; k++) dmax = fmax(dmax, fabs(Dfd[k]));
+    for (int k = 0; k < 16; k++) emax = fmax(emax, fabs(D[k] - Dfd[k]));
+    const int main_comp[5] = { 0, 3, 5, 12, 15 };
+    double emain = 0;
+    for (int k = 0; k < 5; k++) emain = fmax(emain, fabs(D[main_comp[k]] - Dfd[main_comp[k]]) / fabs(Dfd[main_comp[k]]));
+    NOTE("relaxed D11 %.5g D1122 %.5g D1212 %.5g D22 %.5g GPa; settled FD %.5g %.5g %.5g %.5g GPa; affine %.5g %.5g %.5g %.5g GPa",
+         D[0] * 1e-9, D[3] * 1e-9, D[5] * 1e-9, D[15] * 1e-9, Dfd[0] * 1e-9, Dfd[3] * 1e-9, Dfd[5] * 1e-9,
+         Dfd[15] * 1e-9, Da[0] * 1e-9, Da[3] * 1e-9, Da[5] * 1e-9, Da[15] * 1e-9);
+    NOTE("relaxed against settled FD: main components within %.3f %%, all within %.3f %% of max |D|", 100 * emain,
+         100 * emax / dmax);
+    CHECK(emain < 0.01);
+    CHECK(emax < 0.005 * dmax);
+    /* minor symmetry (symmetrised stress), and major symmetry up to the stress terms */
+    double sig[4], smax = 0, asym = 0;
+    rve_cell_stress(&c, sig);
+    for (int k = 0; k < 4; k++) smax = fmax(smax, fabs(sig[k]));
+    for (int kl = 0; kl < 4; kl++) CHECK(D[4 + kl] == D[8 + kl]);
+    /* C_ijkl against C_klij: (11, 22), (11, 12), (22, 12); the shear column of H is half of
+       the sum of its two columns */
+    const double pairs[3][2] = { { D[3], D[12] }, { 0.5 * (D[1] + D[2]), D[4] }, { 0.5 * (D[13] + D[14]), D[7] } };
+    for (int k = 0; k < 3; k++) asym = fmax(asym, fabs(pairs[k][0] - pairs[k][1]));
+    NOTE("largest asymmetry of the symmetric part %.3g MPa, max |sigma| %.3g MPa", asym * 1e-6, smax * 1e-6);
+    CHECK(asym <= 2 * smax);
+    /* softer than the affine tangent and positive, along strain modes */
+    const double modes[5][4] = { { 1, 0, 0, 0 }, { 0, 0, 0, 1 }, { 0, 1, 1, 0 }, { 1, 0, 0, -1 }, { 0.3, -0.5, -0.5, -1 } };
+    for (int k = 0; k < 5; k++) {
+        double er = 0, ea = 0;
+        for (int ab = 0; ab < 4; ab++)
+            for (int kl = 0; kl < 4; kl++) {
+                er += modes[k][ab] * D[4 * ab + kl] * modes[k][kl];
+                ea += modes[k][ab] * Da[4 * ab + kl] * modes[k][kl];
+            }
+        NOTE("mode %d: e.D.e relaxed %.4g, affine %.4g GPa (ratio %.3f)", k, er * 1e-9, ea * 1e-9, ea / er);
+        CHECK(er > 0 && er < ea);
+    }
+    /* errors: nothing written */
+    double keep[16];
+    memcpy(keep, D, sizeof keep);
+    rve_relaxed_info info0 = info;
+    rve_cell z = { 0 };
+    CHECK(rve_cell_tangent_relaxed(&z, D, &info, &e) == RVE_ERR_BAD_ARG);
+    CHECK(rve_cell_tangent_relaxed(&c, NULL, &info, &e) == RVE_ERR_BAD_ARG && strstr(e.message, "D") != NULL);
+    CHECK(rve_cell_tangent_relaxed(&c, D, NULL, NULL) == RVE_OK); /* info optional */
+    CHECK(memcmp(keep, D, sizeof keep) == 0);
+    /* a chain of touching discs along x: every disc has two contacts and the chain wraps,
+       but it cannot hold a transverse motion: a mechanism, reported, nothing written */
+    {
+        const double rr = 0.25e-3, hh[4] = { 8 * rr, 0, 0, 10 * rr };
+        double x[4], y[4], rad[4];
+        int ci[4], cj[4], cb[4];
+        for (int k = 0; k < 4; k++) {
+            x[k] = (2 * k + 1) * rr; y[k] = 5 * rr; rad[k] = rr;
+            ci[k] = k < 3 ? k : 0; cj[k] = k < 3 ? k + 1 : 3; cb[k] = 1;
+        }
+        rve_cell_free(&w);
+        CHECK(rve_cell_init_discs(&w, &p, hh, 4, x, y, rad, 4, ci, cj, cb, &e) == RVE_OK);
+        memcpy(keep, D, sizeof keep);
+        CHECK(rve_cell_tangent_relaxed(&w, D, &info, &e) == RVE_ERR_SINGULAR);
+        NOTE("chain: %s", e.message);
+        CHECK(memcmp(keep, D, sizeof keep) == 0 && memcmp(&info, &info0, sizeof info) == 0);
+    }
+    rve_cell_free(&c);
+    rve_cell_free(&w);
+    return 0;
+}
+
 static const test_case rve_tests[] = {
     { "rve_two_disc_normal", test_rve_two_disc_normal },
     { "rve_two_disc_tangential", test_rve_two_disc_tangential },
@@ -1429,6 +1717,8 @@ static const test_case rve_tests[] = {
     { "rve_periodic_boundary", test_rve_periodic_boundary },
     { "rve_prepare_small", test_rve_prepare_small },
     { "rve_tangent_fd", test_rve_tangent_fd },
+    { "rve_settle", test_rve_settle },
+    { "rve_tangent_relaxed", test_rve_tangent_relaxed },
     { "rve_rigid_rotation", test_rve_rigid_rotation },
     { "rve_servo", test_rve_servo },
     { "rve_save_restore", test_rve_save_restore },
