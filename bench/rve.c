@@ -5,9 +5,10 @@
    as in an element test): microseconds per step, disc-steps and contact-updates per
    second on one thread with each vector instruction set the processor has (the widest is
    what the library uses; the bytes of the runs are compared), the contact tangent and
-   the copy of a cell that a Newton trial pays, then the same work on several cells across
-   2 OpenMP threads (the way femdem.h runs its Gauss points), with the bytes of each cell
-   compared with a serial run. Also the preparation time and the memory per cell.
+   the copy of a cell that a Newton trial pays, the relaxed (condensed) tangent in
+   milliseconds and in DEM steps, then the same work on several cells across 2 OpenMP
+   threads (the way femdem.h runs its Gauss points), with the bytes of each cell compared
+   with a serial run. Also the preparation time and the memory per cell.
 
    Compile: cc -O2 -std=c11 -ffp-contract=off -fopenmp -I. bench/rve.c -llapacke -lm -o build/bench_rve
    Run:     ./build/bench_rve [steps per cell, default 20000]   about 8 s. Writes nothing.
@@ -139,6 +140,18 @@ int main(int argc, char **argv)
     double dcopy = (now() - tk) / reps;
     printf("per trial: tangent %.2f us, copy of the committed cell %.2f us (%.2f and %.2f DEM steps)%s\n", 1e6 * dtan,
            1e6 * dcopy, dtan / (dt1 / steps), dcopy / (dt1 / steps), isfinite(sum) ? "" : " (non-finite tangent)");
+    /* the relaxed (condensed) tangent: once per load step at most, not per trial */
+    rve_relaxed_info rinfo;
+    int rreps = 20, rbad = 0;
+    tk = now();
+    for (int k = 0; k < rreps; k++) {
+        if (rve_cell_tangent_relaxed(&c, D, &rinfo, &e)) { fprintf(stderr, "bench_rve: %s\n", e.message); rbad = 1; break; }
+        sum += D[0];
+    }
+    double drel = (now() - tk) / rreps;
+    printf("relaxed tangent: %.2f ms per call (%.0f DEM steps), %d unknowns, half band %d, geometric stiffness %s\n",
+           1e3 * drel, drel / (dt1 / steps), rinfo.n_unknowns, rinfo.half_band, rinfo.geometric ? "kept" : "dropped");
+    if (rbad) bad = 1;
     rve_cell_free(&trial);
     rve_cell_free(&c);
 
