@@ -185,6 +185,9 @@ typedef struct femdem_rve_options {
     double reuse_strain;      /* a trial whose increment moved by at most this (max |dH_ij|)
                                  since the cell's last settled answer reuses it, >= 0;
                                  default 1e-6 */
+    bool warm_start;          /* later trials of a try go on from the previous trial's settled
+                                 cell (true) or start again from the committed one (false);
+                                 default true */
     int tangent_refresh;      /* FEMDEM_TANGENT_RELAXED: new relaxed tangent of a cell after
                                  this many more broken bonds, >= 1; default 10 */
     double strain_per_step;   /* largest |dH_ij| per DEM step; steps = max(min_steps,
@@ -574,6 +577,7 @@ FEMDEM_API void femdem_rve_options_reference(femdem_rve_options *opt)
     opt->settle_max = 5000;
     opt->reuse_strain = 1e-6;
     opt->tangent_refresh = 10;
+    opt->warm_start = true;
     opt->strain_per_step = 1e-5;
     opt->min_steps = 2;
     opt->max_steps = 1000000;
@@ -1087,6 +1091,11 @@ static void femdem__qs_point_trial(femdem_cells *fc, int g, const double dH[4], 
     re.message[0] = 0;
     rve_status st;
     bool first = fc->qs_state[g] != 1;
+    if (!first && !fc->opt.warm_start) {
+        double moved = 0;
+        for (int k = 0; k < 4; k++) moved = fmax(moved, fabs(dH[k] - H[k]));
+        first = moved > fc->opt.reuse_strain; /* a cell still settling goes on settling */
+    }
     if (first) {
         if (dH[0] == 0 && dH[1] == 0 && dH[2] == 0 && dH[3] == 0) {
             /* no deformation: the committed cell at rest is the answer, nothing to commit */
@@ -2000,7 +2009,8 @@ static uint64_t femdem__scene_key(const femdem_scene *sc)
                    sc->rve.elastic_strain, sc->rve.elastic_tol, sc->tol_force, sc->tol_flow, (double)sc->max_iterations,
                    (double)sc->max_cuts, (double)sc->accept_unconverged, (double)sc->relaxation,
                    (double)sc->rve.quasi_static, (double)sc->rve.settle_window, sc->rve.settle_tol,
-                   (double)sc->rve.settle_max, sc->rve.reuse_strain, (double)sc->rve.tangent_refresh };
+                   (double)sc->rve.settle_max, sc->rve.reuse_strain, (double)sc->rve.tangent_refresh,
+                   (double)sc->rve.warm_start };
     return femdem__fnv(FEMDEM__FNV_START, v, sizeof v);
 }
 

@@ -17,7 +17,7 @@ typedef struct args {
     const char *mesh, *condition, *platens, *snapshots, *resume, *cell_file, *out, *history, *tangent;
     const char *rule, *relaxation;
     int threads, no_plots, quiet;
-    int weak, shortcut, accept, quasi_static; /* the scene's bool fields, parsed as 0 or 1 */
+    int weak, shortcut, accept, quasi_static, warm_start; /* the scene's bool fields, parsed as 0 or 1 */
     /* the flags in effect: the command line's, or after --resume those of DIR/command.txt */
     int argc;
     char **argv;
@@ -124,6 +124,7 @@ static inline int scene_parse(int argc, char **argv, args *a, const scene_progra
     a->shortcut = sc->rve.elastic_shortcut;
     a->accept = sc->accept_unconverged;
     a->quasi_static = sc->rve.quasi_static;
+    a->warm_start = sc->rve.warm_start;
     const ex_option all[] = {
         { "--mesh", EX_STRING, &a->mesh, "elements NXxNY", 0, 0 },
         { "--width", EX_DOUBLE, &sc->width, "specimen width (m)", 1e-6, 1e3 },
@@ -156,6 +157,7 @@ static inline int scene_parse(int argc, char **argv, args *a, const scene_progra
         { "--settle-tol", EX_DOUBLE, &sc->rve.settle_tol, "rest: stress moved by at most this fraction of the stress scale over a window", 1e-12, 0.999 },
         { "--settle-max", EX_INT, &sc->rve.settle_max, "DEM steps of settling before a point counts as still settling", 1, 100000000 },
         { "--reuse-strain", EX_DOUBLE, &sc->rve.reuse_strain, "a trial whose increment moved less reuses the last answer", 0, 0.009 },
+        { "--warm-start", EX_INT, &a->warm_start, "1 = a later Newton trial goes on from the previous trial's cell, 0 = from the committed one", 0, 1 },
         { "--tangent-refresh", EX_INT, &sc->rve.tangent_refresh, "new relaxed tangent after this many more broken bonds", 1, 100000000 },
         { "--strain-per-step", EX_DOUBLE, &sc->rve.strain_per_step, "largest strain per DEM step", 1e-15, 1 },
         { "--min-steps", EX_INT, &sc->rve.min_steps, "least DEM steps per cell evaluation", 1, 100000000 },
@@ -205,6 +207,7 @@ static inline int scene_parse(int argc, char **argv, args *a, const scene_progra
     sc->rve.elastic_shortcut = a->shortcut;
     sc->accept_unconverged = a->accept;
     sc->rve.quasi_static = a->quasi_static;
+    sc->rve.warm_start = a->warm_start;
     sc->log = a->quiet ? NULL : scene_log_stderr;
     int nx, ny;
     char extra;

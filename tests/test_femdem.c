@@ -940,7 +940,7 @@ static int test_femdem_quasi_static_answer(void)
     return 0;
 }
 
-/* After the peak: the 2x3 undrained scene on the test cell, 25 load steps of 2e-4 to
+/* After the peak: the 2x4 undrained scene on the test cell, 25 load steps of 2e-4 to
    0.5 %, well past its peak. Every load step must converge (force residual below the
    tolerance with every cell at rest), and the peak must lie inside the run with a
    softening after it. */
@@ -950,6 +950,7 @@ static int test_femdem_post_peak_converges(void)
     CHECK(cell != NULL);
     femdem_scene sc;
     fdt_scene(&sc, cell);
+    sc.ny = 4;
     sc.condition = FEMDEM_UNDRAINED;
     sc.dt = 20;
     sc.final_strain = 0.005;
