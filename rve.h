@@ -187,7 +187,7 @@ extern "C" {
     X(RVE_ERR_BAD_FILE, "not a valid rve file or image")                          \
     X(RVE_ERR_DIVERGED, "cell blew up (non-finite value or excessive overlap)")   \
     X(RVE_ERR_NOT_CONVERGED, "equilibrium not reached within the step budget")    \
-    X(RVE_ERR_SINGULAR, "contact stiffness matrix not positive definite")
+    X(RVE_ERR_SINGULAR, "contact stiffness matrix not factorisable")
 
 typedef enum rve_status {
 #define RVE__ENUM(name, text) name,
@@ -478,10 +478,11 @@ RVE_API void rve_cell_tangent(const rve_cell *cell, double D[16]);
    -f_n / |l| of the turning normal force unless it makes K indefinite), B its coupling to
    the cell's strain. Rattlers (fewer than 2 contacts, iteratively), rotations without
    tangential stiffness and the rigid translation are removed; their contacts follow the
-   discs they touch. Reverse Cuthill-McKee numbering, banded Cholesky. info may be NULL.
-   Allocates its scratch (RVE_MALLOC) and frees it. Returns RVE_OK, RVE_ERR_BAD_ARG,
-   RVE_ERR_NO_MEMORY or RVE_ERR_SINGULAR (a mechanism the removal did not find); D and
-   info are written only on success. */
+   discs they touch. Reverse Cuthill-McKee numbering, banded Cholesky; a mechanism that
+   this removal does not find (a zero pivot) is held at zero. info may be NULL. Allocates
+   its scratch (RVE_MALLOC) and frees it. Returns RVE_OK, RVE_ERR_BAD_ARG,
+   RVE_ERR_NO_MEMORY or RVE_ERR_SINGULAR (a non-finite stiffness); D and info are
+   written only on success. Thread-safe for distinct cells. */
 RVE_API rve_status rve_cell_tangent_relaxed(const rve_cell *cell, double D[16], rve_relaxed_info *info,
                                             rve_error *err);
 /* Areal porosity 1 - sum(pi r^2) / |det h|. */
@@ -2480,16 +2481,27 @@ static void rve__relax_assemble(const rve__relax_work *w, int nrc, int nd, int h
 }
 
 /* Banded Cholesky K = L L^T in place (right-looking: each column updates the triangle
-   below it, the inner loop runs down a column). A pivot at or below 1e-11 of its
-   diagonal entry means K is not positive definite: returns its index, else -1. */
-static int rve__band_cholesky(double *band, const double *diag, int nd, int hb)
+   below it, the inner loop runs down a column). A pivot within 1e-9 of its diagonal entry
+   (at or below it without the geometric stiffness, which leaves K semi-definite) is a
+   mechanism that the removal of rattlers did not find (discs held by nearly aligned
+   contacts, clusters that turn together): its unknown is held at zero (L_jj = 0 marks it,
+   its column is cleared) and counted in *n_fixed. Returns the index of a pivot below
+   -1e-9 of its diagonal entry (with geometric) or not finite, else -1. */
+static int rve__band_cholesky(double *band, const double *diag, int nd, int hb, bool geometric, int *n_fixed)
 {
     const size_t ld = (size_t)hb + 1;
+    *n_fixed = 0;
     for (int j = 0; j < nd; j++) {
         double *cj = band + ld * (size_t)j;
-        if (!(cj[0] > 1e-11 * diag[j])) return j;
-        const double ljj = sqrt(cj[0]), inv = 1.0 / ljj;
         const int m = hb < nd - 1 - j ? hb : nd - 1 - j;
+        const double p = cj[0], thr = 1e-9 * diag[j];
+        if (!isfinite(p) || (geometric && p < -thr)) return j;
+        if (p <= thr) {
+            for (int i = 0; i <= m; i++) cj[i] = 0;
+            ++*n_fixed;
+            continue;
+        }
+        const double ljj = sqrt(p), inv = 1.0 / ljj;
         cj[0] = ljj;
         for (int i = 1; i <= m; i++) cj[i] *= inv;
         for (int q = 1; q <= m; q++) {
@@ -2502,13 +2514,15 @@ static int rve__band_cholesky(double *band, const double *diag, int nd, int hb)
     return -1;
 }
 
-/* Solve L L^T X = B in place (B in x) for the four right-hand sides of X (row-major nd x 4). */
+/* Solve L L^T X = B in place (B in x) for the four right-hand sides of x (row-major
+   nd x 4); a held unknown (L_jj = 0) gets 0. */
 static void rve__band_solve(const double *band, int nd, int hb, double *x)
 {
     const size_t ld = (size_t)hb + 1;
     for (int j = 0; j < nd; j++) {
         const double *cj = band + ld * (size_t)j;
         double *xj = x + 4 * (size_t)j;
+        if (cj[0] == 0) { xj[0] = xj[1] = xj[2] = xj[3] = 0; continue; }
         for (int e = 0; e < 4; e++) xj[e] /= cj[0];
         const int m = hb < nd - 1 - j ? hb : nd - 1 - j;
         for (int i = 1; i <= m; i++) {
@@ -2519,6 +2533,7 @@ static void rve__band_solve(const double *band, int nd, int hb, double *x)
     for (int j = nd - 1; j >= 0; j--) {
         const double *cj = band + ld * (size_t)j;
         double *xj = x + 4 * (size_t)j, s[4] = { xj[0], xj[1], xj[2], xj[3] };
+        if (cj[0] == 0) { xj[0] = xj[1] = xj[2] = xj[3] = 0; continue; }
         const int m = hb < nd - 1 - j ? hb : nd - 1 - j;
         for (int i = 1; i <= m; i++) {
             const double *xi = xj + 4 * (size_t)i;
@@ -2794,12 +2809,12 @@ RVE_API rve_status rve_cell_tangent_relaxed(const rve_cell *cell, double D[16], 
     }
     /* with the geometric stiffness first; without it when that leaves K indefinite */
     bool geometric = true;
-    int bad = -1;
+    int bad = -1, n_fixed = 0;
     for (int pass = 0; pass < 2 && nd > 0; pass++) {
         geometric = pass == 0;
         rve__relax_assemble(&w, nrc, nd, hb, geometric, band);
         for (int j = 0; j < nd; j++) w.diag[j] = band[((size_t)hb + 1) * (size_t)j];
-        bad = rve__band_cholesky(band, w.diag, nd, hb);
+        bad = rve__band_cholesky(band, w.diag, nd, hb, geometric, &n_fixed);
         if (bad < 0) break;
     }
     if (bad >= 0) {
@@ -2809,8 +2824,8 @@ RVE_API rve_status rve_cell_tangent_relaxed(const rve_cell *cell, double D[16], 
         RVE_FREE(band);
         RVE_FREE(w.block);
         return rve__fail(err, RVE_ERR_SINGULAR,
-                         "relaxed tangent: contact stiffness not positive definite at unknown %d of %d (disc %d), "
-                         "springs only: a mechanism that the removal of rattlers did not find", bad, nd, disc);
+                         "relaxed tangent: non-finite pivot at unknown %d of %d (disc %d) of the contact stiffness",
+                         bad, nd, disc);
     }
     double DG[16];
     rve__kernels_for(cell).tangent(cell, DG);
@@ -2818,7 +2833,7 @@ RVE_API rve_status rve_cell_tangent_relaxed(const rve_cell *cell, double D[16], 
     rve__relax_stress(cell, &w, nrc, nd > 0 ? w.rhs : NULL, DG);
     rve__tangent_finish(cell, DG, D);
     if (info) {
-        info->n_unknowns = nd;
+        info->n_unknowns = nd - n_fixed;
         info->half_band = hb;
         info->geometric = geometric;
     }

@@ -1546,7 +1546,8 @@ static int rvet_settled_fd(const rve_cell *c, double h, double Dfd[16])
 
 /* The relaxed tangent: a lattice against its closed form, the contact stiffness against
    one DEM step's force response, a prepared cell against the finite difference of the
-   settled cell, symmetry, softer than the affine tangent, the info and the error paths. */
+   settled cell, symmetry, softer than the affine tangent, the info, the error paths, and a
+   chain whose mechanisms the removal of rattlers does not find. */
 static int test_rve_tangent_relaxed(void)
 {
     rve_params p;
@@ -1601,7 +1602,8 @@ static int test_rve_tangent_relaxed(void)
         rw.diag = rw.rhs + 4 * (size_t)nd;
         rve__relax_assemble(&rw, nrc, nd, hb, true, band);
         for (int j = 0; j < nd; j++) rw.diag[j] = band[((size_t)hb + 1) * (size_t)j];
-        CHECK(rve__band_cholesky(band, rw.diag, nd, hb) < 0);
+        int n_fixed = -1;
+        CHECK(rve__band_cholesky(band, rw.diag, nd, hb, true, &n_fixed) < 0 && n_fixed == 0);
         rve__band_solve(band, nd, hb, rw.rhs);
         const double eps = 1e-7;
         for (int ed = 0; ed < 4; ed++) {
@@ -1678,14 +1680,15 @@ static int test_rve_tangent_relaxed(void)
     /* errors: nothing written */
     double keep[16];
     memcpy(keep, D, sizeof keep);
-    rve_relaxed_info info0 = info;
     rve_cell z = { 0 };
     CHECK(rve_cell_tangent_relaxed(&z, D, &info, &e) == RVE_ERR_BAD_ARG);
     CHECK(rve_cell_tangent_relaxed(&c, NULL, &info, &e) == RVE_ERR_BAD_ARG && strstr(e.message, "D") != NULL);
     CHECK(rve_cell_tangent_relaxed(&c, D, NULL, NULL) == RVE_OK); /* info optional */
     CHECK(memcmp(keep, D, sizeof keep) == 0);
     /* a chain of touching discs along x: every disc has two contacts and the chain wraps,
-       but it cannot hold a transverse motion: a mechanism, reported, nothing written */
+       but nothing holds it across (zero pivots, held). Its closed form: the axial springs
+       in series, D11 = k_n (2r)^2 4 / V = k_n / (5 t); the discs turn so that no tangential
+       spring takes the shear, so everything else is 0; the affine tangent has k_t there */
     {
         const double rr = 0.25e-3, hh[4] = { 8 * rr, 0, 0, 10 * rr };
         double x[4], y[4], rad[4];
@@ -1696,10 +1699,16 @@ static int test_rve_tangent_relaxed(void)
         }
         rve_cell_free(&w);
         CHECK(rve_cell_init_discs(&w, &p, hh, 4, x, y, rad, 4, ci, cj, cb, &e) == RVE_OK);
-        memcpy(keep, D, sizeof keep);
-        CHECK(rve_cell_tangent_relaxed(&w, D, &info, &e) == RVE_ERR_SINGULAR);
-        NOTE("chain: %s", e.message);
-        CHECK(memcmp(keep, D, sizeof keep) == 0 && memcmp(&info, &info0, sizeof info) == 0);
+        CHECK(rve_cell_tangent_relaxed(&w, D, &info, &e) == RVE_OK);
+        rve_cell_tangent(&w, Da);
+        const double d11 = p.contact_modulus * rr / (5 * p.thickness);
+        double eoff = 0;
+        for (int k = 1; k < 16; k++) eoff = fmax(eoff, fabs(D[k]));
+        NOTE("chain: D11 %.6g GPa (closed form %.6g), largest other entry %.2e of it (affine D2121 %.4g GPa); %d unknowns, half band %d",
+             D[0] * 1e-9, d11 * 1e-9, eoff / d11, Da[10] * 1e-9, info.n_unknowns, info.half_band);
+        CHECK_REL(D[0], d11, 1e-12);
+        CHECK(eoff <= 1e-12 * d11 && Da[10] > 0.1 * d11);
+        CHECK(info.n_unknowns < 3 * 4 - 2);
     }
     rve_cell_free(&c);
     rve_cell_free(&w);
