@@ -154,7 +154,7 @@ expect "biaxial --resume of a comparison's run folder" 0 --has "resuming at step
     "$B/biaxial" --resume "$T/dvd_stopped/drained" --quiet
 
 # ---- item 14: a failed run leaves nothing behind ----
-F="--mesh 1x1 --cell $T/c30/cell.rve --strain 1e-4 --no-plots --quiet --accept-unconverged 0 --max-iters 1"
+F="--mesh 1x1 --cell $T/c30/cell.rve --strain 1e-4 --no-plots --quiet --accept-unconverged 0 --max-iters 1 --tol 1e-12"
 # shellcheck disable=SC2086
 expect "biaxial that fails in its first step" 1 --has "files in .* are removed" -- "$B/biaxial" $F --out "$T/failed/run"
 holds "biaxial failed: no folder, no command.txt" "partial output" absent "$T/failed"
