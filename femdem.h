@@ -254,12 +254,15 @@ typedef struct femdem_cells {
     int *qs_state;            /* per point: 0 = nothing run in this try, 1 = the trial cell
                                  holds this try's answer, 2 = still (answer = committed) */
     int *qs_moving;           /* per point: 1 when the last answer hit settle_max */
-    long long (*qs_count)[5]; /* per point, last trial: deform steps, settle steps, answers,
-                                 reuses, relaxed tangents */
+    long long (*qs_count)[7]; /* per point, last trial: deform steps, settle steps, answers,
+                                 reuses, relaxed tangents, and of the answers those that
+                                 broke bonds (failing cells) with their settle steps */
     long long n_answers;      /* settled answers (DEM runs) since the start */
     long long n_reused;       /* trials that reused an answer */
     long long n_settle_steps; /* DEM steps spent settling */
     long long n_capped;       /* answers that hit settle_max */
+    long long n_failing;      /* answers that broke bonds (against the committed cell) */
+    long long n_failing_settle; /* their DEM steps of settling */
     long long n_relaxed;      /* relaxed tangents computed after the packing's */
 } femdem_cells;
 
@@ -715,7 +718,7 @@ static femdem_status femdem__cells_alloc(femdem_cells *t, int n_points, const fe
     if (opt->quasi_static) {
         t->qs_D = (double *)femdem__calloc(41 * np, sizeof(double));
         t->qs_tangent_at = (int *)femdem__calloc(4 * np, sizeof(int));
-        t->qs_count = (long long (*)[5])femdem__calloc(np, sizeof *t->qs_count);
+        t->qs_count = (long long (*)[7])femdem__calloc(np, sizeof *t->qs_count);
     }
     if (!t->storage || !t->committed || !t->trial || !t->status || !t->message || !t->dem_steps || !t->last_dH ||
         (t->n_scratch && !t->scratch) || (opt->quasi_static && (!t->qs_D || !t->qs_tangent_at || !t->qs_count))) {
@@ -1135,6 +1138,10 @@ static void femdem__qs_point_trial(femdem_cells *fc, int g, const double dH[4], 
         return;
     }
     memcpy(H, dH, sizeof(double) * 4);
+    if (rve_cell_broken_bonds(fc->trial[g]) > rve_cell_broken_bonds(fc->committed[g])) {
+        count[5] = 1;
+        count[6] = count[1];
+    }
     rve_cell_stress(fc->trial[g], s);
     *porosity = rve_cell_porosity(fc->trial[g]);
     memcpy(answer, s, sizeof(double) * 4);
@@ -1218,6 +1225,8 @@ static upfem_status femdem__cells_trial(void *user, int n, const double *grad_du
             fc->n_capped += c[2] ? fc->qs_moving[g] : 0;
             fc->n_reused += c[3];
             fc->n_relaxed += c[4];
+            fc->n_failing += c[5];
+            fc->n_failing_settle += c[6];
         }
     upfem_status st = femdem__report(fc, "", err);
     fc->trial_valid = st == UPFEM_OK;
@@ -2060,7 +2069,7 @@ typedef struct femdem__block {
 } femdem__block;
 
 #define FEMDEM__N_BLOCKS 13
-#define FEMDEM__N_COUNTERS 9
+#define FEMDEM__N_COUNTERS 11
 
 /* The image's blocks after its header and scene key, in their order: the one list the
    writer and the reader both walk. ints (step, next snapshot, initial contacts, 0), wall
@@ -2101,7 +2110,8 @@ static femdem_status femdem__save_to(const femdem_sim *sim, femdem__stream *w, f
     double wall = sim->wall_used + (femdem__now() - sim->wall_start);
     long long counters[FEMDEM__N_COUNTERS] = { fc->n_shortcut, fc->n_checks,      fc->n_left,
                                                fc->total_dem_steps, fc->n_settle_steps, fc->n_answers,
-                                               fc->n_reused,        fc->n_capped,      fc->n_relaxed };
+                                               fc->n_reused,        fc->n_capped,      fc->n_relaxed,
+                                               fc->n_failing,       fc->n_failing_settle };
     femdem__block b[FEMDEM__N_BLOCKS];
     femdem__blocks(sim, ints, &wall, counters, b);
     femdem__put(w, hdr, sizeof hdr);
@@ -2243,6 +2253,8 @@ static femdem_status femdem__resume_from(femdem_sim *s, femdem__stream *r, const
     fc->n_reused = counters[6];
     fc->n_capped = counters[7];
     fc->n_relaxed = counters[8];
+    fc->n_failing = counters[9];
+    fc->n_failing_settle = counters[10];
     s->step = ints[0];
     s->next_snapshot = ints[1];
     s->total_initial_contacts = ints[2];

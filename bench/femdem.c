@@ -2,8 +2,11 @@
    960 cells of the default packing): seconds per load step and where they go (DEM,
    assembly, linear solve, the rest), DEM throughput, peak memory.
    Build: cc -O2 -std=c11 -ffp-contract=off -fopenmp -I. bench/femdem.c -llapacke -lm -o build/bench_femdem
-   Run:   build/bench_femdem [--steps N] [--full] [--mesh NXxNY] [--cell FILE] [--threads N]
-          (default: the first 5 load steps; --full: the whole scene to 2 % axial strain) */
+   Run:   build/bench_femdem [--steps N] [--full] [--mesh NXxNY] [--cell FILE] [--threads N] [--rule R]
+          (default: the first 5 load steps; --full: the whole scene to 2 % axial strain; --rule
+          reference: the reference implementation's rule instead of quasi-static cells)
+   It also times one cell alone on one thread (the committed cell of point 0 after the run,
+   2000 DEM steps) and gives the coupled run's DEM rate per thread against it. */
 #define _POSIX_C_SOURCE 200809L
 #define RVE_IMPLEMENTATION
 #define UPFEM_IMPLEMENTATION
@@ -18,13 +21,14 @@
 int main(int argc, char **argv)
 {
     int steps = 5, full = 0, threads = 0;
-    const char *mesh = "12x20", *cell = NULL;
+    const char *mesh = "12x20", *cell = NULL, *rule = "quasi-static";
     ex_option opts[] = {
         { "--steps", EX_INT, &steps, "load steps to time", 1, 100000 },
         { "--full", EX_FLAG, &full, "run the whole scene (to 2 % axial strain)", 0, 0 },
         { "--mesh", EX_STRING, &mesh, "elements NXxNY", 0, 0 },
         { "--cell", EX_STRING, &cell, "prepared cell file (default: prepare the default packing)", 0, 0 },
         { "--threads", EX_INT, &threads, "OpenMP threads (0 = default)", 0, 4096 },
+        { "--rule", EX_STRING, &rule, "quasi-static | reference", 0, 0 },
     };
     int r = ex_parse(argc, argv, opts, (int)(sizeof opts / sizeof opts[0]), "usage: bench_femdem [options]");
     if (r) return r > 0 ? 0 : 2;
@@ -36,6 +40,8 @@ int main(int argc, char **argv)
 #endif
     femdem_scene sc;
     femdem_scene_default(&sc);
+    if (!strcmp(rule, "reference")) femdem_scene_reference_rule(&sc);
+    else if (strcmp(rule, "quasi-static")) { fprintf(stderr, "bench_femdem: --rule quasi-static or reference\n"); return 2; }
     if (sscanf(mesh, "%dx%d", &sc.nx, &sc.ny) != 2) { fprintf(stderr, "bench_femdem: --mesh NXxNY\n"); return 2; }
     sc.condition = FEMDEM_UNDRAINED;
     sc.sigma3 = 40e6;
@@ -55,8 +61,8 @@ int main(int argc, char **argv)
     timespec_get(&ts, TIME_UTC);
     double t_init = ts.tv_sec + 1e-9 * ts.tv_nsec - t0;
     int n = full ? sim.n_steps : (steps < sim.n_steps ? steps : sim.n_steps);
-    printf("bench_femdem: %dx%d undrained, sigma3 = 40 MPa, %d cells of %d discs, %d threads; set-up (packing + cells) %.1f s\n",
-           sc.nx, sc.ny, sim.model.n_points, cell_info.n_discs, n_threads, t_init);
+    printf("bench_femdem: %dx%d undrained, sigma3 = 40 MPa, %s rule, %d cells of %d discs, %d threads; set-up (packing + "
+           "cells) %.1f s\n", sc.nx, sc.ny, rule, sim.model.n_points, cell_info.n_discs, n_threads, t_init);
     double dem = 0, asmb = 0, sol = 0, wall = 0;
     long long dem_steps0 = sim.cells.total_dem_steps;
     int iters = 0, unconverged = 0;
@@ -83,6 +89,38 @@ int main(int argc, char **argv)
            100 * asmb / wall, 100 * sol / wall, 100 * (wall - dem - asmb - sol) / wall);
     printf("bench_femdem: DEM: %.3g cell-steps, %.3g disc-steps, %.1f million disc-steps per second (all threads)\n",
            (double)cell_steps, disc_steps, disc_steps / dem / 1e6);
+    if (sc.rve.quasi_static)
+        printf("bench_femdem: cells: %lld settled answers, %.0f DEM steps each (%.0f of them settling), %lld reused, %lld "
+               "relaxed tangents, %lld answers at settle_max\n", sim.cells.n_answers,
+               (double)cell_steps / (double)(sim.cells.n_answers ? sim.cells.n_answers : 1),
+               (double)sim.cells.n_settle_steps / (double)(sim.cells.n_answers ? sim.cells.n_answers : 1), sim.cells.n_reused,
+               sim.cells.n_relaxed, sim.cells.n_capped);
+    if (sc.rve.quasi_static) {
+        long long elastic = sim.cells.n_answers - sim.cells.n_failing;
+        printf("bench_femdem: settling per answer: %.0f DEM steps where no bond broke (%lld answers), %.0f where bonds "
+               "broke (%lld)\n", elastic > 0 ? (double)(sim.cells.n_settle_steps - sim.records[0].settle_steps -
+                                                     sim.cells.n_failing_settle) / elastic : 0.0,
+               elastic, sim.cells.n_failing ? (double)sim.cells.n_failing_settle / sim.cells.n_failing : 0.0,
+               sim.cells.n_failing);
+    }
+    /* one cell alone on this thread, for the per-thread rate of the coupled run */
+    rve_cell lone = { 0 };
+    const double zero[4] = { 0, 0, 0, 0 };
+    double lone_rate = NAN;
+    if (rve_cell_copy(&lone, sim.cells.committed[0], NULL) == RVE_OK) {
+        rve_cell_deform(&lone, zero, 200, NULL); /* warm caches */
+        timespec_get(&ts, TIME_UTC);
+        double a = ts.tv_sec + 1e-9 * ts.tv_nsec;
+        if (rve_cell_deform(&lone, zero, 2000, NULL) == RVE_OK) {
+            timespec_get(&ts, TIME_UTC);
+            lone_rate = 2000.0 * cell_info.n_discs / (ts.tv_sec + 1e-9 * ts.tv_nsec - a);
+        }
+        rve_cell_free(&lone);
+    }
+    double per_thread = disc_steps / dem / n_threads;
+    printf("bench_femdem: per thread %.1f million disc-steps per second in the scene (DEM time, tangents and copies "
+           "included), one cell alone %.1f million: %.0f %%\n", per_thread / 1e6, lone_rate / 1e6,
+           100 * per_thread / lone_rate);
     printf("bench_femdem: peak resident memory %.0f MiB\n", ru.ru_maxrss / 1024.0);
     femdem_sim_free(&sim);
     return 0;

@@ -120,10 +120,18 @@ int main(int argc, char **argv)
     printf("biaxial: %lld DEM cell-steps and %.1f s in DEM%s; %.1f s in total\n", last->dem_steps - first->dem_steps,
            sim.cells.time_dem, since, last->wall_s);
     if (sc->rve.quasi_static)
+    {
+        const femdem_cells *fc = &sim.cells;
+        long long elastic = fc->n_answers - fc->n_failing;
         printf("biaxial: cells: %lld settled answers (%lld DEM steps of settling, %lld answers at settle_max), %lld "
                "reused, %lld relaxed tangents%s\n", last->dem_answers - first->dem_answers,
-               last->settle_steps - first->settle_steps, sim.cells.n_capped, last->reused - first->reused,
+               last->settle_steps - first->settle_steps, fc->n_capped, last->reused - first->reused,
                last->relaxed_tangents - first->relaxed_tangents, since);
+        printf("biaxial: settling per answer: %.0f DEM steps where no bond broke (%lld answers), %.0f where bonds broke "
+               "(%lld answers)%s\n", elastic > 0 ? (double)(fc->n_settle_steps - sim.records[0].settle_steps - fc->n_failing_settle) / elastic : 0.0,
+               elastic, fc->n_failing > 0 ? (double)fc->n_failing_settle / fc->n_failing : 0.0, fc->n_failing,
+               sim.start_step > 0 ? " (whole run)" : "");
+    }
     static const char *const names[] = { "global.csv", "steps.csv", "history.csv", "checkpoint.bin", "cell.rve",
                                          "command.txt", NULL };
     char list[8192];
