@@ -335,17 +335,30 @@ static inline void ex_output_discard(ex_output *o)
     }
 }
 
+/* Why a run never moves on in dimensionless time when its step dT in it is 0: the time step
+   dt is 0 (no time passes), the permeability k is 0 (nothing drains), or both; otherwise dT
+   underflowed and the advice is that of a run that ends too early. */
+static inline const char *ex_no_drain_reason(double k, double dt)
+{
+    if (k == 0 && dt == 0) return "k = 0 and dt = 0: nothing drains, and no time passes";
+    if (dt == 0) return "dt = 0: no time passes, so nothing drains";
+    if (k == 0) return "k = 0: nothing drains";
+    return "raise --dt or --steps";
+}
+
 /* The closing line of a comparison with a closed form over the window lo <= T <= 1 of a
    dimensionless time T (named tname): the largest error (percent) over the part of the
    window the run reached, first and last being the first and last T compared (< 0: none),
    or why it could not be computed (the run ended at T = end before the window, or its
-   steps of dT jumped over it; dT = 0: nothing drains). at: more about the error, or "". */
+   steps of dT jumped over it; dT = 0: the reason of ex_no_drain_reason for the run's
+   permeability k and time step dt). at: more about the error, or "". */
 static inline void ex_window_report(const char *who, const char *what, const char *tname, double lo, double first,
-                                    double last, double end, double dT, double percent, const char *at)
+                                    double last, double end, double dT, double k, double dt, double percent,
+                                    const char *at)
 {
     if (first < 0 && end < lo)
         printf("%s: %s not computed: the run ends at %s = %.4g, before the window %g <= %s <= 1 (%s)\n", who, what, tname,
-               end, lo, tname, dT > 0 ? "raise --dt or --steps" : "k = 0: nothing drains");
+               end, lo, tname, dT > 0 ? "raise --dt or --steps" : ex_no_drain_reason(k, dt));
     else if (first < 0)
         printf("%s: %s not computed: no step ends inside the window %g <= %s <= 1 (steps of %.4g in %s; lower --dt)\n",
                who, what, lo, tname, dT, tname);
@@ -353,6 +366,24 @@ static inline void ex_window_report(const char *who, const char *what, const cha
         printf("%s: %s over %g <= %s <= %.4f (the run ends there): %.4f %%%s\n", who, what, lo, tname, last, percent, at);
     else
         printf("%s: %s over %g <= %s <= 1: %.4f %%%s\n", who, what, lo, tname, percent, at);
+}
+
+/* Refuses, before anything is written, an output folder (and a data file of its picture,
+   NULL for none) that gnuplot could not be given, when gnuplot is installed to draw the
+   picture: 0, or 2 with a message on stderr that ends with hint (what to do instead). */
+static inline int ex_check_picture_paths(const char *prog, const char *dir, const char *data, const char *hint)
+{
+    char probe[8500];
+    if (!dir || !ex_have_gnuplot()) return 0;
+    if (ex_gp_file(probe, sizeof probe, dir, "picture.gp")) {
+        fprintf(stderr, "%s: gnuplot cannot read the folder name '%s' (a line break, or too long): %s\n", prog, dir, hint);
+        return 2;
+    }
+    if (data && ex_gp_quote(probe, sizeof probe, data)) {
+        fprintf(stderr, "%s: gnuplot cannot read the file name '%s' (a line break, or too long): %s\n", prog, data, hint);
+        return 2;
+    }
+    return 0;
 }
 
 static inline double ex_now(void)

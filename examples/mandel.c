@@ -8,7 +8,10 @@
    Time:   about a second with the defaults.
    Writes: --csv FILE: a line "# E=.. nu=.. k=.. mu=.. Kf=.. n=.. a=.. F=.." then columns
            t,p_center (s, Pa); --out DIR: DIR/mandel.csv and, where gnuplot is installed,
-           DIR/mandel.png.
+           DIR/mandel.png (on a log axis of c t/a^2 from 1e-3 to 1; when no step lies there,
+           as with k = 0 or dt = 0, against t in seconds, or against the step when no time
+           passes, the reason in the title). A folder gnuplot cannot be given (a line break in
+           its name) is refused before anything is written.
    Prints: p0, the largest error |p - exact| / p0 over 0.01 <= c t / a^2 <= 1 (over the part
            of that window the run reaches; none when it ends before 0.01), the peak. A run
            that fails leaves no CSV behind. */
@@ -39,6 +42,8 @@ int main(int argc, char **argv)
                      "usage: mandel [options]  (Mandel's problem against the closed form)");
     if (r) return r > 0 ? 0 : 2;
     if (dt < 0 && dt != -1) { fprintf(stderr, "mandel: --dt must be >= 0 or -1\n"); return 2; }
+    /* a folder (or --csv file) gnuplot cannot be given is refused before anything is written */
+    if ((r = ex_check_picture_paths("mandel", out, csv, "choose another --out, or --csv FILE alone"))) return r;
     pc.nx = nx;
     pc.ny = ny;
     pc.permeability = k;
@@ -68,6 +73,7 @@ int main(int argc, char **argv)
                 pc.fluid_viscosity, pc.fluid_bulk_modulus, pc.porosity, a, pc.load);
     }
     double worst = 0, peak = 0, peak_exact = 0, T_first = -1, T_last = -1;
+    int n_shown = 0; /* steps inside the picture's range 1e-3 <= c t/a^2 <= 1 */
     for (int s = 0; s <= steps; s++) {
         if (upfem_model_step(&pb.model, s == 0 ? 0.0 : dt, &err)) {
             fprintf(stderr, "mandel: %s\n", err.message);
@@ -83,6 +89,7 @@ int main(int argc, char **argv)
             if (T_first < 0) T_first = T;
             T_last = T;
         }
+        if (T >= 1e-3 && T <= 1) n_shown++;
         if (p > peak) peak = p;
         if (pe > peak_exact) peak_exact = pe;
         if (f) fprintf(f, "%.10g,%.10g\n", t, p);
@@ -97,35 +104,58 @@ int main(int argc, char **argv)
                peak_exact / pb.p0);
     }
     ex_window_report("mandel", "max |p_center - exact| / p0", "c t/a^2", 0.01, T_first, T_last, pb.cv * pb.model.time / (a * a),
-                     pb.cv * dt / (a * a), 100 * worst, "");
+                     pb.cv * dt / (a * a), pc.permeability, dt, 100 * worst, "");
     if (csv && !quiet) printf("mandel: wrote %s\n", csv);
     int bad = 0;
     if (out && ex_have_gnuplot()) {
+        /* On a log axis of c t/a^2 from 1e-3 to 1 when some step lies there; otherwise (nothing
+           drains, no time passes, the run ends before 1e-3 or its steps jump over the range)
+           against t in seconds, or against the step when no time passes, with a note. */
+        const double t_end = pb.model.time, T_end = pb.cv * t_end / (a * a);
+        char note[160] = "";
+        if (!n_shown) {
+            if (pb.cv == 0 || t_end == 0) snprintf(note, sizeof note, "\\n(%s)", ex_no_drain_reason(pc.permeability, dt));
+            else if (T_end < 1e-3) snprintf(note, sizeof note, "\\n(the run ends at c t/a^2 = %.3g, before 1e-3)", T_end);
+            else snprintf(note, sizeof note, "\\n(steps of %.3g in c t/a^2 jump over 1e-3 to 1)", pb.cv * dt / (a * a));
+        }
+        /* the closed form as T, p/p0: over the log axis, or over the run's own times */
+        int exact = pb.cv > 0 && t_end > 0;
         char gp[4200], png[4200], ex[4200], qpng[8500], qcsv[8500], qex[8500];
         snprintf(png, sizeof png, "%s/mandel.png", out);
         snprintf(ex, sizeof ex, "%s/mandel_exact.csv", out);
-        FILE *e = fopen(ex, "w");
+        FILE *e = exact ? fopen(ex, "w") : NULL;
+        if (exact && !e) { fprintf(stderr, "mandel: cannot write '%s'\n", ex); bad = 1; }
         if (e) {
             fprintf(e, "T,p_over_p0\n");
-            for (int i = 1; i <= 400; i++) {
-                double T = pow(10.0, -3 + 3.0 * i / 400), t = T * a * a / pb.cv;
-                fprintf(e, "%.8g,%.8g\n", T, upfem_mandel_pressure(0, t, a, pc.load, pc.poisson, pb.nu_undrained,
-                                                                  pb.skempton_b, pb.cv, 300) / pb.p0);
+            for (int i = n_shown ? 1 : 0; i <= 400; i++) {
+                double T = n_shown ? pow(10.0, -3 + 3.0 * i / 400) : T_end * i / 400, t = T * a * a / pb.cv;
+                fprintf(e, "%.8g,%.8g\n", T, upfem_mandel_pressure(0, t > 0 ? t : 1e-300, a, pc.load, pc.poisson,
+                                                                  pb.nu_undrained, pb.skempton_b, pb.cv, 300) / pb.p0);
             }
-            fclose(e);
+            if (fclose(e)) { fprintf(stderr, "mandel: error writing '%s'\n", ex); bad = 1; }
         }
-        FILE *g = NULL;
-        if (ex_gp_quote(qcsv, sizeof qcsv, csv)) fprintf(stderr, "mandel: no picture: gnuplot cannot read the file name '%s'\n", csv);
-        else g = ex_gp_begin("mandel", out, "mandel.gp", gp, sizeof gp);
+        ex_gp_quote(qcsv, sizeof qcsv, csv); /* checked before the run */
+        FILE *g = bad ? NULL : ex_gp_begin("mandel", out, "mandel.gp", gp, sizeof gp);
         bad = !g;
         if (g) {
             ex_gp_file(qpng, sizeof qpng, out, "mandel.png");
             ex_gp_file(qex, sizeof qex, out, "mandel_exact.csv");
             fprintf(g, "set terminal pngcairo size 800,600\nset output %s\nset datafile separator ','\n", qpng);
-            fprintf(g, "set logscale x\nset xrange [1e-3:1]\nset xlabel 'c t / a^2'\nset ylabel 'p_{centre} / p_0'\n");
-            fprintf(g, "set title \"Mandel's problem: centre pressure (Mandel-Cryer rise)\"\nset grid\n");
-            fprintf(g, "plot %s using ($1*%.17g):($2/%.17g) with points pt 7 ps 0.5 title 'up\\_fem', "
-                       "%s using 1:2 with lines lw 2 title 'closed form'\n", qcsv, pb.cv / (a * a), pb.p0, qex);
+            fprintf(g, "set ylabel 'p_{centre} / p_0'\nset grid\n");
+            fprintf(g, "set title \"Mandel's problem: centre pressure (Mandel-Cryer rise)%s\"\n", note);
+            if (n_shown) {
+                fprintf(g, "set logscale x\nset xrange [1e-3:1]\nset xlabel 'c t / a^2'\n");
+                fprintf(g, "plot %s using ($1*%.17g):($2/%.17g) with points pt 7 ps 0.5 title 'up\\_fem', "
+                           "%s using 1:2 with lines lw 2 title 'closed form'\n", qcsv, pb.cv / (a * a), pb.p0, qex);
+            } else {
+                /* one row per step in the CSV: the row's number is the step */
+                fprintf(g, "set offsets 0, 0, graph 0.05, graph 0.05\nset key center right\n");
+                fprintf(g, "set xlabel '%s'\n", t_end > 0 ? "t (s)" : "step");
+                fprintf(g, "plot %s using %s:($2/%.17g) with points pt 7 ps 0.5 title 'up\\_fem', ", qcsv,
+                        t_end > 0 ? "1" : "0", pb.p0);
+                if (exact) fprintf(g, "%s using ($1*%.17g):2 with lines lw 2 title 'closed form'\n", qex, a * a / pb.cv);
+                else fprintf(g, "1 with lines lw 2 title 'closed form: p = p_0 (c t/a^2 = 0)'\n");
+            }
             bad = ex_gp_end("mandel", g, gp, png, quiet) != 0;
         }
     }

@@ -256,6 +256,8 @@ int main(int argc, char **argv)
     if (import && load) { fprintf(stderr, "rve_biaxial: --import and --load: give one cell\n"); return 2; }
     if (load && thickness > 0) { fprintf(stderr, "rve_biaxial: --thickness applies to prepared or imported cells, not to --load\n"); return 2; }
     if (!out) out = "out/rve_biaxial";
+    /* the sweep's folder must be one gnuplot can be given, checked before anything is written */
+    if (sigma3 < 0 && (r = ex_check_picture_paths("rve_biaxial", out, NULL, "choose another --out"))) return r;
     p.seed = (uint64_t)seed;
     if (thickness > 0) p.thickness = thickness;
     ex_progress_start(&progress, "rve_biaxial", every);

@@ -96,6 +96,14 @@ expect "terzaghi --dt 1e-9: window not reached" 0 --has "not computed" --lacks "
 expect "mandel --dt 1e-9: window not reached" 0 --has "not computed" --lacks "0\.0000 %" -- "$B/mandel" --quiet --dt 1e-9
 expect "terzaghi --dt 1e9: steps over the window" 0 --has "no step ends inside" -- "$B/terzaghi" --quiet --dt 1e9
 expect "terzaghi --k 0: nothing drains" 0 --has "k = 0: nothing drains" -- "$B/terzaghi" --quiet --k 0
+expect "mandel --k 0: nothing drains" 0 --has "\(k = 0: nothing drains\)" -- "$B/mandel" --quiet --k 0
+# dt = 0 at the default k: the reason is the time step, not the permeability
+for p in terzaghi mandel; do
+    expect "$p --dt 0: no time passes" 0 --has "\(dt = 0: no time passes, so nothing drains\)" --lacks "k = 0" -- \
+        "$B/$p" --quiet --dt 0
+done
+expect "terzaghi --k 0 --dt 0: both named" 0 --has "\(k = 0 and dt = 0: nothing drains, and no time passes\)" -- \
+    "$B/terzaghi" --quiet --k 0 --dt 0
 expect "terzaghi --dt 1e-4: part of the window" 0 --has "T <= 0\.10.. \(the run ends there\)" -- "$B/terzaghi" --quiet --dt 1e-4
 expect "terzaghi default" 0 --has "over 0\.05 <= T <= 1: 0\.3220 %" -- "$B/terzaghi" --quiet
 
