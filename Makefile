@@ -10,7 +10,7 @@ EXAMPLES = $(patsubst examples/%.c,build/%,$(wildcard examples/*.c))
 BENCHES  = $(patsubst bench/%.c,build/bench_%,$(wildcard bench/*.c))
 TESTSRC  = tests/run.c $(wildcard tests/test_*.c) tests/check.h
 
-.PHONY: all deps examples test test-fast test-san bench run fuzz clean check-headers
+.PHONY: all deps examples test test-fast test-san bench run fuzz clean check-headers mpi
 
 all: examples
 
@@ -52,18 +52,32 @@ check-headers:
 build:
 	@mkdir -p build
 
+# The MPI variants (femdem.h's FEMDEM_MPI) of the scene program, same names under build/mpi/:
+# mpirun -np N build/mpi/biaxial ... with build/biaxial's flags (tools/deps.sh mpi installs
+# Open MPI). MPICC may name another wrapper.
+MPICC ?= mpicc
+MPI_PROGRAMS = build/mpi/biaxial
+mpi: deps $(MPI_PROGRAMS)
+
+build/mpi/%: examples/%.c examples/example_util.h examples/scene_flags.h $(HEADERS)
+	@bash tools/deps.sh mpi
+	@mkdir -p build/mpi
+	$(MPICC) $(CFLAGS) -DFEMDEM_MPI -I. $< -o $@ $(LDLIBS)
+
 # The example programs that tests/programs.sh and tests/pictures.sh run (flags, messages, files).
 PROGRAM_TESTS = build/terzaghi build/mandel build/rve_ucs build/rve_biaxial build/biaxial build/drained_vs_dry \
                 build/mesh_dependency build/peer_scene
 
 # The whole suite: the build checks, the optimised build, then again under AddressSanitizer
-# and UBSan, then the example programs as a user runs them (tests/programs.sh) and their
-# pictures (tests/pictures.sh); the last line counts every case of the four.
-test: deps check-headers build/run_tests build/run_tests_san build/link_test build/static_build build/readme_coupling $(PROGRAM_TESTS)
+# and UBSan, then the example programs as a user runs them (tests/programs.sh), their
+# pictures (tests/pictures.sh) and, when Open MPI is installed, the MPI build against the
+# plain one (tests/mpi.sh; it says it skipped otherwise); the last line counts every case.
+MPI_TEST_PROGRAMS = $(if $(shell command -v $(MPICC) 2> /dev/null),$(MPI_PROGRAMS))
+test: deps check-headers build/run_tests build/run_tests_san build/link_test build/static_build build/readme_coupling $(PROGRAM_TESTS) $(MPI_TEST_PROGRAMS)
 	./build/link_test
 	./build/static_build
 	./build/readme_coupling
-	@bash tests/total.sh ./build/run_tests -- env ASAN_OPTIONS=detect_leaks=1 ./build/run_tests_san -- bash tests/programs.sh -- bash tests/pictures.sh build
+	@bash tests/total.sh ./build/run_tests -- env ASAN_OPTIONS=detect_leaks=1 ./build/run_tests_san -- bash tests/programs.sh -- bash tests/pictures.sh build -- bash tests/mpi.sh build
 
 test-fast: deps build/run_tests
 	./build/run_tests $(T)

@@ -57,6 +57,25 @@
                          no FILE anywhere; out_dir and cell_file are then refused
      FEMDEM_MALLOC(size) / FEMDEM_FREE(ptr)   allocator, define both or neither (default
                          malloc/free; implementation file only)
+     FEMDEM_MPI          the cells distributed over MPI ranks (build with mpicc; the program
+                         calls MPI_Init before femdem_cells_init or femdem_sim_init and
+                         MPI_Finalize after femdem_sim_free); define wherever femdem.h is
+                         included. Every rank builds the same mesh, model and packing and
+                         solves the same FEM (same inputs, same bytes); rank r holds and
+                         steps only the cells of its contiguous block of Gauss points
+                         (femdem_cells.point_begin .. point_end - 1), and each trial
+                         gathers the points' answers (stress, tangent, porosity, status,
+                         counters) to every rank, so the results are the plain build's bytes
+                         for any rank and thread count. femdem_cells_init, femdem_sim_init,
+                         femdem_sim_resume(_file), femdem_sim_step and _run, femdem_sim_save
+                         (_file) and femdem_sim_write_step are collective (every rank calls
+                         them, in the same order) and return the same status and message on
+                         every rank; a failing Gauss point's message names its rank. Only
+                         rank 0 writes files, logs, and gets femdem_sim_save's image (the
+                         other ranks' cells are sent to it for the save; their *size is 0);
+                         every rank reads the checkpoint it resumes from. The files are the
+                         plain build's, so a run resumes with any rank count or without MPI.
+     FEMDEM_MPI_COMM     the communicator (default MPI_COMM_WORLD; implementation file only)
 */
 #ifndef FEMDEM_H_INCLUDED
 #define FEMDEM_H_INCLUDED
@@ -214,6 +233,16 @@ typedef struct femdem_rve_options {
                                  default 0.05 */
 } femdem_rve_options;
 
+/* What the scene reads of a committed cell (femdem_sim_measures, the records, the rest
+   check's scale), kept for every point; under FEMDEM_MPI gathered from the cells' owners
+   at every commit. */
+typedef struct femdem_cell_summary {
+    double stress_max;        /* Pa, largest |stress| component */
+    double mean_rotation;     /* rad, rve_info.mean_rotation */
+    double F[4];              /* the cell's deformation gradient I + H */
+    int n_broken, n_initial_contacts;
+} femdem_cell_summary;
+
 /* The DEM cells of all Gauss points, as an up_fem material. */
 typedef struct femdem_cells {
     int n_points;
@@ -264,6 +293,17 @@ typedef struct femdem_cells {
     long long n_failing;      /* answers that broke bonds (against the committed cell) */
     long long n_failing_settle; /* their DEM steps of settling */
     long long n_relaxed;      /* relaxed tangents computed after the packing's */
+    /* the distribution: this rank holds and steps the cells of points point_begin ..
+       point_end - 1 only (every point without FEMDEM_MPI; the other cells stay empty);
+       every per-point array above is whole on every rank after each trial and commit */
+    int rank, n_ranks;
+    int point_begin, point_end;
+    femdem_cell_summary *summary; /* per point: its committed cell */
+    int *rank_points;         /* FEMDEM_MPI: rank r owns points rank_points[r] .. rank_points[r+1]-1 */
+    unsigned char *exchange;  /* FEMDEM_MPI: the packed answers of one trial */
+    long long n_exchanges;    /* FEMDEM_MPI: trials whose answers were gathered */
+    double exchange_bytes;    /* FEMDEM_MPI: bytes each gather delivers to each rank */
+    double time_exchange;     /* FEMDEM_MPI: wall seconds in the gathers of the trials */
 } femdem_cells;
 
 FEMDEM_API const char *femdem_status_name(femdem_status code);
@@ -512,6 +552,12 @@ FEMDEM_API femdem_status femdem_sim_write_snapshot(const femdem_sim *sim, const 
 #ifdef _OPENMP
 #include <omp.h>
 #endif
+#ifdef FEMDEM_MPI
+#include <mpi.h>
+#ifndef FEMDEM_MPI_COMM
+#define FEMDEM_MPI_COMM MPI_COMM_WORLD
+#endif
+#endif
 
 #if defined(FEMDEM_MALLOC) && !defined(FEMDEM_FREE) || !defined(FEMDEM_MALLOC) && defined(FEMDEM_FREE)
 #error "femdem.h: define both FEMDEM_MALLOC and FEMDEM_FREE, or neither"
@@ -569,6 +615,145 @@ FEMDEM_API const char *femdem_status_name(femdem_status code)
     };
     if ((int)code < 0 || code >= FEMDEM_STATUS_COUNT) return "FEMDEM_UNKNOWN_STATUS";
     return names[code];
+}
+
+/* ---- the distribution over MPI ranks (FEMDEM_MPI) ---- */
+
+/* This process's rank and the number of ranks: 0 and 1 without FEMDEM_MPI, or outside
+   MPI_Init .. MPI_Finalize. */
+static void femdem__world(int *rank, int *n_ranks)
+{
+    *rank = 0;
+    *n_ranks = 1;
+#ifdef FEMDEM_MPI
+    int on = 0, off = 0;
+    MPI_Initialized(&on);
+    MPI_Finalized(&off);
+    if (on && !off) {
+        MPI_Comm_rank(FEMDEM_MPI_COMM, rank);
+        MPI_Comm_size(FEMDEM_MPI_COMM, n_ranks);
+    }
+#endif
+}
+
+static int femdem__rank(void)
+{
+    int rank, n;
+    femdem__world(&rank, &n);
+    return rank;
+}
+
+/* Collective under FEMDEM_MPI: every rank ends with the status of the lowest rank that
+   failed, and its message ("rank R: ..." when R is not 0); FEMDEM_OK when none did. Without
+   MPI it returns fs. */
+static femdem_status femdem__agree(femdem_status fs, femdem_error *err)
+{
+#ifdef FEMDEM_MPI
+    int rank, n;
+    femdem__world(&rank, &n);
+    if (n == 1) return fs;
+    int mine = fs ? rank : n, first = n;
+    MPI_Allreduce(&mine, &first, 1, MPI_INT, MPI_MIN, FEMDEM_MPI_COMM);
+    if (first == n) return FEMDEM_OK;
+    int code = (int)fs;
+    char msg[512] = "";
+    if (rank == first) snprintf(msg, sizeof msg, "%s", err ? err->message : femdem_status_name(fs));
+    MPI_Bcast(&code, 1, MPI_INT, first, FEMDEM_MPI_COMM);
+    MPI_Bcast(msg, (int)sizeof msg, MPI_CHAR, first, FEMDEM_MPI_COMM);
+    if (first == 0) return femdem__fail(err, (femdem_status)code, "%s", msg);
+    return femdem__fail(err, (femdem_status)code, "rank %d: %.480s", first, msg);
+#else
+    (void)err;
+    return fs;
+#endif
+}
+
+/* The rank that holds point g's cell. */
+static int femdem__owner(const femdem_cells *fc, int g)
+{
+    int r = 0;
+    if (fc->rank_points)
+        while (r + 1 < fc->n_ranks && g >= fc->rank_points[r + 1]) r++;
+    return r;
+}
+
+#ifdef FEMDEM_MPI
+/* One point's answer to a trial as it travels between the ranks. */
+typedef struct femdem__answer {
+    double stress[4], tangent[16], porosity;
+    long long dem_steps, count[7];
+    int status, ran, qs_state, qs_moving;
+} femdem__answer;
+
+/* The counts and offsets (in bytes) of an array of `size`-byte items per point, rank by
+   rank, into counts[0 .. R-1] and counts[R .. 2R-1]. */
+static void femdem__counts(const femdem_cells *fc, size_t size, int *counts)
+{
+    for (int r = 0; r < fc->n_ranks; r++) {
+        counts[r] = (int)(size * (size_t)(fc->rank_points[r + 1] - fc->rank_points[r]));
+        counts[fc->n_ranks + r] = (int)(size * (size_t)fc->rank_points[r]);
+    }
+}
+
+/* Every rank gets every point's entries of a per-point array (size bytes a point) from
+   the points' owners. Collective. */
+static void femdem__allgather(const femdem_cells *fc, void *array, size_t size)
+{
+    int *counts = fc->rank_points + fc->n_ranks + 1;
+    femdem__counts(fc, size, counts);
+    MPI_Allgatherv(MPI_IN_PLACE, 0, MPI_DATATYPE_NULL, array, counts, counts + fc->n_ranks, MPI_BYTE, FEMDEM_MPI_COMM);
+}
+#endif
+
+/* The answers of a trial (stress, tangent, porosity, status and the counters of every
+   point) from their owners to every rank. Collective under FEMDEM_MPI. */
+static void femdem__exchange(femdem_cells *fc, double *stress, double *tangent, double *porosity)
+{
+#ifdef FEMDEM_MPI
+    if (!fc->rank_points) return;
+    double t0 = femdem__now();
+    femdem__answer *a = (femdem__answer *)fc->exchange;
+    bool qs = fc->opt.quasi_static;
+    for (int g = fc->point_begin; g < fc->point_end; g++) {
+        femdem__answer *x = &a[g];
+        memcpy(x->stress, stress + 4 * (size_t)g, sizeof x->stress);
+        memcpy(x->tangent, tangent + 16 * (size_t)g, sizeof x->tangent);
+        x->porosity = porosity[g];
+        x->dem_steps = fc->dem_steps[g];
+        x->status = fc->status[g];
+        x->ran = fc->ran[g];
+        if (qs) {
+            memcpy(x->count, fc->qs_count[g], sizeof x->count);
+            x->qs_state = fc->qs_state[g];
+            x->qs_moving = fc->qs_moving[g];
+        }
+    }
+    femdem__allgather(fc, a, sizeof *a);
+    for (int g = 0; g < fc->n_points; g++) {
+        if (g == fc->point_begin) g = fc->point_end;
+        if (g >= fc->n_points) break;
+        const femdem__answer *x = &a[g];
+        memcpy(stress + 4 * (size_t)g, x->stress, sizeof x->stress);
+        memcpy(tangent + 16 * (size_t)g, x->tangent, sizeof x->tangent);
+        porosity[g] = x->porosity;
+        fc->dem_steps[g] = x->dem_steps;
+        fc->status[g] = x->status;
+        fc->ran[g] = x->ran;
+        if (qs) {
+            memcpy(fc->qs_count[g], x->count, sizeof x->count);
+            fc->qs_state[g] = x->qs_state;
+            fc->qs_moving[g] = x->qs_moving;
+        }
+    }
+    fc->n_exchanges++;
+    fc->exchange_bytes = (double)sizeof *a * fc->n_points;
+    fc->time_exchange += femdem__now() - t0;
+#else
+    (void)fc;
+    (void)stress;
+    (void)tangent;
+    (void)porosity;
+#endif
 }
 
 FEMDEM_API void femdem_rve_options_reference(femdem_rve_options *opt)
@@ -674,6 +859,9 @@ FEMDEM_API void femdem_cells_free(femdem_cells *fc)
     femdem__free(fc->qs_D);
     femdem__free(fc->qs_tangent_at);
     femdem__free(fc->qs_count);
+    femdem__free(fc->summary);
+    femdem__free(fc->rank_points);
+    femdem__free(fc->exchange);
     memset(fc, 0, sizeof *fc);
 }
 
@@ -691,7 +879,7 @@ static femdem_status femdem__fill_scratch(femdem_cells *fc, femdem_error *err)
 {
     for (int k = 0; k < fc->n_scratch; k++) {
         rve_error re;
-        if (rve_cell_copy(&fc->scratch[k], fc->committed[0], &re))
+        if (rve_cell_copy(&fc->scratch[k], fc->committed[fc->point_begin], &re))
             return femdem__fail(err, FEMDEM_ERR_NO_MEMORY, "work cell %d: %s", k, re.message);
     }
     return FEMDEM_OK;
@@ -704,6 +892,28 @@ static femdem_status femdem__cells_alloc(femdem_cells *t, int n_points, const fe
     t->n_points = n_points;
     t->opt = *opt;
     size_t np = (size_t)n_points;
+    femdem__world(&t->rank, &t->n_ranks);
+    t->point_begin = 0;
+    t->point_end = n_points;
+#ifdef FEMDEM_MPI
+    int mpi_on = 0;
+    MPI_Initialized(&mpi_on);
+    if (!mpi_on) return femdem__fail(err, FEMDEM_ERR_BAD_ARG, "FEMDEM_MPI build: MPI_Init has not been called");
+    if (t->n_ranks > n_points)
+        return femdem__fail(err, FEMDEM_ERR_BAD_ARG, "%d MPI ranks for %d Gauss points: at most one rank per point",
+                            t->n_ranks, n_points);
+    /* fixed contiguous blocks, as even as they can be, for the whole run */
+    t->rank_points = (int *)femdem__calloc(3 * (size_t)t->n_ranks + 1, sizeof(int));
+    t->exchange = (unsigned char *)femdem__calloc(np, sizeof(femdem__answer));
+    if (!t->rank_points || !t->exchange) {
+        femdem__free(t->rank_points);
+        femdem__free(t->exchange);
+        return femdem__fail(err, FEMDEM_ERR_NO_MEMORY, "exchange buffers for %d points", n_points);
+    }
+    for (int r = 0; r <= t->n_ranks; r++) t->rank_points[r] = (int)((long long)n_points * r / t->n_ranks);
+    t->point_begin = t->rank_points[t->rank];
+    t->point_end = t->rank_points[t->rank + 1];
+#endif
     t->storage = (rve_cell *)femdem__calloc(2 * np, sizeof(rve_cell));
     t->committed = (rve_cell **)femdem__calloc(np, sizeof(rve_cell *));
     t->trial = (rve_cell **)femdem__calloc(np, sizeof(rve_cell *));
@@ -711,6 +921,7 @@ static femdem_status femdem__cells_alloc(femdem_cells *t, int n_points, const fe
     t->message = (char (*)[512])femdem__calloc(np, sizeof *t->message);
     t->dem_steps = (long long *)femdem__calloc(np, sizeof(long long));
     t->last_dH = (double *)femdem__calloc(48 * np, sizeof(double));
+    t->summary = (femdem_cell_summary *)femdem__calloc(np, sizeof *t->summary);
     if (opt->tangent == FEMDEM_TANGENT_FD) {
         t->n_scratch = femdem__max_threads();
         t->scratch = (rve_cell *)femdem__calloc((size_t)t->n_scratch, sizeof(rve_cell));
@@ -720,7 +931,7 @@ static femdem_status femdem__cells_alloc(femdem_cells *t, int n_points, const fe
         t->qs_tangent_at = (int *)femdem__calloc(4 * np, sizeof(int));
         t->qs_count = (long long (*)[7])femdem__calloc(np, sizeof *t->qs_count);
     }
-    if (!t->storage || !t->committed || !t->trial || !t->status || !t->message || !t->dem_steps || !t->last_dH ||
+    if (!t->storage || !t->committed || !t->trial || !t->status || !t->message || !t->dem_steps || !t->last_dH || !t->summary ||
         (t->n_scratch && !t->scratch) || (opt->quasi_static && (!t->qs_D || !t->qs_tangent_at || !t->qs_count))) {
         femdem_cells_free(t);
         return femdem__fail(err, FEMDEM_ERR_NO_MEMORY, "cells for %d points", n_points);
@@ -753,12 +964,32 @@ static void femdem__qs_rescale(femdem_cells *fc)
 {
     if (!fc->opt.quasi_static) return;
     double scale = 1e3;
-    for (int g = 0; g < fc->n_points; g++) {
-        double s[4];
-        rve_cell_stress(fc->committed[g], s);
-        for (int i = 0; i < 4; i++) scale = fmax(scale, fabs(s[i]));
-    }
+    for (int g = 0; g < fc->n_points; g++) scale = fmax(scale, fc->summary[g].stress_max);
     fc->qs_scale = scale;
+}
+
+/* The summaries of this rank's committed cells, then (FEMDEM_MPI) every rank's, and the
+   stress scale from them. Collective under FEMDEM_MPI. */
+static void femdem__summarize(femdem_cells *fc)
+{
+#ifdef _OPENMP
+#pragma omp parallel for schedule(dynamic)
+#endif
+    for (int g = fc->point_begin; g < fc->point_end; g++) {
+        rve_info in;
+        rve_cell_info(fc->committed[g], &in);
+        femdem_cell_summary *y = &fc->summary[g];
+        y->stress_max = 0;
+        for (int i = 0; i < 4; i++) y->stress_max = fmax(y->stress_max, fabs(in.stress[i]));
+        y->mean_rotation = in.mean_rotation;
+        memcpy(y->F, in.F, sizeof y->F);
+        y->n_broken = in.n_broken;
+        y->n_initial_contacts = in.n_initial_contacts;
+    }
+#ifdef FEMDEM_MPI
+    if (fc->rank_points) femdem__allgather(fc, fc->summary, sizeof *fc->summary);
+#endif
+    femdem__qs_rescale(fc);
 }
 
 static rve_settle femdem__qs_rule(const femdem_cells *fc, int max_steps)
@@ -829,15 +1060,17 @@ FEMDEM_API femdem_status femdem_cells_init(femdem_cells *fc, int n_points, const
     fs = femdem__cells_alloc(&t, n_points, opt, err);
     if (fs) return fs;
     const rve_cell *source = prototype;
+    int last = t.point_end - 1;
     if (opt->quasi_static) {
-        /* the packing at rest once, in the last trial cell (copied over below) */
-        if ((fs = femdem__qs_packing(&t, prototype, t.trial[n_points - 1], err))) {
+        /* the packing at rest once (on every rank alike), in this rank's last trial cell
+           (copied over below) */
+        if ((fs = femdem__qs_packing(&t, prototype, t.trial[last], err))) {
             femdem_cells_free(&t);
-            return fs;
+            return femdem__agree(fs, err);
         }
-        source = t.trial[n_points - 1];
+        source = t.trial[last];
     }
-    for (int g = 0; g < n_points; g++) {
+    for (int g = t.point_begin; g < t.point_end && !fs; g++) {
         rve_error re;
         /* the trial cell of the last point is written last: the settled source until then */
         rve_status st = rve_cell_copy(t.committed[g], source, &re);
@@ -845,17 +1078,16 @@ FEMDEM_API femdem_status femdem_cells_init(femdem_cells *fc, int n_points, const
             st = rve_cell_scale_cohesion(t.committed[g], cohesion_factor[g], &re);
         if (!st && opt->damping >= 0) st = rve_cell_set_damping(t.committed[g], opt->damping, &re);
         if (!st) st = rve_cell_copy(t.trial[g], t.committed[g], &re);
-        if (st) {
-            femdem_cells_free(&t);
-            return femdem__fail(err, st == RVE_ERR_NO_MEMORY ? FEMDEM_ERR_NO_MEMORY : FEMDEM_ERR_CELL,
-                                "cell of Gauss point %d: %s", g, re.message);
-        }
+        if (st)
+            fs = femdem__fail(err, st == RVE_ERR_NO_MEMORY ? FEMDEM_ERR_NO_MEMORY : FEMDEM_ERR_CELL,
+                              "cell of Gauss point %d: %s", g, re.message);
     }
-    if ((fs = femdem__fill_scratch(&t, err))) {
+    if (!fs) fs = femdem__fill_scratch(&t, err);
+    if ((fs = femdem__agree(fs, err))) {
         femdem_cells_free(&t);
         return fs;
     }
-    femdem__qs_rescale(&t);
+    femdem__summarize(&t);
     *fc = t;
     return FEMDEM_OK;
 }
@@ -1177,10 +1409,17 @@ static upfem_status femdem__report(const femdem_cells *fc, const char *stage, up
 {
     for (int g = 0; g < fc->n_points; g++)
         if (fc->status[g]) {
+            int owner = femdem__owner(fc, g);
+            char where[32] = "";
+#ifdef FEMDEM_MPI
+            /* the statuses are every rank's alike: each takes the message from the owner */
+            if (fc->rank_points) MPI_Bcast(fc->message[g], (int)sizeof fc->message[g], MPI_CHAR, owner, FEMDEM_MPI_COMM);
+#endif
+            if (fc->n_ranks > 1) snprintf(where, sizeof where, ", rank %d", owner);
             if (err) {
                 err->code = UPFEM_ERR_MATERIAL;
-                snprintf(err->message, sizeof err->message, "Gauss point %d (element %d)%s: %s: %s", g, g / 4, stage,
-                         rve_status_name((rve_status)fc->status[g]), fc->message[g]);
+                snprintf(err->message, sizeof err->message, "Gauss point %d (element %d%s)%s: %s: %s", g, g / 4, where,
+                         stage, rve_status_name((rve_status)fc->status[g]), fc->message[g]);
             }
             return UPFEM_ERR_MATERIAL;
         }
@@ -1205,7 +1444,7 @@ static upfem_status femdem__cells_trial(void *user, int n, const double *grad_du
 #ifdef _OPENMP
 #pragma omp parallel for schedule(dynamic) num_threads(n_threads)
 #endif
-    for (int g = 0; g < n; g++) {
+    for (int g = fc->point_begin; g < fc->point_end; g++) {
         int tid = 0;
 #ifdef _OPENMP
         tid = omp_get_thread_num();
@@ -1214,6 +1453,7 @@ static upfem_status femdem__cells_trial(void *user, int n, const double *grad_du
         if (fc->opt.quasi_static) femdem__qs_point_trial(fc, g, grad_du + 4 * g, stress + 4 * g, tangent + 16 * g, porosity + g);
         else femdem__point_trial(fc, g, grad_du + 4 * g, dt, work, stress + 4 * g, tangent + 16 * g, porosity + g);
     }
+    femdem__exchange(fc, stress, tangent, porosity);
     fc->n_trials++;
     fc->time_dem += femdem__now() - t0;
     for (int g = 0; g < n; g++) fc->total_dem_steps += fc->dem_steps[g];
@@ -1305,7 +1545,7 @@ static upfem_status femdem__cells_commit(void *user, int n, upfem_error *err)
 #ifdef _OPENMP
 #pragma omp parallel for schedule(dynamic) reduction(+ : carried, kept, left, steps)
 #endif
-        for (int g = 0; g < n; g++) {
+        for (int g = fc->point_begin; g < fc->point_end; g++) {
             rve_error re;
             long long counts[4] = { 0, 0, 0, 0 };
             fc->status[g] = (int)femdem__shortcut_commit(fc, g, &re, counts);
@@ -1315,6 +1555,17 @@ static upfem_status femdem__cells_commit(void *user, int n, upfem_error *err)
             left += counts[2];
             steps += counts[3];
         }
+#ifdef FEMDEM_MPI
+        if (fc->rank_points) {
+            long long sums[4] = { carried, kept, left, steps }, all[4];
+            MPI_Allreduce(sums, all, 4, MPI_LONG_LONG, MPI_SUM, FEMDEM_MPI_COMM);
+            carried = all[0];
+            kept = all[1];
+            left = all[2];
+            steps = all[3];
+            femdem__allgather(fc, fc->status, sizeof(int));
+        }
+#endif
         fc->total_dem_steps += steps;
         fc->time_dem += femdem__now() - t0;
         upfem_status st = femdem__report(fc, ", elastic shortcut", err);
@@ -1325,7 +1576,7 @@ static upfem_status femdem__cells_commit(void *user, int n, upfem_error *err)
     }
     /* the last trial becomes the committed state: swap, no copy (a cell carried by the
        shortcut keeps its state and the accumulated increment) */
-    for (int g = 0; g < n; g++) {
+    for (int g = fc->point_begin; g < fc->point_end; g++) {
         if (fc->ran[g] == FEMDEM__RAN) {
             rve_cell *c = fc->committed[g];
             fc->committed[g] = fc->trial[g];
@@ -1337,7 +1588,7 @@ static upfem_status femdem__cells_commit(void *user, int n, upfem_error *err)
             }
         }
     }
-    femdem__qs_rescale(fc);
+    femdem__summarize(fc);
     fc->trial_valid = false;
     fc->n_trials = 0;
     return UPFEM_OK;
@@ -1627,17 +1878,17 @@ FEMDEM_API void femdem_sim_measures(const femdem_sim *sim, int g, femdem_point_m
     const upfem_model *m = &sim->model;
     memset(o, 0, sizeof *o);
     if (g < 0 || g >= m->n_points) return;
-    rve_info in;
-    rve_cell_info(sim->cells.committed[g], &in);
+    /* the cell's part from its summary: under FEMDEM_MPI the cell is on one rank only */
+    const femdem_cell_summary *in = &sim->cells.summary[g];
     o->x = m->point_xy[2 * g];
     o->y = m->point_xy[2 * g + 1];
-    o->N_l = in.n_initial_contacts > 0 ? (double)in.n_broken / in.n_initial_contacts : 0;
+    o->N_l = in->n_initial_contacts > 0 ? (double)in->n_broken / in->n_initial_contacts : 0;
     /* the one place where signs turn to the paper's compression-positive convention */
     const double *Hg = m->grad_u + 4 * g, *s = m->stress + 4 * g;
     double e11 = -Hg[0], e22 = -Hg[3], e12 = -0.5 * (Hg[1] + Hg[2]);
     o->eps_v = e11 + e22;
     o->eps_q = sqrt((e11 - e22) * (e11 - e22) + 4 * e12 * e12);
-    o->theta = in.mean_rotation;
+    o->theta = in->mean_rotation;
     double s11 = -s[0], s22 = -s[3], s12 = -0.5 * (s[1] + s[2]);
     o->q = sqrt((s11 - s22) * (s11 - s22) + 4 * s12 * s12);
     o->p_eff = 0.5 * (s11 + s22);
@@ -1650,7 +1901,7 @@ FEMDEM_API void femdem_sim_measures(const femdem_sim *sim, int g, femdem_point_m
     o->deps_v = sim->deps_v[g];
     o->deps_q = sim->deps_q[g];
     o->porosity = m->porosity[g];
-    femdem_decompose(in.F, &o->eta, &o->v0, &o->v1, &o->gamma);
+    femdem_decompose(in->F, &o->eta, &o->v0, &o->v1, &o->gamma);
 }
 
 /* Mean pore pressure on the top platen and on the two sides (edge integrals), for the
@@ -1701,7 +1952,7 @@ static void femdem__record(femdem_sim *sim, int step)
     r->sigma3_eff = sc->sigma3 - p_side;
     long long broken = 0;
     for (int g = 0; g < m->n_points; g++) {
-        int nb = rve_cell_broken_bonds(sim->cells.committed[g]);
+        int nb = sim->cells.summary[g].n_broken;
         broken += nb - sim->broken_prev[g];
         sim->broken_prev[g] = nb;
         /* increments of the step, compression positive */
@@ -1777,6 +2028,7 @@ static femdem_status femdem__sim_begin(femdem_sim *sim, const femdem_scene *sc, 
     memset(sim, 0, sizeof *sim);
     sim->scene = *sc;
     sim->scene.packing = NULL; /* borrowed for the init call only */
+    if (femdem__rank() != 0) sim->scene.log = NULL; /* one log, rank 0's */
     sim->wall_start = femdem__now();
     sim->log_last = sim->wall_start;
     sim->weak[0] = sim->weak[1] = -1;
@@ -1895,6 +2147,7 @@ FEMDEM_API femdem_status femdem_sim_init(femdem_sim *sim, const femdem_scene *sc
     memset(&packing, 0, sizeof packing);
     fs = femdem__sim_begin(sim, sc, err);
     if (!fs) fs = femdem__packing(sim, sc, &packing, err);
+    fs = femdem__agree(fs, err);
     if (!fs) fs = femdem__sim_cells(sim, &packing, err);
     rve_cell_free(&packing);
     if (!fs) fs = femdem__sim_model(sim, err);
@@ -1903,10 +2156,8 @@ FEMDEM_API femdem_status femdem_sim_init(femdem_sim *sim, const femdem_scene *sc
         return fs;
     }
     for (int g = 0; g < sim->model.n_points; g++) {
-        rve_info in;
-        rve_cell_info(sim->cells.committed[g], &in);
-        sim->total_initial_contacts += in.n_initial_contacts;
-        sim->broken_prev[g] = in.n_broken;
+        sim->total_initial_contacts += sim->cells.summary[g].n_initial_contacts;
+        sim->broken_prev[g] = sim->cells.summary[g].n_broken;
     }
     upfem_model_update_reactions(&sim->model);
     femdem__record(sim, 0);
@@ -2146,9 +2397,81 @@ static femdem_status femdem__save_to(const femdem_sim *sim, femdem__stream *w, f
     return FEMDEM_OK;
 }
 
-FEMDEM_API femdem_status femdem_sim_save(const femdem_sim *sim, void *buf, size_t cap, size_t *size, femdem_error *err)
+/* FEMDEM_MPI, before a save (collective): every point's saved per-point state to every
+   rank, and rank 0 gets every other rank's committed cells (their images, restored into
+   its empty cells: the image is the plain build's, so that a run resumes with any rank
+   count). femdem__save_release frees them again. */
+static femdem_status femdem__save_gather(const femdem_sim *sim, femdem_error *err)
 {
-    if (!sim || !sim->records) return femdem__fail(err, FEMDEM_ERR_BAD_ARG, "save: sim not initialised");
+    femdem_status fs = FEMDEM_OK;
+#ifdef FEMDEM_MPI
+    const femdem_cells *fc = &sim->cells;
+    if (!fc->rank_points) return FEMDEM_OK;
+    femdem__allgather(fc, fc->elastic, sizeof(int));
+    femdem__allgather(fc, fc->pending, 4 * sizeof(double));
+    femdem__allgather(fc, fc->elastic_D, 16 * sizeof(double));
+    if (fc->opt.quasi_static) {
+        femdem__allgather(fc, fc->qs_Dc, 16 * sizeof(double));
+        femdem__allgather(fc, fc->qs_tangent_at_c, sizeof(int));
+    }
+    unsigned char *buf = NULL;
+    size_t cap = 0;
+    if (fc->rank == 0) {
+        for (int g = fc->point_end; g < fc->n_points; g++) {
+            int owner = femdem__owner(fc, g);
+            uint64_t n = 0;
+            MPI_Recv(&n, 1, MPI_UINT64_T, owner, 1, FEMDEM_MPI_COMM, MPI_STATUS_IGNORE);
+            if (n == 0) {
+                if (!fs) fs = femdem__fail(err, FEMDEM_ERR_NO_MEMORY, "save: rank %d could not send cell %d", owner, g);
+                continue;
+            }
+            if (n > cap) {
+                femdem__free(buf);
+                cap = (size_t)n;
+                buf = (unsigned char *)femdem__calloc(cap, 1);
+                if (!buf) cap = 0;
+            }
+            /* the bytes come whatever happens here, and are read */
+            unsigned char one;
+            MPI_Recv(buf ? buf : &one, buf ? (int)n : 0, MPI_BYTE, owner, 2, FEMDEM_MPI_COMM, MPI_STATUS_IGNORE);
+            rve_error re;
+            if (!buf) {
+                if (!fs) fs = femdem__fail(err, FEMDEM_ERR_NO_MEMORY, "save: %zu bytes for cell %d", (size_t)n, g);
+            } else if (rve_cell_restore(fc->committed[g], buf, (size_t)n, &re) && !fs)
+                fs = femdem__fail(err, FEMDEM_ERR_CELL, "save: cell %d from rank %d: %s", g, owner, re.message);
+        }
+    } else {
+        for (int g = fc->point_begin; g < fc->point_end; g++) {
+            size_t n = 0;
+            rve_cell_save(fc->committed[g], NULL, 0, &n, NULL);
+            if (n > cap) {
+                femdem__free(buf);
+                cap = n;
+                buf = (unsigned char *)femdem__calloc(cap, 1);
+                if (!buf) cap = 0;
+            }
+            uint64_t sent = buf && rve_cell_save(fc->committed[g], buf, cap, &n, NULL) == RVE_OK ? n : 0;
+            MPI_Send(&sent, 1, MPI_UINT64_T, 0, 1, FEMDEM_MPI_COMM);
+            if (sent) MPI_Send(buf, (int)sent, MPI_BYTE, 0, 2, FEMDEM_MPI_COMM);
+        }
+    }
+    femdem__free(buf);
+#else
+    (void)sim;
+    (void)err;
+#endif
+    return fs;
+}
+
+static void femdem__save_release(const femdem_sim *sim)
+{
+    const femdem_cells *fc = &sim->cells;
+    if (!fc->rank_points || fc->rank != 0) return;
+    for (int g = fc->point_end; g < fc->n_points; g++) rve_cell_free(fc->committed[g]);
+}
+
+static femdem_status femdem__sim_save_here(const femdem_sim *sim, void *buf, size_t cap, size_t *size, femdem_error *err)
+{
     femdem__stream count;
     memset(&count, 0, sizeof count);
     femdem_status fs = femdem__save_to(sim, &count, err);
@@ -2168,6 +2491,18 @@ FEMDEM_API femdem_status femdem_sim_save(const femdem_sim *sim, void *buf, size_
     if (!fs && w.bad) fs = femdem__fail(err, FEMDEM_ERR_BAD_ARG, "save: the image outgrew its %zu bytes", cap);
     if (!fs && size) *size = w.pos;
     return fs;
+}
+
+FEMDEM_API femdem_status femdem_sim_save(const femdem_sim *sim, void *buf, size_t cap, size_t *size, femdem_error *err)
+{
+    if (!sim || !sim->records) return femdem__fail(err, FEMDEM_ERR_BAD_ARG, "save: sim not initialised");
+    if (!sim->cells.rank_points) return femdem__sim_save_here(sim, buf, cap, size, err);
+    /* FEMDEM_MPI: the image is rank 0's */
+    femdem_status fs = femdem__save_gather(sim, err);
+    if (!fs && sim->cells.rank == 0) fs = femdem__sim_save_here(sim, buf, cap, size, err);
+    else if (!fs && size) *size = 0;
+    femdem__save_release(sim);
+    return femdem__agree(fs, err);
 }
 
 /* The shortcut's state, the step counters and the records' flags read back: anything a
@@ -2267,12 +2602,13 @@ static femdem_status femdem__resume_from(femdem_sim *s, femdem__stream *r, const
     for (int g = 0; g < np && !fs; g++) {
         rve_error re;
         fs = femdem__get_image(r, &buf, &cap, &size, name, err);
-        if (!fs && (rve_cell_restore(fc->committed[g], buf, size, &re) || rve_cell_copy(fc->trial[g], fc->committed[g], &re)))
+        /* every rank reads every image (the checksum covers them all) and keeps its own */
+        if (!fs && g >= fc->point_begin && g < fc->point_end &&
+            (rve_cell_restore(fc->committed[g], buf, size, &re) || rve_cell_copy(fc->trial[g], fc->committed[g], &re)))
             fs = femdem__fail(err, FEMDEM_ERR_BAD_FILE, "'%s': cell %d: %s", name, g, re.message);
     }
     femdem__free(buf);
     if (!fs) fs = femdem__fill_scratch(fc, err);
-    if (!fs) femdem__qs_rescale(fc);
     uint64_t want = r->hash, got;
     if (!fs && !femdem__get(r, &got, sizeof got)) fs = femdem__fail(err, FEMDEM_ERR_BAD_FILE, "'%s' is truncated", name);
     if (!fs && got != want) fs = femdem__fail(err, FEMDEM_ERR_BAD_FILE, "'%s': checksum mismatch (damaged)", name);
@@ -2297,6 +2633,7 @@ FEMDEM_API femdem_status femdem_sim_resume(femdem_sim *sim, const femdem_scene *
     r.hash = FEMDEM__FNV_START;
     fs = femdem__sim_begin(sim, sc, err);
     if (!fs) fs = femdem__resume_from(sim, &r, "checkpoint image", err);
+    if (!(fs = femdem__agree(fs, err))) femdem__summarize(&sim->cells);
     if (fs) {
         femdem_sim_free(sim);
         return fs;
@@ -2320,14 +2657,14 @@ FEMDEM_API femdem_status femdem_sim_resume_file(femdem_sim *sim, const femdem_sc
     femdem_status fs = femdem_scene_check(sc, err);
     if (fs) return fs;
     FILE *f = fopen(path, "rb");
-    if (!f) return femdem__fail(err, FEMDEM_ERR_IO, "cannot open checkpoint '%s'", path);
+    if (!f) return femdem__agree(femdem__fail(err, FEMDEM_ERR_IO, "cannot open checkpoint '%s'", path), err);
     /* every size read from the file must fit in what is left of it */
     long file_size = -1;
     if (fseek(f, 0, SEEK_END) == 0) file_size = ftell(f);
     rewind(f);
     if (file_size < 0) {
         fclose(f);
-        return femdem__fail(err, FEMDEM_ERR_IO, "cannot size checkpoint '%s'", path);
+        return femdem__agree(femdem__fail(err, FEMDEM_ERR_IO, "cannot size checkpoint '%s'", path), err);
     }
     femdem__stream r;
     memset(&r, 0, sizeof r);
@@ -2337,6 +2674,7 @@ FEMDEM_API femdem_status femdem_sim_resume_file(femdem_sim *sim, const femdem_sc
     fs = femdem__sim_begin(sim, sc, err);
     if (!fs) fs = femdem__resume_from(sim, &r, path, err);
     fclose(f);
+    if (!(fs = femdem__agree(fs, err))) femdem__summarize(&sim->cells);
     if (fs) {
         femdem_sim_free(sim);
         return fs;
@@ -2345,9 +2683,8 @@ FEMDEM_API femdem_status femdem_sim_resume_file(femdem_sim *sim, const femdem_sc
     return FEMDEM_OK;
 }
 
-FEMDEM_API femdem_status femdem_sim_save_file(const femdem_sim *sim, const char *path, femdem_error *err)
+static femdem_status femdem__sim_save_file_here(const femdem_sim *sim, const char *path, femdem_error *err)
 {
-    if (!sim || !sim->records || !path) return femdem__fail(err, FEMDEM_ERR_BAD_ARG, "save: sim and path must be set");
     char tmp[4300];
     if (snprintf(tmp, sizeof tmp, "%s.tmp", path) >= (int)sizeof tmp) return femdem__fail(err, FEMDEM_ERR_IO, "path too long");
     FILE *f = fopen(tmp, "wb");
@@ -2361,6 +2698,17 @@ FEMDEM_API femdem_status femdem_sim_save_file(const femdem_sim *sim, const char 
     if (!fs && (w.bad || rename(tmp, path))) fs = femdem__fail(err, FEMDEM_ERR_IO, "error writing checkpoint '%s'", path);
     if (fs) remove(tmp);
     return fs;
+}
+
+FEMDEM_API femdem_status femdem_sim_save_file(const femdem_sim *sim, const char *path, femdem_error *err)
+{
+    if (!sim || !sim->records || !path) return femdem__fail(err, FEMDEM_ERR_BAD_ARG, "save: sim and path must be set");
+    if (!sim->cells.rank_points) return femdem__sim_save_file_here(sim, path, err);
+    /* FEMDEM_MPI: rank 0 writes the file, with every rank's cells */
+    femdem_status fs = femdem__save_gather(sim, err);
+    if (!fs && sim->cells.rank == 0) fs = femdem__sim_save_file_here(sim, path, err);
+    femdem__save_release(sim);
+    return femdem__agree(fs, err);
 }
 
 /* After a resume: drop the history rows that the killed run wrote past its checkpoint. */
@@ -2430,29 +2778,32 @@ FEMDEM_API femdem_status femdem_sim_write_step(femdem_sim *sim, femdem_error *er
     if (!sim || !sim->records) return femdem__fail(err, FEMDEM_ERR_BAD_ARG, "sim not initialised");
     const femdem_scene *sc = &sim->scene;
     if (!sc->out_dir) return FEMDEM_OK;
-    bool starting = !sim->files_started;
-    femdem_status fs = starting ? femdem__files_start(sim, err) : FEMDEM_OK;
+    bool root = sim->cells.rank == 0; /* FEMDEM_MPI: rank 0 writes, every rank takes part in the checkpoint */
+    bool starting = !sim->files_started, checkpoint = false;
+    femdem_status fs = FEMDEM_OK;
+    if (starting) {
+        if (root) fs = femdem__files_start(sim, err);
+        else sim->files_started = true;
+    }
     int k = sim->step;
-    if (fs) return fs;
     if (starting && k == sim->start_step) {
         /* a fresh run's checkpoint at step 0, so that a run stopped before its first
            periodic one can be resumed; a resumed run has its checkpoint already */
-        if (k > 0 || sc->checkpoint_every == 0) return FEMDEM_OK;
-        char path[4200];
-        if (femdem__path(path, sizeof path, sim, "checkpoint.bin")) return femdem__fail(err, FEMDEM_ERR_IO, "path too long");
-        return femdem_sim_save_file(sim, path, err);
+        checkpoint = k == 0 && sc->checkpoint_every > 0;
+    } else if (k > 0) {
+        while (!fs && sim->next_snapshot < sc->n_snapshots &&
+               sim->records[k].eps1 >= sc->snapshot_strain[sim->next_snapshot] - 1e-12) {
+            char tag[64];
+            snprintf(tag, sizeof tag, "eps%.4f", 100 * sc->snapshot_strain[sim->next_snapshot]);
+            if (root) fs = femdem_sim_write_snapshot(sim, tag, err);
+            if (!fs) sim->next_snapshot++;
+        }
+        if (!fs && root) fs = femdem_sim_write_global(sim, err);
+        if (!fs && root) fs = femdem__write_history(sim, err);
+        checkpoint = sc->checkpoint_every > 0 && (k % sc->checkpoint_every == 0 || k == sim->n_steps);
     }
-    if (k == 0) return FEMDEM_OK;
-    while (sim->next_snapshot < sc->n_snapshots && sim->records[k].eps1 >= sc->snapshot_strain[sim->next_snapshot] - 1e-12) {
-        char tag[64];
-        snprintf(tag, sizeof tag, "eps%.4f", 100 * sc->snapshot_strain[sim->next_snapshot]);
-        fs = femdem_sim_write_snapshot(sim, tag, err);
-        if (fs) return fs;
-        sim->next_snapshot++;
-    }
-    fs = femdem_sim_write_global(sim, err);
-    if (!fs) fs = femdem__write_history(sim, err);
-    if (!fs && sc->checkpoint_every > 0 && (k % sc->checkpoint_every == 0 || k == sim->n_steps)) {
+    fs = femdem__agree(fs, err);
+    if (!fs && checkpoint) {
         char path[4200];
         if (femdem__path(path, sizeof path, sim, "checkpoint.bin")) return femdem__fail(err, FEMDEM_ERR_IO, "path too long");
         fs = femdem_sim_save_file(sim, path, err);
@@ -2463,7 +2814,7 @@ FEMDEM_API femdem_status femdem_sim_write_step(femdem_sim *sim, femdem_error *er
 FEMDEM_API femdem_status femdem_sim_write_global(const femdem_sim *sim, femdem_error *err)
 {
     if (!sim || !sim->records) return femdem__fail(err, FEMDEM_ERR_BAD_ARG, "sim not initialised");
-    if (!sim->scene.out_dir) return FEMDEM_OK;
+    if (!sim->scene.out_dir || sim->cells.rank != 0) return FEMDEM_OK;
     char path[4200], tmp[4300];
     if (femdem__path(path, sizeof path, sim, "global.csv")) return femdem__fail(err, FEMDEM_ERR_IO, "path too long");
     snprintf(tmp, sizeof tmp, "%s.tmp", path);
@@ -2549,7 +2900,7 @@ static femdem_status femdem__write_quads(const femdem_sim *sim, const char *path
 FEMDEM_API femdem_status femdem_sim_write_snapshot(const femdem_sim *sim, const char *tag, femdem_error *err)
 {
     if (!sim || !sim->records || !tag) return femdem__fail(err, FEMDEM_ERR_BAD_ARG, "sim and tag must be set");
-    if (!sim->scene.out_dir) return FEMDEM_OK;
+    if (!sim->scene.out_dir || sim->cells.rank != 0) return FEMDEM_OK;
     int np = sim->model.n_points;
     double *vals = (double *)femdem__calloc((size_t)np * FEMDEM__N_FIELDS, sizeof(double));
     if (!vals) return femdem__fail(err, FEMDEM_ERR_NO_MEMORY, "snapshot");

@@ -45,6 +45,15 @@ static void written(char *out, size_t cap, const char *dir, const char *const *n
     }
 }
 
+/* ", on N MPI ranks" in the MPI build. */
+static const char *ranks_note(const femdem_sim *sim)
+{
+    static char note[64];
+    note[0] = 0;
+    if (sim->cells.n_ranks > 1) snprintf(note, sizeof note, " per rank, on %d MPI ranks", sim->cells.n_ranks);
+    return note;
+}
+
 int main(int argc, char **argv)
 {
     static args a;
@@ -71,19 +80,20 @@ int main(int argc, char **argv)
     }
     /* a fresh run writes nothing before its scene is built, and takes back what it wrote
        when it fails */
-    if (!a.resume && (ex_mkdir_made(sc->out_dir, made, sizeof made) || scene_write_command("biaxial", sc->out_dir, &a, NULL, "", ""))) {
+    if (scene_agree(!a.resume && scene_rank == 0 &&
+                    (ex_mkdir_made(sc->out_dir, made, sizeof made) || scene_write_command("biaxial", sc->out_dir, &a, NULL, "", "")))) {
         fprintf(stderr, "biaxial: cannot create '%s' and its command.txt\n", sc->out_dir);
-        ex_rmdir_made(sc->out_dir, made);
+        if (scene_rank == 0) ex_rmdir_made(sc->out_dir, made);
         femdem_sim_free(&sim);
         return 1;
     }
     rve_info cell;
-    rve_cell_info(sim.cells.committed[0], &cell);
+    rve_cell_info(sim.cells.committed[sim.cells.point_begin], &cell); /* a cell this rank holds */
     static const char *cond[3] = { "dry", "drained", "undrained" };
     printf("biaxial: %gx%g m, %dx%d elements (%d cells of %d discs), %s, sigma3 = %g MPa, %s platens, to %g %% in %d steps "
-           "on %d thread%s%s\n", sc->width, sc->height, sc->nx, sc->ny, sim.model.n_points, cell.n_discs, cond[sc->condition],
+           "on %d thread%s%s%s\n", sc->width, sc->height, sc->nx, sc->ny, sim.model.n_points, cell.n_discs, cond[sc->condition],
            sc->sigma3 / 1e6, sc->platens ? "rough" : "smooth", 100 * sc->final_strain, sim.n_steps, threads,
-           threads == 1 ? "" : "s", a.resume ? " (resumed)" : "");
+           threads == 1 ? "" : "s", ranks_note(&sim), a.resume ? " (resumed)" : "");
     if (sc->weak_points)
         printf("biaxial: weak Gauss points %d at (%.4g, %.4g) m and %d at (%.4g, %.4g) m\n", sim.weak[0],
                sim.model.point_xy[2 * sim.weak[0]], sim.model.point_xy[2 * sim.weak[0] + 1], sim.weak[1],
@@ -93,7 +103,7 @@ int main(int argc, char **argv)
     femdem_status st = femdem_sim_run(&sim, &err);
     if (st) {
         fprintf(stderr, "biaxial: %s\n", err.message);
-        if (!a.resume) {
+        if (!a.resume && scene_rank == 0) {
             scene_remove_outputs(sc, sc->out_dir);
             ex_rmdir_made(sc->out_dir, made);
             fprintf(stderr, "biaxial: the run failed: its files in '%s' are removed\n", sc->out_dir);
@@ -101,7 +111,7 @@ int main(int argc, char **argv)
         femdem_sim_free(&sim);
         return 1;
     }
-    int pictures = a.no_plots ? 0 : scene_plot(&sim, "biaxial");
+    int pictures = a.no_plots || scene_rank != 0 ? 0 : scene_plot(&sim, "biaxial");
     const femdem_record *pk = &sim.records[femdem_sim_peak_step(&sim)];
     double peak = pk->sigma1_eff, at = pk->eps1;
     const femdem_record *last = &sim.records[sim.step];
@@ -119,6 +129,11 @@ int main(int argc, char **argv)
     const femdem_record *first = &sim.records[sim.start_step];
     printf("biaxial: %lld DEM cell-steps and %.1f s in DEM%s; %.1f s in total\n", last->dem_steps - first->dem_steps,
            sim.cells.time_dem, since, last->wall_s);
+    if (sim.cells.n_ranks > 1)
+        printf("biaxial: MPI: %d ranks, %d to %d cells each; %lld gathers of the answers (%.0f bytes each), %.3f s in them "
+               "(waiting for the slowest rank included)%s\n", sim.cells.n_ranks, sim.cells.rank_points[1] - sim.cells.rank_points[0],
+               sim.cells.rank_points[sim.cells.n_ranks] - sim.cells.rank_points[sim.cells.n_ranks - 1], sim.cells.n_exchanges,
+               sim.cells.exchange_bytes, sim.cells.time_exchange, since);
     if (sc->rve.quasi_static)
     {
         const femdem_cells *fc = &sim.cells;

@@ -10,6 +10,42 @@
 #include <omp.h>
 #endif
 
+/* The MPI build (make mpi, -DFEMDEM_MPI): every rank runs the program with the same flags;
+   the library splits the cells and keeps the ranks in step, rank 0 alone prints, makes
+   folders and writes files (the others' stdout and stderr go to /dev/null). The program's
+   main becomes scene_main, called between MPI_Init and MPI_Finalize; its exit code is the
+   largest of the ranks'. scene_agree(bad) makes a decision that only rank 0 took (a
+   folder it could not make) every rank's, so that none is left waiting. */
+#ifdef FEMDEM_MPI
+#include <mpi.h>
+static int scene_rank = 0;
+int scene_main(int argc, char **argv);
+int main(int argc, char **argv)
+{
+    int provided = 0;
+    if (MPI_Init_thread(&argc, &argv, MPI_THREAD_FUNNELED, &provided) != MPI_SUCCESS) {
+        fprintf(stderr, "MPI_Init_thread failed\n");
+        return 1;
+    }
+    MPI_Comm_rank(MPI_COMM_WORLD, &scene_rank);
+    if (scene_rank != 0 && (!freopen("/dev/null", "w", stdout) || !freopen("/dev/null", "w", stderr))) return 1;
+    int r = scene_main(argc, argv), worst = r;
+    MPI_Allreduce(&r, &worst, 1, MPI_INT, MPI_MAX, MPI_COMM_WORLD);
+    MPI_Finalize();
+    return worst;
+}
+#define main scene_main
+static inline int scene_agree(int bad)
+{
+    int any = bad;
+    MPI_Allreduce(&bad, &any, 1, MPI_INT, MPI_MAX, MPI_COMM_WORLD);
+    return any;
+}
+#else
+#define scene_rank 0
+static inline int scene_agree(int bad) { return bad; }
+#endif
+
 #define SCENE_MAX_ARGS 256
 
 typedef struct args {

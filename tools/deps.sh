@@ -1,5 +1,6 @@
 #!/usr/bin/env bash
-# Checks the build dependencies (a C11 compiler with OpenMP, LAPACKE with a BLAS) and,
+# Checks the build dependencies (a C11 compiler with OpenMP, LAPACKE with a BLAS; with
+# "mpi", Open MPI for make mpi; with "fuzz", clang for make fuzz) and,
 # when run as root on Debian, installs what is missing. gnuplot is optional: without it
 # the programs still write their CSV and VTK files, only the PNG pictures are skipped.
 set -u
@@ -13,6 +14,11 @@ probe '#include <omp.h>
 int main(void){ return omp_get_max_threads() > 0 ? 0 : 1; }' "-fopenmp" || need+=(gcc)
 # "deps.sh fuzz": also clang (libFuzzer) for make fuzz
 if [ "${1:-}" = fuzz ] && ! command -v clang >/dev/null 2>&1; then need+=(clang); fi
+# "deps.sh mpi": also Open MPI (mpicc, mpirun) for make mpi
+if [ "${1:-}" = mpi ]; then
+  command -v mpicc >/dev/null 2>&1 || need+=(libopenmpi-dev)
+  command -v mpirun >/dev/null 2>&1 || need+=(openmpi-bin)
+fi
 if [ "${FEMDEM_NO_GNUPLOT:-0}" != 1 ] && ! command -v gnuplot >/dev/null 2>&1; then
   want_plot=gnuplot-nox
 else
