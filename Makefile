@@ -57,7 +57,12 @@ build:
 # Open MPI). MPICC may name another wrapper.
 MPICC ?= mpicc
 MPI_PROGRAMS = build/mpi/biaxial
-mpi: deps $(MPI_PROGRAMS)
+mpi: deps $(MPI_PROGRAMS) build/mpi/bench_mpi
+
+build/mpi/bench_mpi: bench/mpi/mpi.c examples/example_util.h $(HEADERS)
+	@bash tools/deps.sh mpi
+	@mkdir -p build/mpi
+	$(MPICC) $(CFLAGS) -DFEMDEM_MPI -I. $< -o $@ $(LDLIBS)
 
 build/mpi/%: examples/%.c examples/example_util.h examples/scene_flags.h $(HEADERS)
 	@bash tools/deps.sh mpi
@@ -82,9 +87,15 @@ test: deps check-headers build/run_tests build/run_tests_san build/link_test bui
 test-fast: deps build/run_tests
 	./build/run_tests $(T)
 
-bench: deps $(BENCHES) build/peer_scene
+# With Open MPI installed, also the MPI build's exchange and its -np 2 overhead (bench/mpi/mpi.c).
+MPI_BENCH = $(if $(shell command -v $(MPICC) 2> /dev/null),build/mpi/bench_mpi)
+MPIRUN_FLAGS = --oversubscribe $(if $(filter 0,$(shell id -u)),--allow-run-as-root)
+bench: deps $(BENCHES) build/peer_scene $(MPI_BENCH)
 	@for b in $(BENCHES); do echo "== $$b"; ./$$b || exit 1; done
 	@echo "== build/peer_scene"; ./build/peer_scene --out build/peer_scene_out
+	@if [ -n "$(MPI_BENCH)" ]; then echo "== mpirun -np 2 build/mpi/bench_mpi"; \
+	  OMP_NUM_THREADS=1 mpirun $(MPIRUN_FLAGS) -np 2 ./build/mpi/bench_mpi || exit 1; \
+	else echo "== bench_mpi skipped: no $(MPICC) (bash tools/deps.sh mpi as root, then make mpi)"; fi
 
 # The README's main job: a default scene that finishes in minutes and leaves plots in out/.
 run: deps examples

@@ -1058,7 +1058,7 @@ FEMDEM_API femdem_status femdem_cells_init(femdem_cells *fc, int n_points, const
     /* built aside and moved in at the end: the struct holds no pointer into itself */
     femdem_cells t;
     fs = femdem__cells_alloc(&t, n_points, opt, err);
-    if (fs) return fs;
+    if (fs) return femdem__agree(fs, err);
     const rve_cell *source = prototype;
     int last = t.point_end - 1;
     if (opt->quasi_static) {
@@ -2555,7 +2555,8 @@ static femdem_status femdem__get_image(femdem__stream *r, unsigned char **buf, s
 
 /* Reads an image (see femdem__save_to) into s, begun from its scene: cells, records,
    per-point arrays, then the model built from the scene and its saved state restored. */
-static femdem_status femdem__resume_from(femdem_sim *s, femdem__stream *r, const char *name, femdem_error *err)
+static femdem_status femdem__resume_cells(femdem_sim *s, femdem__stream *r, const char *name, unsigned char **model_image,
+                                          size_t *model_size, femdem_error *err)
 {
     femdem_cells *fc = &s->cells;
     int np = 4 * s->mesh.n_elems;
@@ -2596,9 +2597,9 @@ static femdem_status femdem__resume_from(femdem_sim *s, femdem__stream *r, const
     s->wall_used = wall;
     /* the model's image is kept for after the model is built; the cells' go in now (the
        trial cell of each point starts as its committed one) */
-    unsigned char *mbuf = NULL, *buf = NULL;
-    size_t mcap = 0, msize = 0, cap = 0, size = 0;
-    fs = femdem__get_image(r, &mbuf, &mcap, &msize, name, err);
+    unsigned char *buf = NULL;
+    size_t mcap = 0, cap = 0, size = 0;
+    fs = femdem__get_image(r, model_image, &mcap, model_size, name, err);
     for (int g = 0; g < np && !fs; g++) {
         rve_error re;
         fs = femdem__get_image(r, &buf, &cap, &size, name, err);
@@ -2612,6 +2613,19 @@ static femdem_status femdem__resume_from(femdem_sim *s, femdem__stream *r, const
     uint64_t want = r->hash, got;
     if (!fs && !femdem__get(r, &got, sizeof got)) fs = femdem__fail(err, FEMDEM_ERR_BAD_FILE, "'%s' is truncated", name);
     if (!fs && got != want) fs = femdem__fail(err, FEMDEM_ERR_BAD_FILE, "'%s': checksum mismatch (damaged)", name);
+    return fs;
+}
+
+/* The image read into s (after fs, the status so far: FEMDEM_OK to read), then the model
+   built from the scene and its saved state restored. Under FEMDEM_MPI every rank agrees on
+   the reading's status once, here, before the model's first (collective) trial. */
+static femdem_status femdem__resume_from(femdem_sim *s, femdem__stream *r, const char *name, femdem_status fs,
+                                         femdem_error *err)
+{
+    unsigned char *mbuf = NULL;
+    size_t msize = 0;
+    if (!fs) fs = femdem__resume_cells(s, r, name, &mbuf, &msize, err);
+    fs = femdem__agree(fs, err);
     if (!fs) fs = femdem__sim_model(s, err);
     upfem_error ue;
     if (!fs && upfem_model_restore(&s->model, mbuf, msize, &ue))
@@ -2632,8 +2646,7 @@ FEMDEM_API femdem_status femdem_sim_resume(femdem_sim *sim, const femdem_scene *
     r.cap = size;
     r.hash = FEMDEM__FNV_START;
     fs = femdem__sim_begin(sim, sc, err);
-    if (!fs) fs = femdem__resume_from(sim, &r, "checkpoint image", err);
-    if (!(fs = femdem__agree(fs, err))) femdem__summarize(&sim->cells);
+    fs = femdem__resume_from(sim, &r, "checkpoint image", fs, err);
     if (fs) {
         femdem_sim_free(sim);
         return fs;
@@ -2672,9 +2685,8 @@ FEMDEM_API femdem_status femdem_sim_resume_file(femdem_sim *sim, const femdem_sc
     r.cap = (size_t)file_size;
     r.hash = FEMDEM__FNV_START;
     fs = femdem__sim_begin(sim, sc, err);
-    if (!fs) fs = femdem__resume_from(sim, &r, path, err);
+    fs = femdem__resume_from(sim, &r, path, fs, err);
     fclose(f);
-    if (!(fs = femdem__agree(fs, err))) femdem__summarize(&sim->cells);
     if (fs) {
         femdem_sim_free(sim);
         return fs;
