@@ -288,7 +288,8 @@ typedef struct femdem_cells {
                                  broke bonds (failing cells) with their settle steps */
     long long n_answers;      /* settled answers (DEM runs) since the start */
     long long n_reused;       /* trials that reused an answer */
-    long long n_settle_steps; /* DEM steps spent settling */
+    long long n_settle_steps; /* DEM steps spent settling the answers (the packing's are in
+                                 total_dem_steps only) */
     long long n_capped;       /* answers that hit settle_max */
     long long n_failing;      /* answers that broke bonds (against the committed cell) */
     long long n_failing_settle; /* their DEM steps of settling */
@@ -958,6 +959,14 @@ static femdem_status femdem__cells_alloc(femdem_cells *t, int n_points, const fe
     return FEMDEM_OK;
 }
 
+/* The largest |component| of a stress: what the rest check's stress scale is made of. */
+static double femdem__stress_max(const double s[4])
+{
+    double m = 0;
+    for (int i = 0; i < 4; i++) m = fmax(m, fabs(s[i]));
+    return m;
+}
+
 /* The stress scale of the rest check: the largest |stress| component of the committed
    cells, at least 1 kPa. */
 static void femdem__qs_rescale(femdem_cells *fc)
@@ -979,8 +988,7 @@ static void femdem__summarize(femdem_cells *fc)
         rve_info in;
         rve_cell_info(fc->committed[g], &in);
         femdem_cell_summary *y = &fc->summary[g];
-        y->stress_max = 0;
-        for (int i = 0; i < 4; i++) y->stress_max = fmax(y->stress_max, fabs(in.stress[i]));
+        y->stress_max = femdem__stress_max(in.stress);
         y->mean_rotation = in.mean_rotation;
         memcpy(y->F, in.F, sizeof y->F);
         y->n_broken = in.n_broken;
@@ -1021,17 +1029,15 @@ static femdem_status femdem__qs_packing(femdem_cells *t, const rve_cell *prototy
     rve_status st = rve_cell_copy(base, prototype, &re);
     if (!st && t->opt.damping >= 0) st = rve_cell_set_damping(base, t->opt.damping, &re);
     if (st) return femdem__fail(err, st == RVE_ERR_NO_MEMORY ? FEMDEM_ERR_NO_MEMORY : FEMDEM_ERR_CELL, "packing: %s", re.message);
-    double s[4], scale = 1e3;
+    double s[4];
     rve_cell_stress(base, s);
-    for (int i = 0; i < 4; i++) scale = fmax(scale, fabs(s[i]));
-    t->qs_scale = scale;
+    t->qs_scale = fmax(1e3, femdem__stress_max(s));
     rve_settle rule = femdem__qs_rule(t, 10 * t->opt.settle_max);
     int steps = 0;
     bool settled = false;
     if ((st = rve_cell_settle(base, &rule, &steps, &settled, &re)))
         return femdem__fail(err, FEMDEM_ERR_CELL, "packing, brought to rest: %s", re.message);
-    t->total_dem_steps += steps;
-    t->n_settle_steps += steps;
+    t->total_dem_steps += steps; /* not in n_settle_steps: that is the answers' settling */
     double D[16];
     femdem__qs_start_tangent(&t->opt, base, D);
     int broken = rve_cell_broken_bonds(base);
@@ -1138,6 +1144,17 @@ static void femdem__carry(const femdem_cells *fc, int g, const double dH[4], dou
     if (porosity) *porosity = 1 - (1 - rve_cell_porosity(fc->committed[g])) / J;
 }
 
+/* The rank-one (secant) correction D += (dy - D dx) dx^T / dxdx, so that D maps the
+   increment dx onto the stress change dy; dxdx = dx . dx > 0. */
+static void femdem__secant_update(double D[16], const double dx[4], const double dy[4], double dxdx)
+{
+    for (int i = 0; i < 4; i++) {
+        double r = dy[i];
+        for (int k = 0; k < 4; k++) r -= D[4 * i + k] * dx[k];
+        for (int k = 0; k < 4; k++) D[4 * i + k] += r * dx[k] / dxdx;
+    }
+}
+
 /* Path secant: the contact tangent of `cell` corrected (rank one) so that it maps the
    increment P onto the stress change ds the cell actually gave. */
 static void femdem__path_secant(const rve_cell *cell, const double P[4], const double ds[4], double D[16])
@@ -1145,12 +1162,7 @@ static void femdem__path_secant(const rve_cell *cell, const double P[4], const d
     rve_cell_tangent(cell, D);
     double pp = 0;
     for (int k = 0; k < 4; k++) pp += P[k] * P[k];
-    if (!(pp > 0)) return;
-    for (int i = 0; i < 4; i++) {
-        double r = ds[i];
-        for (int k = 0; k < 4; k++) r -= D[4 * i + k] * P[k];
-        for (int k = 0; k < 4; k++) D[4 * i + k] += r * P[k] / pp;
-    }
+    if (pp > 0) femdem__secant_update(D, P, ds, pp);
 }
 
 /* A trial of point g answered by the shortcut: the path secant's stress and tangent, no
@@ -1207,12 +1219,7 @@ static void femdem__broyden(femdem_cells *fc, int g, const double dH[4], const d
         hh += dH[k] * dH[k];
     }
     /* pairs closer than round-off of the increments carry no slope */
-    if (ss > 1e-12 * hh && ss > 0)
-        for (int i = 0; i < 4; i++) {
-            double r = y[i];
-            for (int k = 0; k < 4; k++) r -= Ds[4 * i + k] * sv[k];
-            for (int k = 0; k < 4; k++) Ds[4 * i + k] += r * sv[k] / ss;
-        }
+    if (ss > 1e-12 * hh && ss > 0) femdem__secant_update(Ds, sv, y, ss);
     memcpy(D, Ds, sizeof(double) * 16);
     memcpy(pdH, dH, sizeof(double) * 4);
     memcpy(ps, s, sizeof(double) * 4);
@@ -1298,18 +1305,15 @@ static void femdem__qs_tangent(femdem_cells *fc, int g, const double dH[4], cons
     }
     /* rank-one correction along the step's first increment, unless bonds broke in it
        (a jump is no slope) or it is too small to be measured against the rest check */
-    double m = 0, hh = 0, sc[4];
+    double m = 0, hh = 0, ds[4];
     for (int k = 0; k < 4; k++) {
         m = fmax(m, fabs(dH[k]));
         hh += dH[k] * dH[k];
     }
     if (!first || m < 1e-5 || broken != rve_cell_broken_bonds(c)) return;
-    rve_cell_stress(c, sc);
-    for (int i = 0; i < 4; i++) {
-        double r = s[i] - sc[i];
-        for (int k = 0; k < 4; k++) r -= D[4 * i + k] * dH[k];
-        for (int k = 0; k < 4; k++) D[4 * i + k] += r * dH[k] / hh;
-    }
+    rve_cell_stress(c, ds);
+    for (int i = 0; i < 4; i++) ds[i] = s[i] - ds[i];
+    femdem__secant_update(D, dH, ds, hh);
 }
 
 /* One point's quasi-static trial (see femdem_rve_options). Writes only the point's slots. */
@@ -1326,10 +1330,14 @@ static void femdem__qs_point_trial(femdem_cells *fc, int g, const double dH[4], 
     re.message[0] = 0;
     rve_status st;
     bool first = fc->qs_state[g] != 1;
-    if (!first && !fc->opt.warm_start) {
-        double moved = 0;
-        for (int k = 0; k < 4; k++) moved = fmax(moved, fabs(dH[k] - H[k]));
-        first = moved > fc->opt.reuse_strain; /* a cell still settling goes on settling */
+    double inc[4] = { 0, 0, 0, 0 }, moved = 0; /* since the trial cell's last answer */
+    if (!first) {
+        for (int k = 0; k < 4; k++) {
+            inc[k] = dH[k] - H[k];
+            moved = fmax(moved, fabs(inc[k]));
+        }
+        /* cold trials start again from the committed cell; one still settling goes on */
+        if (!fc->opt.warm_start) first = moved > fc->opt.reuse_strain;
     }
     if (first) {
         if (dH[0] == 0 && dH[1] == 0 && dH[2] == 0 && dH[3] == 0) {
@@ -1345,11 +1353,6 @@ static void femdem__qs_point_trial(femdem_cells *fc, int g, const double dH[4], 
         st = rve_cell_copy(fc->trial[g], fc->committed[g], &re);
         if (!st) st = femdem__qs_run(fc, g, dH, &re);
     } else {
-        double inc[4], moved = 0;
-        for (int k = 0; k < 4; k++) {
-            inc[k] = dH[k] - H[k];
-            moved = fmax(moved, fabs(inc[k]));
-        }
         if (moved <= fc->opt.reuse_strain && !fc->qs_moving[g]) {
             memcpy(s, answer, sizeof(double) * 4);
             *porosity = answer[4];

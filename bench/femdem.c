@@ -98,8 +98,7 @@ int main(int argc, char **argv)
     if (sc.rve.quasi_static) {
         long long elastic = sim.cells.n_answers - sim.cells.n_failing;
         printf("bench_femdem: settling per answer: %.0f DEM steps where no bond broke (%lld answers), %.0f where bonds "
-               "broke (%lld)\n", elastic > 0 ? (double)(sim.cells.n_settle_steps - sim.records[0].settle_steps -
-                                                     sim.cells.n_failing_settle) / elastic : 0.0,
+               "broke (%lld)\n", elastic > 0 ? (double)(sim.cells.n_settle_steps - sim.cells.n_failing_settle) / elastic : 0.0,
                elastic, sim.cells.n_failing ? (double)sim.cells.n_failing_settle / sim.cells.n_failing : 0.0,
                sim.cells.n_failing);
     }

@@ -143,7 +143,7 @@ int main(int argc, char **argv)
                last->settle_steps - first->settle_steps, fc->n_capped, last->reused - first->reused,
                last->relaxed_tangents - first->relaxed_tangents, since);
         printf("biaxial: settling per answer: %.0f DEM steps where no bond broke (%lld answers), %.0f where bonds broke "
-               "(%lld answers)%s\n", elastic > 0 ? (double)(fc->n_settle_steps - sim.records[0].settle_steps - fc->n_failing_settle) / elastic : 0.0,
+               "(%lld answers)%s\n", elastic > 0 ? (double)(fc->n_settle_steps - fc->n_failing_settle) / elastic : 0.0,
                elastic, fc->n_failing > 0 ? (double)fc->n_failing_settle / fc->n_failing : 0.0, fc->n_failing,
                sim.start_step > 0 ? " (whole run)" : "");
     }
