@@ -701,6 +701,21 @@ static int test_upfem_writers(void)
 }
 
 
+/* One unit-square element held at the bottom (one corner also sideways) and pushed down on
+   top by a total force through a tie of the top nodes. */
+static int square_under_force(upfem_model *m, const upfem_mesh *mesh, double force)
+{
+    int nodes[8];
+    int n = upfem_mesh_nodes_where(mesh, 1, 0.0, 1e-12, nodes, 8);
+    CHECK(upfem_model_fix_nodes(m, n, nodes, 1, 0.0, NULL) == UPFEM_OK);
+    CHECK(upfem_model_fix(m, nodes[0], 0, 0.0, NULL) == UPFEM_OK);
+    n = upfem_mesh_nodes_where(mesh, 1, 1.0, 1e-12, nodes, 8);
+    int tie;
+    CHECK(upfem_model_add_tie(m, n, nodes, 1, &tie, NULL) == UPFEM_OK);
+    CHECK(upfem_model_set_tie_force(m, tie, force, NULL) == UPFEM_OK);
+    return 0;
+}
+
 /* A material whose compressive stress jumps up by 0.5 MPa where the axial strain passes
    -1e-3: a load between E 1e-3 and E 1e-3 + 0.5 MPa has no equilibrium, so Newton cannot
    reach the tolerance. */
@@ -741,14 +756,7 @@ static int test_upfem_accept_unconverged(void)
         upfem_material mat = { jumpy_trial, jumpy_commit, &j, NULL, NULL };
         upfem_model m = { 0 };
         CHECK(upfem_model_init(&m, &mesh, &par, mat, NULL) == UPFEM_OK);
-        int nodes[8];
-        int n = upfem_mesh_nodes_where(&mesh, 1, 0.0, 1e-12, nodes, 8);
-        CHECK(upfem_model_fix_nodes(&m, n, nodes, 1, 0.0, NULL) == UPFEM_OK);
-        CHECK(upfem_model_fix(&m, nodes[0], 0, 0.0, NULL) == UPFEM_OK);
-        n = upfem_mesh_nodes_where(&mesh, 1, 1.0, 1e-12, nodes, 8);
-        int tie;
-        CHECK(upfem_model_add_tie(&m, n, nodes, 1, &tie, NULL) == UPFEM_OK);
-        CHECK(upfem_model_set_tie_force(&m, tie, -1.25e6, NULL) == UPFEM_OK);
+        CHECK(square_under_force(&m, &mesh, -1.25e6) == 0);
         upfem_error err;
         upfem_status st = upfem_model_step(&m, 1.0, &err);
         if (!accept) {
@@ -825,14 +833,7 @@ static int settling_run(int settle_after, int with_callbacks, upfem_status *st, 
     }
     upfem_model m = { 0 };
     CHECK(upfem_model_init(&m, &mesh, &par, mat, NULL) == UPFEM_OK);
-    int nodes[8];
-    int n = upfem_mesh_nodes_where(&mesh, 1, 0.0, 1e-12, nodes, 8);
-    CHECK(upfem_model_fix_nodes(&m, n, nodes, 1, 0.0, NULL) == UPFEM_OK);
-    CHECK(upfem_model_fix(&m, nodes[0], 0, 0.0, NULL) == UPFEM_OK);
-    n = upfem_mesh_nodes_where(&mesh, 1, 1.0, 1e-12, nodes, 8);
-    int tie;
-    CHECK(upfem_model_add_tie(&m, n, nodes, 1, &tie, NULL) == UPFEM_OK);
-    CHECK(upfem_model_set_tie_force(&m, tie, -1e6, NULL) == UPFEM_OK);
+    CHECK(square_under_force(&m, &mesh, -1e6) == 0);
     int begins_at_init = s.begins;
     upfem_error err;
     err.message[0] = 0;
