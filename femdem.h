@@ -390,6 +390,13 @@ typedef struct femdem_scene {
                                  single bond breaks make the response discontinuous */
     upfem_relaxation relaxation; /* Newton corrections: UPFEM_RELAX_NONE or UPFEM_RELAX_AITKEN
                                  (default none; Aitken in the reference rule; see up_fem.h) */
+    int path_after;           /* a load step not converged after this many iterations follows
+                                 the equilibrium path through its snap-back, on the strain of
+                                 the points that fail, to the platen's target (up_fem.h, PATH
+                                 FOLLOWING); 0 = never. Default 8 (0 in the reference rule) */
+    double path_arc;          /* the path's first sub-step, as a fraction of what the rest
+                                 of the step would strain the failing points; default 0.25 */
+    int path_max_substeps;    /* sub-steps before the path is given up; default 200 */
     bool accept_unconverged;  /* a sub-step still unconverged after max_cuts halvings is
                                  committed at its best iterate and recorded (converged = 0
                                  in global.csv, its residual in steps.csv); false: the run
@@ -428,6 +435,8 @@ typedef struct femdem_record {
        points still settling at the step's last iteration */
     long long dem_steps, settle_steps, dem_answers, reused, relaxed_tangents;
     int unsettled;
+    int path_substeps;        /* the step's sub-steps on the path (0: none needed) */
+    double path_back;         /* how far the platen went back on it, as axial strain */
     double dip_active;        /* deg, orientation of the band active in this step (top 10 %
                                  of the eps_q increment), from horizontal, signed */
     double dip_total;         /* deg, the same for the accumulated eps_q */
@@ -1692,6 +1701,9 @@ FEMDEM_API void femdem_scene_default(femdem_scene *sc)
     sc->max_cuts = 0;
     sc->accept_unconverged = true;
     sc->relaxation = UPFEM_RELAX_NONE;
+    sc->path_after = 8;
+    sc->path_arc = 0.25;
+    sc->path_max_substeps = 200;
     sc->checkpoint_every = 10;
     sc->n_history = 2;
     sc->history_points[0] = -1;
@@ -1703,6 +1715,7 @@ FEMDEM_API void femdem_scene_reference_rule(femdem_scene *sc)
     femdem_rve_options_reference(&sc->rve);
     sc->max_iterations = 10;
     sc->relaxation = UPFEM_RELAX_AITKEN;
+    sc->path_after = 0;
 }
 
 FEMDEM_API femdem_status femdem_scene_check(const femdem_scene *sc, femdem_error *err)
@@ -1738,6 +1751,10 @@ FEMDEM_API femdem_status femdem_scene_check(const femdem_scene *sc, femdem_error
                 sc->max_iterations, sc->max_cuts);
     FEMDEM__REQ(sc->relaxation == UPFEM_RELAX_NONE || sc->relaxation == UPFEM_RELAX_AITKEN,
                 "relaxation = %d: UPFEM_RELAX_NONE or UPFEM_RELAX_AITKEN", (int)sc->relaxation);
+    FEMDEM__REQ(sc->path_after >= 0 && sc->path_after <= 10000, "path_after = %d: must be in [0, 10000]", sc->path_after);
+    FEMDEM__REQ(sc->path_arc > 0 && sc->path_arc <= 1, "path_arc = %g: must be in (0, 1]", sc->path_arc);
+    FEMDEM__REQ(sc->path_max_substeps >= 1 && sc->path_max_substeps <= 100000,
+                "path_max_substeps = %d: must be in [1, 100000]", sc->path_max_substeps);
     FEMDEM__REQ(sc->n_snapshots >= 0 && sc->n_snapshots <= FEMDEM_MAX_SNAPSHOTS, "n_snapshots = %d: in [0, %d]", sc->n_snapshots,
                 FEMDEM_MAX_SNAPSHOTS);
     for (int k = 0; k < sc->n_snapshots; k++)
@@ -1792,12 +1809,13 @@ static void femdem__phase_log(void *user, const char *message)
 }
 
 /* The model's messages (user = the sim): its Newton iterations as progress of a long step
-   (when due) and its step cuts; its end-of-step line is left to the scene's own. */
+   (when due), its step cuts and its path's sub-steps; its end-of-step line is left to the
+   scene's own. */
 static void femdem__model_log(void *user, const char *message)
 {
     femdem_sim *sim = (femdem_sim *)user;
     if (!sim->scene.log) return;
-    if (strstr(message, ": cut to ")) femdem__say(sim, "femdem: %s", message);
+    if (strstr(message, ": cut to ") || strstr(message, "path")) femdem__say(sim, "femdem: %s", message);
     else if (!strncmp(message, "  iteration", 11) && femdem__progress_due(sim))
         femdem__say(sim, "femdem: step %d/%d still running:%s", sim->step + 1, sim->n_steps, message + 1);
 }
@@ -1858,6 +1876,7 @@ static femdem_status femdem__boundary(femdem_sim *sim, femdem_error *err)
     /* top: a rigid platen moved down; rough: no lateral displacement */
     n = upfem_mesh_nodes_where(mesh, 1, H, tol, nodes, mesh->n_nodes);
     if (!st) st = upfem_model_add_tie(m, n, nodes, 1, &sim->tie, &ue);
+    if (!st) m->par.path_tie = sim->tie;
     if (!st) st = upfem_model_set_tie_displacement(m, sim->tie, 0.0, &ue);
     for (int i = 0; i < n && !st; i++) {
         if (sc->platens == FEMDEM_ROUGH) st = upfem_model_fix(m, nodes[i], 0, 0.0, &ue);
@@ -1990,6 +2009,8 @@ static void femdem__record(femdem_sim *sim, int step)
     r->reused = fc->n_reused;
     r->relaxed_tangents = fc->n_relaxed;
     r->unsettled = m->last.unsettled;
+    r->path_substeps = step > 0 ? m->last.path_substeps : 0;
+    r->path_back = step > 0 ? m->last.path_retreat / H : 0;
     r->wall_s = sim->wall_used + (femdem__now() - sim->wall_start);
 }
 
@@ -2013,6 +2034,9 @@ static femdem_status femdem__sim_model(femdem_sim *sim, femdem_error *err)
     par.max_cuts = sc->max_cuts;
     par.accept_unconverged = sc->accept_unconverged;
     par.relaxation = sc->relaxation;
+    par.path_after = sc->path_after;
+    par.path_arc = sc->path_arc;
+    par.path_max_substeps = sc->path_max_substeps;
     if (sc->log) {
         par.log = femdem__model_log;
         par.log_user = sim;
@@ -2199,6 +2223,8 @@ static void femdem__progress(femdem_sim *sim)
     if (!r->converged && r->unsettled)
         snprintf(note, sizeof note, " NOT CONVERGED (force res %.1e, %d points settling)", r->res_force, r->unsettled);
     else if (!r->converged) snprintf(note, sizeof note, " NOT CONVERGED (force res %.1e)", r->res_force);
+    else if (r->path_substeps)
+        snprintf(note, sizeof note, " (path: %d sub-steps, back %.3f %%)", r->path_substeps, 100 * r->path_back);
     else if (r->cuts) snprintf(note, sizeof note, " (%d cuts)", r->cuts);
     femdem__say(sim, "step %d/%d  eps1 %.3f %%  sigma1' %.2f MPa  p %.3f MPa  N_g %.2e  %s  iters %d%s  ETA %.0f s",
                 sim->step, sim->n_steps, 100 * r->eps1, r->sigma1_eff / 1e6, r->p_mean / 1e6, r->N_g, stage,
@@ -2249,7 +2275,7 @@ FEMDEM_API femdem_status femdem_sim_run(femdem_sim *sim, femdem_error *err)
 /* ---- save and resume ---- */
 
 #define FEMDEM__MAGIC 0x4b434446u /* "FDCK" */
-#define FEMDEM__CKPT_VERSION 5u
+#define FEMDEM__CKPT_VERSION 6u
 #define FEMDEM__FNV_START 1469598103934665603ull
 
 static uint64_t femdem__fnv(uint64_t h, const void *data, size_t n)
@@ -2273,7 +2299,8 @@ static uint64_t femdem__scene_key(const femdem_scene *sc)
                    (double)sc->max_cuts, (double)sc->accept_unconverged, (double)sc->relaxation,
                    (double)sc->rve.quasi_static, (double)sc->rve.settle_window, sc->rve.settle_tol,
                    (double)sc->rve.settle_max, sc->rve.reuse_strain, (double)sc->rve.tangent_refresh,
-                   (double)sc->rve.warm_start };
+                   (double)sc->rve.warm_start, (double)sc->path_after, sc->path_arc,
+                   (double)sc->path_max_substeps };
     return femdem__fnv(FEMDEM__FNV_START, v, sizeof v);
 }
 
@@ -2847,14 +2874,14 @@ FEMDEM_API femdem_status femdem_sim_write_global(const femdem_sim *sim, femdem_e
     f = fopen(tmp, "w");
     if (!f) return femdem__fail(err, FEMDEM_ERR_IO, "cannot write '%s'", tmp);
     fprintf(f, "step,eps1,res_force,res_flow,cuts,dem_s,assembly_s,solve_s,band_dip_active,band_dip_total,"
-               "dem_steps,settle_steps,dem_answers,reused,relaxed_tangents,unsettled\n");
+               "dem_steps,settle_steps,dem_answers,reused,relaxed_tangents,unsettled,path_substeps,path_back\n");
     for (int k = 1; k <= sim->step; k++) {
         const femdem_record *r = &sim->records[k], *q = &sim->records[k - 1];
-        fprintf(f, "%d,%.8g,%.3g,%.3g,%d,%.4f,%.4f,%.4f,%.1f,%.1f,%lld,%lld,%lld,%lld,%lld,%d\n", r->step, r->eps1,
+        fprintf(f, "%d,%.8g,%.3g,%.3g,%d,%.4f,%.4f,%.4f,%.1f,%.1f,%lld,%lld,%lld,%lld,%lld,%d,%d,%.4g\n", r->step, r->eps1,
                 r->res_force, r->res_flow, r->cuts, r->time_dem, r->time_assembly, r->time_solve, r->dip_active,
                 r->dip_total, r->dem_steps - q->dem_steps, r->settle_steps - q->settle_steps,
                 r->dem_answers - q->dem_answers, r->reused - q->reused, r->relaxed_tangents - q->relaxed_tangents,
-                r->unsettled);
+                r->unsettled, r->path_substeps, r->path_back);
     }
     if (fclose(f) || rename(tmp, path)) return femdem__fail(err, FEMDEM_ERR_IO, "error writing '%s'", path);
     return FEMDEM_OK;

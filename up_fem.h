@@ -54,6 +54,30 @@
      Newton tangent exact. A step that does not converge is cut in halves up to
      params.max_cuts times; each converged sub-step is committed.
 
+   PATH FOLLOWING
+     Under displacement control a softening body can snap back: past a limit point the
+     equilibrium path returns to smaller displacements before it goes on, so no state
+     near the last one balances the next prescribed displacement and no Newton variant
+     converges there. With params.path_after > 0, a step whose prescribed tie
+     params.path_tie has not converged after path_after iterations follows the path
+     instead: the tie is loaded by its force, a new unknown, and each sub-step fixes the
+     size of its increment, the RMS strain over the Gauss points,
+         sqrt(sum_g w_g |d eps_g|^2 / sum_g w_g) = arc   (|e|^2 = e11^2 + e22^2 + 2 e12^2),
+     continuing in the direction of the previous sub-step (Crisfield's arc length, here
+     in strain so that a band, not the unloading bulk, sets the size). The first arc is
+     params.path_arc times the RMS strain of the whole remaining step; it grows by 1.5
+     after a sub-step of at most 3 iterations, shrinks by 0.6 after one of more than 6,
+     and halves on a failure (up to max_cuts + 3 times in a row). Once the tie has come
+     back and the target lies within 1.5 sub-steps' advance, a displacement-controlled
+     sub-step lands on it. Time runs with the tie's furthest advance, as on a test
+     machine's displacement-rate clock: a sub-step that takes the tie back (the snap) takes
+     no time, one expected to carry it further gets that share of dt (expected from the
+     previous sub-step's advance), and the landing gets what is left. Edge pressures and
+     other ties' forces are held at the step's end values along the path. A path that has
+     not landed after params.path_max_substeps sub-steps is left where it is and the
+     step ends as without path following (cuts, accept_unconverged). step_info reports
+     path_substeps and path_retreat, the furthest the tie went back.
+
    ERRORS
      Every call that can fail returns a upfem_status (UPFEM_OK = 0) and fills the optional
      upfem_error (code + message naming the bad value). On error the caller's data and the
@@ -210,6 +234,12 @@ typedef struct upfem_params {
                                counted in step_info.unconverged, instead of an error; for
                                materials whose response is not smooth (a DEM cell whose
                                bonds break). Default false */
+    int path_after;         /* Newton iterations before a displacement-controlled step turns
+                               to path following (see PATH FOLLOWING); 0 = never (default) */
+    int path_tie;           /* the tie whose force the path finds; default 0 */
+    double path_arc;        /* first arc, fraction of the remaining step's RMS strain, (0, 1];
+                               default 0.25 */
+    int path_max_substeps;  /* arc-length sub-steps per step, >= 1; default 200 */
     upfem_log_fn log;       /* progress messages, or NULL for silence */
     bool log_iterations;    /* also one message per Newton iteration; default false */
     void *log_user;
@@ -226,6 +256,8 @@ typedef struct upfem_step_info {
     double res_flow;        /* last relative flow residual (0 when dry) */
     double corr_u, corr_p;  /* last relative corrections */
     int unsettled;          /* points not at rest at the last iteration (material.unsettled) */
+    int path_substeps;      /* arc-length sub-steps committed (PATH FOLLOWING) */
+    double path_retreat;    /* furthest the path tie went back behind its furthest value (m) */
     double time_material, time_assembly, time_solve; /* wall seconds */
 } upfem_step_info;
 
@@ -281,6 +313,12 @@ typedef struct upfem_model {
     double *u_trial, *p_trial, *u_start, *p_start;
     double *stress_trial, *tangent_trial, *porosity_trial, *grad_du, *presc, *u_best, *p_best, *prev_corr;
     double col_scale[2];    /* column scales of the last solve (u, p) */
+    double row_scale[2];    /* row scales of the last solve (force, flow) */
+    double *path_b;         /* n3: the response to a unit tie force (equations) */
+    double *path_dir;       /* 4 per point: the probe's strain increment and shortfall; then a
+                               control point's strain direction, or 0 */
+    double path_weight;     /* the control points' area */
+    double *path_work;      /* 4 per node: scratch of the path's sub-steps */
     double *res, *res_terms, *ext, *sol, *mat_a;
     double *mat_copy;       /* the scaled matrix before factoring, for iterative refinement */
     double *refine;         /* 3 * n3: right-hand side, residual, row magnitudes */
@@ -823,6 +861,10 @@ UPFEM_API void upfem_params_default(upfem_params *par)
     par->tol_flow = 1e-8;
     par->tol_correction = 0.0;
     par->max_cuts = 6;
+    par->path_after = 0;
+    par->path_tie = 0;
+    par->path_arc = 0.25;
+    par->path_max_substeps = 200;
 }
 
 UPFEM_API upfem_status upfem_params_check(const upfem_params *par, upfem_error *err)
@@ -856,6 +898,12 @@ UPFEM_API upfem_status upfem_params_check(const upfem_params *par, upfem_error *
     UPFEM__REQ(par->max_cuts >= 0 && par->max_cuts <= 30, "max_cuts", par->max_cuts, "must be in [0, 30]");
     UPFEM__REQ(par->relaxation == UPFEM_RELAX_NONE || par->relaxation == UPFEM_RELAX_AITKEN, "relaxation",
                 par->relaxation, "must be UPFEM_RELAX_NONE or UPFEM_RELAX_AITKEN");
+    UPFEM__REQ(par->path_after >= 0 && par->path_after <= 10000, "path_after", par->path_after,
+                "must be in [0, 10000] (0 = no path following)");
+    UPFEM__REQ(par->path_tie >= 0, "path_tie", par->path_tie, "must be >= 0");
+    UPFEM__REQ(par->path_arc > 0 && par->path_arc <= 1, "path_arc", par->path_arc, "must be in (0, 1]");
+    UPFEM__REQ(par->path_max_substeps >= 1 && par->path_max_substeps <= 100000, "path_max_substeps",
+                par->path_max_substeps, "must be in [1, 100000]");
 #undef UPFEM__REQ
     return UPFEM_OK;
 }
@@ -968,7 +1016,7 @@ UPFEM_API void upfem_model_free(upfem_model *m)
                       m->point_w, m->point_N, m->point_dN, m->point_Np, m->point_dNp, m->target,
                       m->f_reaction, m->u_trial, m->p_trial, m->u_start, m->p_start,
                       m->stress_trial, m->tangent_trial, m->porosity_trial, m->grad_du, m->presc,
-                      m->u_best, m->p_best, m->prev_corr,
+                      m->u_best, m->p_best, m->prev_corr, m->path_b, m->path_dir, m->path_work,
                       m->res, m->res_terms,
                       m->ext, m->sol, m->mat_a, m->mat_copy, m->refine };
     for (size_t i = 0; i < sizeof dbl / sizeof dbl[0]; i++) UPFEM_FREE(dbl[i]);
@@ -1169,6 +1217,9 @@ UPFEM_API upfem_status upfem_model_init(upfem_model *model, const upfem_mesh *me
     UPFEM__ALLOC(m.u_best, 2 * (size_t)nn, double);
     UPFEM__ALLOC(m.p_best, nn, double);
     UPFEM__ALLOC(m.prev_corr, n3, double);
+    UPFEM__ALLOC(m.path_b, n3, double);
+    UPFEM__ALLOC(m.path_dir, 4 * (size_t)np, double);
+    UPFEM__ALLOC(m.path_work, 4 * (size_t)nn, double);
     UPFEM__ALLOC(m.point_xy, 2 * (size_t)np, double);
     UPFEM__ALLOC(m.point_w, np, double);
     UPFEM__ALLOC(m.point_N, 8 * (size_t)np, double);
@@ -1932,9 +1983,30 @@ static upfem_status upfem__solve(upfem_model *m, upfem_error *err)
     }
     m->col_scale[0] = col[0];
     m->col_scale[1] = col[1];
+    m->row_scale[0] = row[0];
+    m->row_scale[1] = row[1];
     for (int i = 0; i < n; i++) {
         b[i] *= col[m->eq_field[i]];
         if (!isfinite(b[i])) return upfem__fail(err, UPFEM_ERR_SINGULAR, "solution not finite at equation %d", i);
+    }
+    return UPFEM_OK;
+}
+
+/* With the factors of the last solve: x = A^-1 e_q, the response to a unit load on
+   equation q (the scaling of that solve applied), into x (n_eq values). */
+static upfem_status upfem__solve_unit(upfem_model *m, int q, double *x, upfem_error *err)
+{
+    int n = m->n_eq, kl = m->bandwidth;
+    memset(x, 0, sizeof(double) * (size_t)n);
+    x[q] = m->row_scale[m->eq_field[q]];
+    lapack_int info;
+    if (m->par.solver == UPFEM_SOLVER_DENSE)
+        info = LAPACKE_dgetrs(LAPACK_COL_MAJOR, 'N', n, 1, m->mat_a, n, (lapack_int *)m->ipiv, x, n);
+    else info = LAPACKE_dgbtrs(LAPACK_COL_MAJOR, 'N', n, kl, kl, 1, m->mat_a, 3 * kl + 1, (lapack_int *)m->ipiv, x, n);
+    if (info) return upfem__fail(err, UPFEM_ERR_SINGULAR, "unit-load solve: LAPACKE info = %d", (int)info);
+    for (int i = 0; i < n; i++) {
+        x[i] *= m->col_scale[m->eq_field[i]];
+        if (!isfinite(x[i])) return upfem__fail(err, UPFEM_ERR_SINGULAR, "unit-load solution not finite at equation %d", i);
     }
     return UPFEM_OK;
 }
@@ -2005,17 +2077,14 @@ static const char *upfem__settling_note(int unsettled, char note[64])
     return note;
 }
 
-/* Newton iterations from the committed state to the fraction f1 of the step. The first
-   solve is a predictor with the committed tangent and the prescribed increments; every
-   later iteration evaluates the material at the trial state. */
-static upfem_status upfem__substep(upfem_model *m, double f1, double dt_sub, int final_try,
-                                   upfem_step_info *info, upfem_error *err)
+static void upfem__path_probe(upfem_model *m);
+
+/* A try of a (sub)step starts: the material from its committed state, the prescribed
+   increments to the fraction f1 of the step (into presc), the trial state at the
+   committed one, the external forces at f1. */
+static void upfem__substep_begin(upfem_model *m, double f1)
 {
-    double best = INFINITY;
-    char note[64];
-    const upfem_params *par = &m->par;
     size_t nn = (size_t)m->n_nodes;
-    double omega = 1.0;
     if (m->mat.begin) m->mat.begin(m->mat.user);
     memcpy(m->u_trial, m->u, sizeof(double) * 2 * nn);
     memcpy(m->p_trial, m->p, sizeof(double) * nn);
@@ -2033,6 +2102,64 @@ static upfem_status upfem__substep(upfem_model *m, double f1, double dt_sub, int
         double F = tie->force_committed + f1 * (tie->force - tie->force_committed);
         m->ext[tie->members[0]] += F; /* the shared equation sums its members */
     }
+}
+
+/* The last corrections relative to the step's increments so far (info->corr_u, corr_p). */
+static void upfem__corrections(upfem_model *m, double cu, double cp, upfem_step_info *info)
+{
+    size_t nn = (size_t)m->n_nodes;
+    double du = 0, dp = 0;
+    for (size_t k = 0; k < 2 * nn; k++) du = fmax(du, fabs(m->u_trial[k] - m->u[k]));
+    for (size_t k = 0; k < nn; k++) dp = fmax(dp, fabs(m->p_trial[k] - m->p[k]));
+    info->corr_u = du > 0 ? cu / du : 0;
+    info->corr_p = dp > 0 ? cp / dp : 0;
+}
+
+/* One iteration's evaluation: the material at the trial state, the residual and its
+   norms (into info). done: the iteration has converged. */
+static upfem_status upfem__evaluate(upfem_model *m, double dt_sub, int it, int *done, upfem_step_info *info,
+                                    upfem_error *err)
+{
+    const upfem_params *par = &m->par;
+    char note[64];
+    double t0 = upfem__now();
+    upfem__grad_du(m);
+    upfem_status st = m->mat.trial(m->mat.user, m->n_points, m->grad_du, dt_sub, m->stress_trial, m->tangent_trial,
+                                   m->porosity_trial, err);
+    if (st) return st;
+    st = upfem__check_material_output(m, m->stress_trial, m->tangent_trial, m->porosity_trial, err);
+    if (st) return st;
+    double t1 = upfem__now();
+    info->time_material += t1 - t0;
+    upfem__assemble(m, dt_sub, m->stress_trial, m->tangent_trial, NULL, 1);
+    info->time_assembly += upfem__now() - t1;
+    double rf, rp;
+    upfem__residual_norms(m, &rf, &rp);
+    info->res_force = rf;
+    info->res_flow = rp;
+    info->unsettled = m->mat.unsettled ? m->mat.unsettled(m->mat.user) : 0;
+    if (par->log_iterations)
+        upfem__log(m, "  iteration %d: force residual %.3e, flow residual %.3e, corrections u %.2e p %.2e%s", it, rf, rp,
+                   info->corr_u, info->corr_p, upfem__settling_note(info->unsettled, note));
+    if (isnan(rf) || isnan(rp)) return upfem__fail(err, UPFEM_ERR_NOT_CONVERGED, "residual is NaN");
+    int ok = rf <= par->tol_force && rp <= par->tol_flow;
+    if (ok && par->tol_correction > 0) ok = info->corr_u <= par->tol_correction && info->corr_p <= par->tol_correction;
+    *done = ok && info->unsettled == 0;
+    return UPFEM_OK;
+}
+
+/* Newton iterations from the committed state to the fraction f1 of the step. The first
+   solve is a predictor with the committed tangent and the prescribed increments; every
+   later iteration evaluates the material at the trial state. */
+static upfem_status upfem__substep(upfem_model *m, double f1, double dt_sub, int final_try, int it_limit, int probe,
+                                   upfem_step_info *info, upfem_error *err)
+{
+    double best = INFINITY;
+    char note[64];
+    const upfem_params *par = &m->par;
+    size_t nn = (size_t)m->n_nodes;
+    double omega = 1.0;
+    upfem__substep_begin(m, f1);
     /* predictor */
     double t0 = upfem__now();
     memset(m->grad_du, 0, sizeof(double) * 4 * (size_t)m->n_points);
@@ -2047,38 +2174,19 @@ static upfem_status upfem__substep(upfem_model *m, double f1, double dt_sub, int
     upfem__apply_prescribed(m, f1);
     info->iterations++;
     for (int it = 1;; it++) {
-        t0 = upfem__now();
-        upfem__grad_du(m);
-        st = m->mat.trial(m->mat.user, m->n_points, m->grad_du, dt_sub, m->stress_trial, m->tangent_trial,
-                          m->porosity_trial, err);
+        int done = 0;
+        st = upfem__evaluate(m, dt_sub, it, &done, info, err);
         if (st) return st;
-        st = upfem__check_material_output(m, m->stress_trial, m->tangent_trial, m->porosity_trial, err);
-        if (st) return st;
-        t1 = upfem__now();
-        info->time_material += t1 - t0;
-        upfem__assemble(m, dt_sub, m->stress_trial, m->tangent_trial, NULL, 1);
-        double t2 = upfem__now();
-        info->time_assembly += t2 - t1;
-        double rf, rp;
-        upfem__residual_norms(m, &rf, &rp);
-        info->res_force = rf;
-        info->res_flow = rp;
-        info->unsettled = m->mat.unsettled ? m->mat.unsettled(m->mat.user) : 0;
-        if (par->log_iterations)
-            upfem__log(m, "  iteration %d: force residual %.3e, flow residual %.3e, corrections u %.2e p %.2e%s", it, rf,
-                       rp, info->corr_u, info->corr_p, upfem__settling_note(info->unsettled, note));
-        if (isnan(rf) || isnan(rp)) return upfem__fail(err, UPFEM_ERR_NOT_CONVERGED, "residual is NaN");
-        int ok = rf <= par->tol_force && rp <= par->tol_flow;
-        if (ok && par->tol_correction > 0)
-            ok = info->corr_u <= par->tol_correction && info->corr_p <= par->tol_correction;
-        if (ok && info->unsettled == 0) return UPFEM_OK;
+        if (it == 1 && probe) upfem__path_probe(m);
+        if (done) return UPFEM_OK;
+        double rf = info->res_force, rp = info->res_flow;
         double score = fmax(rf / par->tol_force, rp / par->tol_flow);
         if (final_try && par->accept_unconverged && score < best) {
             best = score;
             memcpy(m->u_best, m->u_trial, sizeof(double) * 2 * nn);
             memcpy(m->p_best, m->p_trial, sizeof(double) * nn);
         }
-        if (it >= par->max_iterations) {
+        if (it >= it_limit) {
             if (final_try && par->accept_unconverged && isfinite(best)) {
                 /* back to the best iterate, evaluated again so the material holds it */
                 memcpy(m->u_trial, m->u_best, sizeof(double) * 2 * nn);
@@ -2097,6 +2205,7 @@ static upfem_status upfem__substep(upfem_model *m, double f1, double dt_sub, int
                                "%d iterations: force residual %.3g (tol %.3g), flow residual %.3g (tol %.3g)%s",
                                it, rf, par->tol_force, rp, par->tol_flow, upfem__settling_note(info->unsettled, note));
         }
+        double t2 = upfem__now();
         st = upfem__solve(m, err);
         info->time_solve += upfem__now() - t2;
         if (st) return st;
@@ -2119,11 +2228,7 @@ static upfem_status upfem__substep(upfem_model *m, double f1, double dt_sub, int
                 for (int i = 0; i < n; i++) m->sol[i] *= omega;
         }
         upfem__update(m, &cu, &cp);
-        double du = 0, dp = 0;
-        for (size_t k = 0; k < 2 * nn; k++) du = fmax(du, fabs(m->u_trial[k] - m->u[k]));
-        for (size_t k = 0; k < nn; k++) dp = fmax(dp, fabs(m->p_trial[k] - m->p[k]));
-        info->corr_u = du > 0 ? cu / du : 0;
-        info->corr_p = dp > 0 ? cp / dp : 0;
+        upfem__corrections(m, cu, cp, info);
     }
 }
 
@@ -2170,6 +2275,277 @@ static void upfem__commit_loads(upfem_model *m, double f)
         m->ties[t].force_committed = m->ties[t].force_start + f * (m->ties[t].force - m->ties[t].force_start);
 }
 
+/* ---- path following (see PATH FOLLOWING) ---- */
+
+/* Strain (e11, e22, sqrt(2) e12) at point g of a displacement field x (2 per node). */
+static void upfem__point_strain(const upfem_model *m, int g, const double *x, double e[3])
+{
+    const int *conn = m->mesh->conn + 8 * (g / 4);
+    const double *dN = m->point_dN + 16 * g;
+    double H[4] = { 0, 0, 0, 0 };
+    for (int a = 0; a < 8; a++) {
+        double ux = x[2 * conn[a]], uy = x[2 * conn[a] + 1];
+        H[0] += ux * dN[2 * a];
+        H[1] += ux * dN[2 * a + 1];
+        H[2] += uy * dN[2 * a];
+        H[3] += uy * dN[2 * a + 1];
+    }
+    e[0] = H[0];
+    e[1] = H[3];
+    e[2] = 0.70710678118654752440 * (H[1] + H[2]);
+}
+
+/* What the first iteration of a displacement-controlled try shows (path_probe): at every
+   point the strain increment and how far the material's stress fell short of the committed
+   tangent's prediction, |sigma_trial - sigma - D grad_du|, where it softens or breaks. */
+static void upfem__path_probe(upfem_model *m)
+{
+    for (int g = 0; g < m->n_points; g++) {
+        const double *H = m->grad_du + 4 * g, *D = m->tangent + 16 * g;
+        double *p = m->path_dir + 4 * g, miss = 0;
+        for (int i = 0; i < 4; i++) {
+            double pred = m->stress[4 * g + i];
+            for (int k = 0; k < 4; k++) pred += D[4 * i + k] * H[k];
+            double d = m->stress_trial[4 * g + i] - pred;
+            miss += d * d;
+        }
+        p[0] = H[0];
+        p[1] = H[3];
+        p[2] = 0.70710678118654752440 * (H[1] + H[2]);
+        p[3] = sqrt(miss);
+    }
+}
+
+/* The control points: where the probe saw at least half the largest shortfall (or, with
+   none, at least half the largest strain increment), each with the unit direction of its
+   strain increment there; path_dir keeps that direction, 0 elsewhere. */
+static void upfem__control_points(upfem_model *m)
+{
+    double big_miss = 0, big_strain = 0;
+    for (int g = 0; g < m->n_points; g++) {
+        const double *p = m->path_dir + 4 * g;
+        big_miss = fmax(big_miss, p[3]);
+        big_strain = fmax(big_strain, sqrt(p[0] * p[0] + p[1] * p[1] + p[2] * p[2]));
+    }
+    m->path_weight = 0;
+    for (int g = 0; g < m->n_points; g++) {
+        double *p = m->path_dir + 4 * g, n = sqrt(p[0] * p[0] + p[1] * p[1] + p[2] * p[2]);
+        bool in = big_miss > 0 ? p[3] >= 0.5 * big_miss : n >= 0.5 * big_strain;
+        if (in && n > 0) {
+            for (int k = 0; k < 3; k++) p[k] /= n;
+            m->path_weight += m->point_w[g];
+        } else p[0] = p[1] = p[2] = 0;
+    }
+}
+
+/* The control strain of a displacement field: the control points' strain along their
+   directions, averaged over their area. */
+static double upfem__control_strain(const upfem_model *m, const double *x)
+{
+    double s = 0;
+    for (int g = 0; g < m->n_points; g++) {
+        const double *d = m->path_dir + 4 * g;
+        if (d[0] == 0 && d[1] == 0 && d[2] == 0) continue;
+        double e[3];
+        upfem__point_strain(m, g, x, e);
+        s += m->point_w[g] * (d[0] * e[0] + d[1] * e[1] + d[2] * e[2]);
+    }
+    return m->path_weight > 0 ? s / m->path_weight : 0;
+}
+
+/* Equation values to nodal displacements (2 per node), plus base (3 per node) or 0. */
+static void upfem__eq_to_u(const upfem_model *m, const double *x, const double *base, double *u)
+{
+    for (int node = 0; node < m->n_nodes; node++)
+        for (int c = 0; c < 2; c++) {
+            int q = m->eq[3 * node + c];
+            u[2 * node + c] = (base ? base[3 * node + c] : 0.0) + (q >= 0 ? x[q] : 0.0);
+        }
+}
+
+/* One sub-step of the path from the committed state over dt_sub: the tie carries its
+   committed force plus an unknown increment, found with the displacements so that the
+   control strain grows by *arc. *arc < 0 asks for -*arc of the control strain that the
+   committed tangent gives for the tie's `remaining` displacement (the arc used is
+   returned). */
+static upfem_status upfem__arc_substep(upfem_model *m, int tie_id, double *arc, double remaining, double dt_sub,
+                                       upfem_step_info *info, upfem_error *err)
+{
+    const upfem_params *par = &m->par;
+    upfem_tie *tie = &m->ties[tie_id];
+    size_t nn = (size_t)m->n_nodes;
+    int member = tie->members[0], qt = m->eq[member];
+    double *c = m->path_work, *bu = m->path_work + 2 * nn;
+    tie->force = tie->force_committed;
+    upfem__substep_begin(m, 1.0);
+    /* predictor: the committed tangent, the prescribed increments, the tie's unit load */
+    double t0 = upfem__now();
+    memset(m->grad_du, 0, sizeof(double) * 4 * (size_t)m->n_points);
+    upfem__assemble(m, dt_sub, m->stress, m->tangent, m->presc, 1);
+    double t1 = upfem__now();
+    info->time_assembly += t1 - t0;
+    upfem_status st = upfem__solve(m, err);
+    if (!st) st = upfem__solve_unit(m, qt, m->path_b, err);
+    info->time_solve += upfem__now() - t1;
+    if (st) return st;
+    upfem__eq_to_u(m, m->sol, m->presc, c);
+    upfem__eq_to_u(m, m->path_b, NULL, bu);
+    double phi_c = upfem__control_strain(m, c), phi_b = upfem__control_strain(m, bu);
+    if (*arc < 0) *arc = -*arc * fabs(remaining / m->path_b[qt] * phi_b);
+    if (!(*arc > 0) || !(fabs(phi_b) > 0))
+        return upfem__fail(err, UPFEM_ERR_NOT_CONVERGED, "path: the tie's load does not strain the control points");
+    double x = (*arc - phi_c) / phi_b;
+    for (int i = 0; i < m->n_eq; i++) m->sol[i] += x * m->path_b[i];
+    double cu, cp;
+    upfem__update(m, &cu, &cp);
+    upfem__apply_prescribed(m, 1.0);
+    tie->force += x;
+    m->ext[member] += x;
+    info->iterations++;
+    for (int it = 1;; it++) {
+        int done = 0;
+        st = upfem__evaluate(m, dt_sub, it, &done, info, err);
+        if (st) return st;
+        if (done) return UPFEM_OK;
+        if (it >= par->max_iterations)
+            return upfem__fail(err, UPFEM_ERR_NOT_CONVERGED, "path sub-step: %d iterations, force residual %.3g (tol %.3g)",
+                               it, info->res_force, par->tol_force);
+        double t2 = upfem__now();
+        st = upfem__solve(m, err);
+        if (!st) st = upfem__solve_unit(m, qt, m->path_b, err);
+        info->time_solve += upfem__now() - t2;
+        if (st) return st;
+        info->iterations++;
+        /* the correction a + x b that keeps the control strain of the increment at *arc */
+        for (size_t k = 0; k < 2 * nn; k++) c[k] = m->u_trial[k] - m->u[k];
+        upfem__eq_to_u(m, m->sol, NULL, bu);
+        for (size_t k = 0; k < 2 * nn; k++) c[k] += bu[k];
+        upfem__eq_to_u(m, m->path_b, NULL, bu);
+        phi_c = upfem__control_strain(m, c);
+        phi_b = upfem__control_strain(m, bu);
+        if (!(fabs(phi_b) > 0))
+            return upfem__fail(err, UPFEM_ERR_NOT_CONVERGED, "path: the tie's load does not strain the control points");
+        x = (*arc - phi_c) / phi_b;
+        for (int i = 0; i < m->n_eq; i++) m->sol[i] += x * m->path_b[i];
+        upfem__update(m, &cu, &cp);
+        upfem__apply_prescribed(m, 1.0);
+        tie->force += x;
+        m->ext[member] += x;
+        upfem__corrections(m, cu, cp, info);
+    }
+}
+
+static double upfem__dof_value(const upfem_model *m, int dof)
+{
+    return m->u[2 * (dof / 3) + dof % 3];
+}
+
+/* Follow the path from the committed state until the prescribed tie par.path_tie lands on
+   its target, committing each sub-step. UPFEM_ERR_NOT_CONVERGED: given up, the model at
+   the last committed sub-step and the tie prescribed again. */
+static upfem_status upfem__path(upfem_model *m, double dt, double *dt_used, upfem_step_info *info, upfem_error *err)
+{
+    const upfem_params *par = &m->par;
+    upfem_tie *tie = &m->ties[par->path_tie];
+    size_t nn = (size_t)m->n_nodes;
+    double target = tie->target, d = upfem__dof_value(m, tie->members[0]);
+    int dir = target >= d ? 1 : -1;
+    upfem__control_points(m);
+    /* the force that holds the committed state is the tie's load along the path */
+    upfem__reactions(m);
+    double F = 0;
+    for (int k = 0; k < tie->n_members; k++) F += m->f_reaction[tie->members[k]];
+    double force_was = tie->force, committed_was = tie->force_committed; /* the caller's, put back */
+    tie->fixed = false;
+    tie->force = tie->force_committed = F;
+    upfem_status st = upfem__number(m, err);
+    if (st) return st;
+    double arc = -par->path_arc, furthest = d, advance = 0, span = fabs(target - d), t_left = dt;
+    *dt_used = 0;
+    int fails = 0, n = 0;
+    upfem_error sub;
+    while (n < par->path_max_substeps) {
+        if (n > 0 && advance > 0 && dir * (target - d) <= 1.5 * advance) {
+            /* within reach: land on the target under displacement control */
+            tie->fixed = true;
+            tie->target = target;
+            st = upfem__number(m, err);
+            if (st) return st;
+            memcpy(m->u_start, m->u, sizeof(double) * 2 * nn);
+            memcpy(m->p_start, m->p, sizeof(double) * nn);
+            st = upfem__substep(m, 1.0, t_left, 0, par->path_after < par->max_iterations ? par->path_after : par->max_iterations,
+                                0, info, &sub);
+            if (!st) st = upfem__commit(m, 1.0, &sub);
+            if (!st) {
+                m->time += t_left;
+                *dt_used += t_left;
+                info->substeps++;
+                tie->force = force_was;
+                tie->force_committed = committed_was;
+                return UPFEM_OK;
+            }
+            if (st != UPFEM_ERR_NOT_CONVERGED && st != UPFEM_ERR_MATERIAL) return upfem__fail(err, st, "%s", sub.message);
+            upfem__log(m, "step %d: landing after path sub-step %d failed (%s)", m->step_count + 1, n, sub.message);
+            tie->fixed = false;
+            tie->force = tie->force_committed;
+            st = upfem__number(m, err);
+            if (st) return st;
+        }
+        double used = arc;
+        int its = info->iterations;
+        /* time runs with the tie's furthest advance (a displacement-rate clock): this
+           sub-step's share from the advance it is expected to make, the last one's */
+        double expect = n == 0 ? par->path_arc * span : fmax(0.0, advance);
+        double gain = fmax(0.0, dir * (d - furthest) + expect);
+        double dt_sub = span > 0 ? fmin(t_left, dt * gain / span) : 0.0;
+        memcpy(m->u_start, m->u, sizeof(double) * 2 * nn);
+        memcpy(m->p_start, m->p, sizeof(double) * nn);
+        st = upfem__arc_substep(m, par->path_tie, &used, target - d, dt_sub, info, &sub);
+        /* a sub-step that would carry the tie past the target is shortened (its control
+           strain scaled to the target, twice at most), so the landing starts close by */
+        for (int shorten = 0; !st && shorten < 2; shorten++) {
+            int q = tie->members[0];
+            double step_adv = dir * (m->u_trial[2 * (q / 3) + q % 3] - d), left = dir * (target - d);
+            if (!(step_adv > 0 && left > 0 && step_adv > 1.02 * left)) break;
+            used *= 0.99 * left / step_adv;
+            st = upfem__arc_substep(m, par->path_tie, &used, target - d, dt_sub, info, &sub);
+        }
+        if (!st) st = upfem__commit(m, 1.0, &sub);
+        if (st == UPFEM_OK) {
+            tie->force_committed = tie->force;
+            m->time += dt_sub;
+            t_left -= dt_sub;
+            *dt_used += dt_sub;
+            double d_new = upfem__dof_value(m, tie->members[0]);
+            advance = dir * (d_new - d);
+            d = d_new;
+            if (dir * (d - furthest) > 0) furthest = d;
+            if (dir * (furthest - d) > info->path_retreat) info->path_retreat = dir * (furthest - d);
+            n++;
+            info->path_substeps++;
+            info->substeps++;
+            fails = 0;
+            its = info->iterations - its;
+            upfem__log(m, "step %d: path sub-step %d: tie at %.6g (target %.6g), force %.6g, control strain %.3g, %d iterations",
+                       m->step_count + 1, n, d, target, tie->force, used, its);
+            arc = its <= 3 ? 1.5 * used : its > 6 ? 0.6 * used : used;
+            continue;
+        }
+        if (st != UPFEM_ERR_NOT_CONVERGED && st != UPFEM_ERR_MATERIAL) return upfem__fail(err, st, "%s", sub.message);
+        if (++fails > par->max_cuts + 3) break;
+        info->cuts++;
+        arc = 0.5 * used; /* a fraction (< 0) while no arc has been sized */
+        upfem__log(m, "step %d: path sub-step %d cut to arc %.3g (%s)", m->step_count + 1, n + 1, fabs(arc), sub.message);
+    }
+    tie->fixed = true;
+    tie->target = target;
+    tie->force = force_was;
+    tie->force_committed = committed_was;
+    st = upfem__number(m, err);
+    if (st) return st;
+    return upfem__fail(err, UPFEM_ERR_NOT_CONVERGED, "path following gave up after %d sub-steps (%s)", n, sub.message);
+}
+
 UPFEM_API upfem_status upfem_model_step(upfem_model *m, double dt, upfem_error *err)
 {
     if (!m || !m->u) return upfem__fail(err, UPFEM_ERR_BAD_ARG, "model is not initialised");
@@ -2185,7 +2561,13 @@ UPFEM_API upfem_status upfem_model_step(upfem_model *m, double dt, upfem_error *
     /* loads at the start of the step, so sub-steps interpolate from them */
     for (int l = 0; l < m->n_loads; l++) m->loads[l].start = m->loads[l].committed;
     for (int t = 0; t < m->n_ties; t++) m->ties[t].force_start = m->ties[t].force_committed;
+    if (m->par.path_after > 0 && m->par.path_tie >= m->n_ties)
+        return upfem__fail(err, UPFEM_ERR_BAD_ARG, "params.path_tie = %d: the model has %d ties", m->par.path_tie,
+                           m->n_ties);
+    /* path following is for a step that drives its tie by displacement */
+    bool path = m->par.path_after > 0 && m->ties[m->par.path_tie].fixed;
     double f0 = 0, width = 1;
+    double path_f = 2, path_t_left = 0; /* after a path that gave up: where, and the time left */
     st = UPFEM_OK;
     upfem_error sub_err;
     while (f0 < 1) {
@@ -2197,15 +2579,35 @@ UPFEM_API upfem_status upfem_model_step(upfem_model *m, double dt, upfem_error *
         memcpy(m->u_start, m->u, sizeof(double) * 2 * nn);
         memcpy(m->p_start, m->p, sizeof(double) * nn);
         memset(&sub_err, 0, sizeof sub_err);
-        st = upfem__substep(m, frac, dt * (f1 - f0), info.cuts >= m->par.max_cuts, &info, &sub_err);
+        int limit = path && m->par.path_after < m->par.max_iterations ? m->par.path_after : m->par.max_iterations;
+        double dt_sub = f0 >= path_f ? path_t_left * (f1 - f0) / (1 - path_f) : dt * (f1 - f0);
+        st = upfem__substep(m, frac, dt_sub, !path && info.cuts >= m->par.max_cuts, limit, path, &info, &sub_err);
         if (st == UPFEM_OK) st = upfem__commit(m, f1, &sub_err);
         if (st == UPFEM_OK) {
-            m->time += dt * (f1 - f0);
+            m->time += dt_sub;
             info.substeps++;
             f0 = f1;
             continue;
         }
         if (st != UPFEM_ERR_NOT_CONVERGED && st != UPFEM_ERR_MATERIAL) break;
+        if (path) {
+            /* the path from here to the target, once; if it gives up, the rest of the step
+               from where it stopped as without it */
+            path = false;
+            upfem__log(m, "step %d: following the path (%s)", m->step_count + 1, sub_err.message);
+            double used = 0;
+            st = upfem__path(m, dt * (1 - f0), &used, &info, &sub_err);
+            if (st == UPFEM_OK) {
+                f0 = 1;
+                break;
+            }
+            if (st != UPFEM_ERR_NOT_CONVERGED && st != UPFEM_ERR_MATERIAL) break;
+            upfem__log(m, "step %d: %s", m->step_count + 1, sub_err.message);
+            path_f = f0;
+            path_t_left = dt * (1 - f0) - used;
+            width = 1 - f0;
+            continue;
+        }
         if (info.cuts >= m->par.max_cuts) break;
         info.cuts++;
         width = (f1 - f0) / 2;

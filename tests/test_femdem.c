@@ -959,10 +959,13 @@ static int test_femdem_post_peak_converges(void)
     femdem_error err;
     CHECK(femdem_sim_init(&sim, &sc, &err) == FEMDEM_OK);
     if (femdem_sim_run(&sim, &err)) { printf("    %s\n", err.message); return 1; }
-    int converged = 0, its = 0, peak = femdem_sim_peak_step(&sim);
+    int converged = 0, its = 0, on_path = 0, peak = femdem_sim_peak_step(&sim);
+    double back = 0;
     for (int k = 1; k <= sim.n_steps; k++) {
         converged += sim.records[k].converged;
         its += sim.records[k].newton_iters;
+        on_path += sim.records[k].path_substeps > 0;
+        back = fmax(back, sim.records[k].path_back);
     }
     const femdem_record *rp = &sim.records[peak], *rl = &sim.records[sim.n_steps];
     NOTE("%d of %d load steps converged, %.2f iterations each; peak %.4g MPa at %.3f %%, %.4g MPa at %.2f %%; "
@@ -970,6 +973,7 @@ static int test_femdem_post_peak_converges(void)
          converged, sim.n_steps, (double)its / sim.n_steps, rp->sigma1_eff / 1e6, 100 * rp->eps1, rl->sigma1_eff / 1e6,
          100 * rl->eps1, sim.cells.n_answers, sim.cells.total_dem_steps, sim.cells.n_settle_steps, sim.cells.n_reused,
          sim.cells.n_relaxed);
+    NOTE("%d load steps followed the path through a snap-back, the platen back by up to %.4f %%", on_path, 100 * back);
     CHECK(converged == sim.n_steps);
     CHECK(peak > 1 && peak < sim.n_steps);
     CHECK(rl->sigma1_eff < 0.95 * rp->sigma1_eff);

@@ -515,6 +515,167 @@ static int test_upfem_step_cutting(void)
     return 0;
 }
 
+/* A column whose middle row softens: isotropic damage sigma = (1 - w) D eps driven by the
+   largest axial shortening kappa, with a compressive strength s(kappa) = E kappa up to
+   kappa0, then f - Hs (kappa - kappa0) down to s_res, then s_res + Hr (kappa - kappa1).
+   Poisson 0, so every row carries the same uniaxial stress s and the top moves by
+   d = (L - h) s / E + h kappa: with Hs > h E / (L - h) the path snaps back. */
+typedef struct softening {
+    double E, kappa0, Hs, s_res, Hr;
+    int n, weak_lo, weak_hi;         /* points [weak_lo, weak_hi) soften */
+    double *eps, *eps_trial, *kappa, *kappa_trial;
+} softening;
+
+static double softening_strength(const softening *sm, double k, double *slope)
+{
+    double f = sm->E * sm->kappa0, k1 = sm->kappa0 + (f - sm->s_res) / sm->Hs;
+    if (k <= sm->kappa0) { *slope = sm->E; return sm->E * k; }
+    if (k <= k1) { *slope = -sm->Hs; return f - sm->Hs * (k - sm->kappa0); }
+    *slope = sm->Hr;
+    return sm->s_res + sm->Hr * (k - k1);
+}
+
+static upfem_status softening_trial(void *user, int n, const double *grad_du, double dt, double *stress,
+                                    double *tangent, double *porosity, upfem_error *err)
+{
+    softening *sm = (softening *)user;
+    (void)dt;
+    (void)err;
+    for (int g = 0; g < n; g++) {
+        const double *H = grad_du + 4 * g;
+        double *e = sm->eps_trial + 4 * g;
+        e[0] = sm->eps[4 * g] + H[0];
+        e[1] = e[2] = sm->eps[4 * g + 1] + 0.5 * (H[1] + H[2]);
+        e[3] = sm->eps[4 * g + 3] + H[3];
+        /* plane strain, nu = 0: sigma = E eps, D_ijkl = E/2 (d_ik d_jl + d_il d_jk) */
+        double De[4] = { sm->E * e[0], sm->E * e[1], sm->E * e[2], sm->E * e[3] };
+        double *D = tangent + 16 * g;
+        memset(D, 0, 16 * sizeof(double));
+        D[0] = D[15] = sm->E;
+        D[5] = D[6] = D[9] = D[10] = 0.5 * sm->E;
+        double w = 0, dw = 0; /* damage and d w / d kappa while loading */
+        if (g >= sm->weak_lo && g < sm->weak_hi) {
+            double k = -e[3] > sm->kappa[g] ? -e[3] : sm->kappa[g];
+            sm->kappa_trial[g] = k;
+            if (k > sm->kappa0) {
+                double slope, s = softening_strength(sm, k, &slope);
+                w = 1 - s / (sm->E * k);
+                if (-e[3] >= sm->kappa[g]) dw = (s - slope * k) / (sm->E * k * k);
+            }
+        }
+        for (int a = 0; a < 4; a++) stress[4 * g + a] = (1 - w) * De[a];
+        for (int a = 0; a < 16; a++) D[a] *= 1 - w;
+        /* d sigma_a / d H_22 gains -d w / d H_22 De_a = dw De_a (kappa = -eps_22) */
+        for (int a = 0; a < 4; a++) D[4 * a + 3] += dw * De[a];
+        porosity[g] = 0.3;
+    }
+    return UPFEM_OK;
+}
+
+static upfem_status softening_commit(void *user, int n, upfem_error *err)
+{
+    softening *sm = (softening *)user;
+    (void)err;
+    memcpy(sm->eps, sm->eps_trial, sizeof(double) * 4 * (size_t)n);
+    for (int g = sm->weak_lo; g < sm->weak_hi; g++) sm->kappa[g] = sm->kappa_trial[g];
+    return UPFEM_OK;
+}
+
+static void path_debug_log(void *u, const char *msg) { (void)u; printf("      %s\n", msg); }
+
+/* The softening column of 5 rows, loaded by its top tie in steps of 1e-4 m to 1.5e-3 m.
+   path_after 0: the step past the peak must fail; otherwise the committed states. */
+static int softening_run(int path_after, int *failed_at, double d_out[16], double s_out[16], double k_out[16],
+                         upfem_step_info infos[16])
+{
+    enum { ROWS = 5, NP = 4 * ROWS };
+    double eps[4 * NP], eps_t[4 * NP], kap[NP], kap_t[NP];
+    memset(eps, 0, sizeof eps);
+    memset(kap, 0, sizeof kap);
+    softening sm = { 1e9, 0.95e-3, 1e9, 3e5, 2e7, NP, 8, 12, eps, eps_t, kap, kap_t };
+    upfem_mesh mesh = { 0 };
+    CHECK(upfem_mesh_rectangle(&mesh, 1.0, 1.0, 1, ROWS, NULL) == UPFEM_OK);
+    upfem_params par;
+    upfem_params_default(&par);
+    par.dry = 1;
+    par.tol_force = 1e-10;
+    par.max_iterations = 30;
+    par.max_cuts = 4;
+    par.path_after = path_after;
+    if (getenv("PATH_DEBUG")) { par.log = path_debug_log; par.log_iterations = 1; }
+    upfem_material mat = { softening_trial, softening_commit, &sm, NULL, NULL };
+    upfem_model m = { 0 };
+    CHECK(upfem_model_init(&m, &mesh, &par, mat, NULL) == UPFEM_OK);
+    int nodes[16];
+    int n = upfem_mesh_nodes_where(&mesh, 1, 0.0, 1e-12, nodes, 16);
+    CHECK(upfem_model_fix_nodes(&m, n, nodes, 1, 0.0, NULL) == UPFEM_OK);
+    CHECK(upfem_model_fix(&m, nodes[0], 0, 0.0, NULL) == UPFEM_OK);
+    n = upfem_mesh_nodes_where(&mesh, 1, 1.0, 1e-12, nodes, 16);
+    int tie;
+    CHECK(upfem_model_add_tie(&m, n, nodes, 1, &tie, NULL) == UPFEM_OK);
+    *failed_at = 0;
+    for (int k = 1; k <= 15; k++) {
+        CHECK(upfem_model_set_tie_displacement(&m, tie, -1e-4 * k, NULL) == UPFEM_OK);
+        upfem_error err;
+        if (upfem_model_step(&m, 1.0, &err)) {
+            NOTE("step %d: %s", k, err.message);
+            *failed_at = k;
+            break;
+        }
+        upfem_model_update_reactions(&m);
+        d_out[k] = -upfem_model_tie_value(&m, tie);
+        s_out[k] = -upfem_model_tie_reaction(&m, tie); /* width 1 m, thickness 1 m */
+        k_out[k] = kap[8];
+        infos[k] = m.last;
+    }
+    upfem_model_free(&m);
+    upfem_mesh_free(&mesh);
+    return 0;
+}
+
+/* Path following through a snap-back with a closed form: every committed state of the
+   softening column lies on d = (L - h) s / E + h kappa with s = s(kappa), each step lands
+   on its prescribed displacement, and without path following the step past the peak has no
+   equilibrium near the last one. */
+static int test_upfem_path_snap_back(void)
+{
+    double d[16], s[16], k[16];
+    upfem_step_info info[16];
+    int failed;
+    CHECK(softening_run(0, &failed, d, s, k, info) == 0);
+    CHECK(failed == 10);
+    CHECK(softening_run(6, &failed, d, s, k, info) == 0);
+    CHECK(failed == 0);
+    const double E = 1e9, h = 0.2, L = 1.0, kappa0 = 0.95e-3, Hs = 1e9, s_res = 3e5;
+    double worst_d = 0, worst_s = 0, retreat = 0;
+    int path_steps = 0, its = 0;
+    for (int j = 1; j <= 15; j++) {
+        softening sm = { E, kappa0, Hs, s_res, 2e7, 0, 0, 0, NULL, NULL, NULL, NULL };
+        double slope, want_s = j * 1e-4 <= L * kappa0 ? E * j * 1e-4 : softening_strength(&sm, k[j], &slope);
+        double want_d = (L - h) * want_s / E + h * (j * 1e-4 <= L * kappa0 ? want_s / E : k[j]);
+        worst_d = fmax(worst_d, fabs(d[j] - 1e-4 * j) / 1e-4);
+        worst_s = fmax(worst_s, fabs(s[j] - want_s) / (E * kappa0));
+        worst_d = fmax(worst_d, fabs(want_d - d[j]) / 1e-4);
+        CHECK(info[j].converged);
+        path_steps += info[j].path_substeps > 0;
+        retreat = fmax(retreat, info[j].path_retreat);
+        its += info[j].iterations;
+        if (info[j].path_substeps)
+            NOTE("step %d: %d path sub-steps, %d iterations, back %.4g mm; lands at s = %.6g MPa, kappa %.6g", j,
+                 info[j].path_substeps, info[j].iterations, 1e3 * info[j].path_retreat, s[j] / 1e6, k[j]);
+    }
+    /* the furthest back the path can go: from the peak to where the residual branch starts */
+    double k1 = kappa0 + (E * kappa0 - s_res) / Hs, back = L * kappa0 - ((L - h) * s_res / E + h * k1);
+    NOTE("15 steps, %d through the snap, %d iterations in all; worst |d - target| or off the curve %.2g of a step, "
+         "stress off %.2g of the peak; retreat %.4g mm (closed form at most %.4g)", path_steps, its, worst_d, worst_s,
+         1e3 * retreat, 1e3 * back);
+    CHECK(path_steps >= 1);
+    CHECK(worst_d < 1e-9 && worst_s < 1e-9);
+    CHECK(retreat > 0.5 * back && retreat <= back * (1 + 1e-9));
+    CHECK(s[15] > s_res && s[10] < 0.5 * E * kappa0); /* past the snap, on the residual branch */
+    return 0;
+}
+
 static int test_upfem_checkpoint(void)
 {
     upfem_poro_problem a;
@@ -1090,6 +1251,7 @@ static const test_case upfem_tests[] = {
     { "upfem_gravity_hydrostatic", test_upfem_gravity_hydrostatic },
     { "upfem_step_cutting", test_upfem_step_cutting },
     { "upfem_accept_unconverged", test_upfem_accept_unconverged },
+    { "upfem_path_snap_back", test_upfem_path_snap_back },
     { "upfem_settling_material", test_upfem_settling_material },
     { "upfem_loads_in_place", test_upfem_loads_in_place },
     { "upfem_checkpoint", test_upfem_checkpoint },
