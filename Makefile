@@ -101,7 +101,7 @@ bench: deps $(BENCHES) build/peer_scene $(MPI_BENCH)
 run: deps examples
 	./build/terzaghi --out out/terzaghi
 	./build/mandel --out out/mandel
-	./build/biaxial --mesh 6x10 --condition undrained --sigma3 40e6 --strain 0.005 --snapshots 0.0035,0.005 --out out/biaxial
+	./build/biaxial --mesh 6x10 --condition undrained --sigma3 40e6 --strain 0.0028 --snapshots 0.0026,0.0028 --out out/biaxial
 
 # Fuzz the file readers and the flag parsers with libFuzzer (clang), FUZZ_SECONDS each.
 FUZZ_SECONDS ?= 600

@@ -61,15 +61,24 @@
      converges there. With params.path_after > 0, a step whose prescribed tie
      params.path_tie has not converged after path_after iterations follows the path
      instead: the tie is loaded by its force, a new unknown, and each sub-step fixes the
-     size of its increment, the RMS strain over the Gauss points,
-         sqrt(sum_g w_g |d eps_g|^2 / sum_g w_g) = arc   (|e|^2 = e11^2 + e22^2 + 2 e12^2),
-     continuing in the direction of the previous sub-step (Crisfield's arc length, here
-     in strain so that a band, not the unloading bulk, sets the size). The first arc is
-     params.path_arc times the RMS strain of the whole remaining step; it grows by 1.5
-     after a sub-step of at most 3 iterations, shrinks by 0.6 after one of more than 6,
-     and halves on a failure (up to max_cuts + 3 times in a row). Once the tie has come
-     back and the target lies within 1.5 sub-steps' advance, a displacement-controlled
-     sub-step lands on it. Time runs with the tie's furthest advance, as on a test
+     growth of a control strain, that of the points that fail (indirect displacement
+     control on the band):
+         sum_{g in C} w_g n_g : d eps_g / sum_{g in C} w_g = arc,
+     where C holds the points whose stress in the failed try's first iteration fell at
+     least half as far short of the committed tangent's prediction as the worst one,
+     |sigma_trial - sigma - D grad_du| (bonds breaking, a cell softening), and n_g is the
+     unit direction of their strain increment there (e11, e22, sqrt(2) e12). The
+     constraint is linear, so each iteration takes the one load increment that keeps it:
+     no root to choose (a spherical arc length on the whole body's strain picks the wrong
+     root where the path turns back by more than 90 degrees, and Newton then cycles
+     between loading and unloading of the softening part). The first arc is
+     params.path_arc times the control strain the committed tangent gives for the rest
+     of the step; it grows by 1.5 after a sub-step of at most 3 iterations, shrinks by
+     0.6 after one of more than 6, and halves on a failure (at most 3 path_after
+     iterations per sub-step, up to max_cuts + 6 failures in a row); a sub-step that would
+     carry the tie past the target is shortened to it. Once the tie has come back and the
+     target lies within 1.5 sub-steps' advance, a displacement-controlled sub-step (of
+     path_after iterations) lands on it. Time runs with the tie's furthest advance, as on a test
      machine's displacement-rate clock: a sub-step that takes the tie back (the snap) takes
      no time, one expected to carry it further gets that share of dt (expected from the
      previous sub-step's advance), and the landing gets what is left. Edge pressures and
@@ -237,9 +246,9 @@ typedef struct upfem_params {
     int path_after;         /* Newton iterations before a displacement-controlled step turns
                                to path following (see PATH FOLLOWING); 0 = never (default) */
     int path_tie;           /* the tie whose force the path finds; default 0 */
-    double path_arc;        /* first arc, fraction of the remaining step's RMS strain, (0, 1];
-                               default 0.25 */
-    int path_max_substeps;  /* arc-length sub-steps per step, >= 1; default 200 */
+    double path_arc;        /* first sub-step's control strain, fraction of the rest of the
+                               step's, (0, 1]; default 0.25 */
+    int path_max_substeps;  /* path sub-steps per step, >= 1; default 200 */
     upfem_log_fn log;       /* progress messages, or NULL for silence */
     bool log_iterations;    /* also one message per Newton iteration; default false */
     void *log_user;
@@ -256,7 +265,7 @@ typedef struct upfem_step_info {
     double res_flow;        /* last relative flow residual (0 when dry) */
     double corr_u, corr_p;  /* last relative corrections */
     int unsettled;          /* points not at rest at the last iteration (material.unsettled) */
-    int path_substeps;      /* arc-length sub-steps committed (PATH FOLLOWING) */
+    int path_substeps;      /* path sub-steps committed (PATH FOLLOWING) */
     double path_retreat;    /* furthest the path tie went back behind its furthest value (m) */
     double time_material, time_assembly, time_solve; /* wall seconds */
 } upfem_step_info;
@@ -2376,6 +2385,8 @@ static upfem_status upfem__arc_substep(upfem_model *m, int tie_id, double *arc, 
     size_t nn = (size_t)m->n_nodes;
     int member = tie->members[0], qt = m->eq[member];
     double *c = m->path_work, *bu = m->path_work + 2 * nn;
+    /* a shorter sub-step is cheaper than a long iteration: 3 path_after iterations at most */
+    int limit = par->max_iterations < 3 * par->path_after ? par->max_iterations : 3 * par->path_after;
     tie->force = tie->force_committed;
     upfem__substep_begin(m, 1.0);
     /* predictor: the committed tangent, the prescribed increments, the tie's unit load */
@@ -2407,7 +2418,7 @@ static upfem_status upfem__arc_substep(upfem_model *m, int tie_id, double *arc, 
         st = upfem__evaluate(m, dt_sub, it, &done, info, err);
         if (st) return st;
         if (done) return UPFEM_OK;
-        if (it >= par->max_iterations)
+        if (it >= limit)
             return upfem__fail(err, UPFEM_ERR_NOT_CONVERGED, "path sub-step: %d iterations, force residual %.3g (tol %.3g)",
                                it, info->res_force, par->tol_force);
         double t2 = upfem__now();
@@ -2532,7 +2543,7 @@ static upfem_status upfem__path(upfem_model *m, double dt, double *dt_used, upfe
             continue;
         }
         if (st != UPFEM_ERR_NOT_CONVERGED && st != UPFEM_ERR_MATERIAL) return upfem__fail(err, st, "%s", sub.message);
-        if (++fails > par->max_cuts + 3) break;
+        if (++fails > par->max_cuts + 6) break;
         info->cuts++;
         arc = 0.5 * used; /* a fraction (< 0) while no arc has been sized */
         upfem__log(m, "step %d: path sub-step %d cut to arc %.3g (%s)", m->step_count + 1, n + 1, fabs(arc), sub.message);

@@ -115,13 +115,23 @@ int main(int argc, char **argv)
     const femdem_record *pk = &sim.records[femdem_sim_peak_step(&sim)];
     double peak = pk->sigma1_eff, at = pk->eps1;
     const femdem_record *last = &sim.records[sim.step];
-    int n_unconverged = 0;
-    for (int k = 1; k <= sim.step; k++) n_unconverged += !sim.records[k].converged;
+    int n_unconverged = 0, n_path = 0, n_sub = 0, its = 0;
+    double back = 0;
+    for (int k = 1; k <= sim.step; k++) {
+        const femdem_record *r = &sim.records[k];
+        n_unconverged += !r->converged;
+        n_path += r->path_substeps > 0;
+        n_sub += r->path_substeps;
+        its += r->newton_iters;
+        if (r->path_back > back) back = r->path_back;
+    }
     char tol[96];
     if (sc->condition == FEMDEM_DRY) snprintf(tol, sizeof tol, "force %g", sc->tol_force);
     else snprintf(tol, sizeof tol, "force %g, flow %g", sc->tol_force, sc->tol_flow);
     printf("biaxial: %d of %d steps converged to the tolerances (%s)%s\n", sim.step - n_unconverged, sim.step, tol,
            n_unconverged ? "; the others are marked converged = 0 in global.csv" : "");
+    printf("biaxial: %.2f Newton iterations per step; %d steps followed the path through a snap-back (%d sub-steps, the "
+           "platen back by up to %.3f %%)\n", sim.step > 0 ? (double)its / sim.step : 0.0, n_path, n_sub, 100 * back);
     printf("biaxial: peak sigma1' = %.2f MPa at eps1 = %.3f %%; final sigma1' = %.2f MPa, mean p = %.3f MPa\n", peak / 1e6,
            100 * at, last->sigma1_eff / 1e6, last->p_mean / 1e6);
     char since[64] = "";

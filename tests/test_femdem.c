@@ -942,8 +942,8 @@ static int test_femdem_quasi_static_answer(void)
 
 /* After the peak: the 2x4 undrained scene on the test cell, 25 load steps of 2e-4 to
    0.5 %, well past its peak. Every load step must converge (force residual below the
-   tolerance with every cell at rest), and the peak must lie inside the run with a
-   softening after it. */
+   tolerance with every cell at rest; the steps where the band snaps back by following the
+   path), and the peak must lie inside the run with a softening after it. */
 static int test_femdem_post_peak_converges(void)
 {
     const char *cell = fdt_cell_file();
