@@ -2113,6 +2113,22 @@ static void upfem__substep_begin(upfem_model *m, double f1)
     }
 }
 
+/* The predictor's solve: the committed stress and tangent with the prescribed increments
+   (presc) into m->sol; with unit_eq >= 0 also the response to a unit load there (path_b). */
+static upfem_status upfem__predictor(upfem_model *m, double dt_sub, int unit_eq, upfem_step_info *info,
+                                     upfem_error *err)
+{
+    double t0 = upfem__now();
+    memset(m->grad_du, 0, sizeof(double) * 4 * (size_t)m->n_points);
+    upfem__assemble(m, dt_sub, m->stress, m->tangent, m->presc, 1);
+    double t1 = upfem__now();
+    info->time_assembly += t1 - t0;
+    upfem_status st = upfem__solve(m, err);
+    if (!st && unit_eq >= 0) st = upfem__solve_unit(m, unit_eq, m->path_b, err);
+    info->time_solve += upfem__now() - t1;
+    return st;
+}
+
 /* The last corrections relative to the step's increments so far (info->corr_u, corr_p). */
 static void upfem__corrections(upfem_model *m, double cu, double cp, upfem_step_info *info)
 {
@@ -2169,14 +2185,7 @@ static upfem_status upfem__substep(upfem_model *m, double f1, double dt_sub, int
     size_t nn = (size_t)m->n_nodes;
     double omega = 1.0;
     upfem__substep_begin(m, f1);
-    /* predictor */
-    double t0 = upfem__now();
-    memset(m->grad_du, 0, sizeof(double) * 4 * (size_t)m->n_points);
-    upfem__assemble(m, dt_sub, m->stress, m->tangent, m->presc, 1);
-    double t1 = upfem__now();
-    info->time_assembly += t1 - t0;
-    upfem_status st = upfem__solve(m, err);
-    info->time_solve += upfem__now() - t1;
+    upfem_status st = upfem__predictor(m, dt_sub, -1, info, err);
     if (st) return st;
     double cu, cp;
     upfem__update(m, &cu, &cp);
@@ -2389,15 +2398,7 @@ static upfem_status upfem__arc_substep(upfem_model *m, int tie_id, double *arc, 
     int limit = par->max_iterations < 3 * par->path_after ? par->max_iterations : 3 * par->path_after;
     tie->force = tie->force_committed;
     upfem__substep_begin(m, 1.0);
-    /* predictor: the committed tangent, the prescribed increments, the tie's unit load */
-    double t0 = upfem__now();
-    memset(m->grad_du, 0, sizeof(double) * 4 * (size_t)m->n_points);
-    upfem__assemble(m, dt_sub, m->stress, m->tangent, m->presc, 1);
-    double t1 = upfem__now();
-    info->time_assembly += t1 - t0;
-    upfem_status st = upfem__solve(m, err);
-    if (!st) st = upfem__solve_unit(m, qt, m->path_b, err);
-    info->time_solve += upfem__now() - t1;
+    upfem_status st = upfem__predictor(m, dt_sub, qt, info, err);
     if (st) return st;
     upfem__eq_to_u(m, m->sol, m->presc, c);
     upfem__eq_to_u(m, m->path_b, NULL, bu);

@@ -473,6 +473,15 @@ static upfem_status picky_commit(void *user, int n, upfem_error *err)
     return upfem_elastic_material(&pk->el).commit(&pk->el, n, err);
 }
 
+/* The bottom y = 0 held (one node also sideways); the top nodes (y = height) into top,
+   their count returned (-1 when the fixes fail). */
+static int hold_bottom_find_top(upfem_model *m, const upfem_mesh *mesh, double height, int *top, int cap)
+{
+    int n = upfem_mesh_nodes_where(mesh, 1, 0.0, 1e-12, top, cap);
+    if (upfem_model_fix_nodes(m, n, top, 1, 0.0, NULL) || upfem_model_fix(m, top[0], 0, 0.0, NULL)) return -1;
+    return upfem_mesh_nodes_where(mesh, 1, height, 1e-12, top, cap);
+}
+
 static int test_upfem_step_cutting(void)
 {
     upfem_mesh mesh = { 0 };
@@ -487,10 +496,8 @@ static int test_upfem_step_cutting(void)
     upfem_model m = { 0 };
     CHECK(upfem_model_init(&m, &mesh, &par, mat, NULL) == UPFEM_OK);
     int nodes[32];
-    int n = upfem_mesh_nodes_where(&mesh, 1, 0.0, 1e-12, nodes, 32);
-    CHECK(upfem_model_fix_nodes(&m, n, nodes, 1, 0.0, NULL) == UPFEM_OK);
-    CHECK(upfem_model_fix(&m, nodes[0], 0, 0.0, NULL) == UPFEM_OK);
-    n = upfem_mesh_nodes_where(&mesh, 1, 1.0, 1e-12, nodes, 32);
+    int n = hold_bottom_find_top(&m, &mesh, 1.0, nodes, 32);
+    CHECK(n > 0);
     CHECK(upfem_model_fix_nodes(&m, n, nodes, 1, -4e-3, NULL) == UPFEM_OK); /* strain 4e-3: needs 4 sub-steps */
     upfem_error err;
     CHECK(upfem_model_step(&m, 1.0, &err) == UPFEM_OK);
@@ -581,8 +588,6 @@ static upfem_status softening_commit(void *user, int n, upfem_error *err)
     return UPFEM_OK;
 }
 
-static void path_debug_log(void *u, const char *msg) { (void)u; printf("      %s\n", msg); }
-
 /* The softening column of 5 rows, loaded by its top tie in steps of 1e-4 m to 1.5e-3 m.
    path_after 0: the step past the peak must fail; otherwise the committed states. */
 static int softening_run(int path_after, int *failed_at, double d_out[16], double s_out[16], double k_out[16],
@@ -602,15 +607,12 @@ static int softening_run(int path_after, int *failed_at, double d_out[16], doubl
     par.max_iterations = 30;
     par.max_cuts = 4;
     par.path_after = path_after;
-    if (getenv("PATH_DEBUG")) { par.log = path_debug_log; par.log_iterations = 1; }
     upfem_material mat = { softening_trial, softening_commit, &sm, NULL, NULL };
     upfem_model m = { 0 };
     CHECK(upfem_model_init(&m, &mesh, &par, mat, NULL) == UPFEM_OK);
     int nodes[16];
-    int n = upfem_mesh_nodes_where(&mesh, 1, 0.0, 1e-12, nodes, 16);
-    CHECK(upfem_model_fix_nodes(&m, n, nodes, 1, 0.0, NULL) == UPFEM_OK);
-    CHECK(upfem_model_fix(&m, nodes[0], 0, 0.0, NULL) == UPFEM_OK);
-    n = upfem_mesh_nodes_where(&mesh, 1, 1.0, 1e-12, nodes, 16);
+    int n = hold_bottom_find_top(&m, &mesh, 1.0, nodes, 16);
+    CHECK(n > 0);
     int tie;
     CHECK(upfem_model_add_tie(&m, n, nodes, 1, &tie, NULL) == UPFEM_OK);
     *failed_at = 0;
@@ -867,10 +869,8 @@ static int test_upfem_writers(void)
 static int square_under_force(upfem_model *m, const upfem_mesh *mesh, double force)
 {
     int nodes[8];
-    int n = upfem_mesh_nodes_where(mesh, 1, 0.0, 1e-12, nodes, 8);
-    CHECK(upfem_model_fix_nodes(m, n, nodes, 1, 0.0, NULL) == UPFEM_OK);
-    CHECK(upfem_model_fix(m, nodes[0], 0, 0.0, NULL) == UPFEM_OK);
-    n = upfem_mesh_nodes_where(mesh, 1, 1.0, 1e-12, nodes, 8);
+    int n = hold_bottom_find_top(m, mesh, 1.0, nodes, 8);
+    CHECK(n > 0);
     int tie;
     CHECK(upfem_model_add_tie(m, n, nodes, 1, &tie, NULL) == UPFEM_OK);
     CHECK(upfem_model_set_tie_force(m, tie, force, NULL) == UPFEM_OK);
