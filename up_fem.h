@@ -75,10 +75,12 @@
      params.path_arc times the control strain the committed tangent gives for the rest
      of the step; it grows by 1.5 after a sub-step of at most 3 iterations, shrinks by
      0.6 after one of more than 6, and halves on a failure (at most 3 path_after
-     iterations per sub-step, up to max_cuts + 6 failures in a row); a sub-step that would
+     iterations per sub-step, up to max_cuts + 6 failures in a row; after the second the
+     control points are chosen again, from the first iteration of the sub-step that failed:
+     other points are breaking now); a sub-step that would
      carry the tie past the target is shortened to it. Once the tie has come back and the
      target lies within 1.5 sub-steps' advance, a displacement-controlled sub-step (of
-     path_after iterations) lands on it. Time runs with the tie's furthest advance, as on a test
+     path_after iterations, once from each sub-step's state) lands on it. Time runs with the tie's furthest advance, as on a test
      machine's displacement-rate clock: a sub-step that takes the tie back (the snap) takes
      no time, one expected to carry it further gets that share of dt (expected from the
      previous sub-step's advance), and the landing gets what is left. Edge pressures and
@@ -324,8 +326,8 @@ typedef struct upfem_model {
     double col_scale[2];    /* column scales of the last solve (u, p) */
     double row_scale[2];    /* row scales of the last solve (force, flow) */
     double *path_b;         /* n3: the response to a unit tie force (equations) */
-    double *path_dir;       /* 4 per point: the probe's strain increment and shortfall; then a
-                               control point's strain direction, or 0 */
+    double *path_dir;       /* 8 per point: the probe's strain increment and shortfall (4), then
+                               a control point's strain direction, or 0 (3, and 1 unused) */
     double path_weight;     /* the control points' area */
     double *path_work;      /* 4 per node: scratch of the path's sub-steps */
     double *res, *res_terms, *ext, *sol, *mat_a;
@@ -1227,7 +1229,7 @@ UPFEM_API upfem_status upfem_model_init(upfem_model *model, const upfem_mesh *me
     UPFEM__ALLOC(m.p_best, nn, double);
     UPFEM__ALLOC(m.prev_corr, n3, double);
     UPFEM__ALLOC(m.path_b, n3, double);
-    UPFEM__ALLOC(m.path_dir, 4 * (size_t)np, double);
+    UPFEM__ALLOC(m.path_dir, 8 * (size_t)np, double);
     UPFEM__ALLOC(m.path_work, 4 * (size_t)nn, double);
     UPFEM__ALLOC(m.point_xy, 2 * (size_t)np, double);
     UPFEM__ALLOC(m.point_w, np, double);
@@ -2320,7 +2322,7 @@ static void upfem__path_probe(upfem_model *m)
 {
     for (int g = 0; g < m->n_points; g++) {
         const double *H = m->grad_du + 4 * g, *D = m->tangent + 16 * g;
-        double *p = m->path_dir + 4 * g, miss = 0;
+        double *p = m->path_dir + 8 * g, miss = 0;
         for (int i = 0; i < 4; i++) {
             double pred = m->stress[4 * g + i];
             for (int k = 0; k < 4; k++) pred += D[4 * i + k] * H[k];
@@ -2336,23 +2338,21 @@ static void upfem__path_probe(upfem_model *m)
 
 /* The control points: where the probe saw at least half the largest shortfall (or, with
    none, at least half the largest strain increment), each with the unit direction of its
-   strain increment there; path_dir keeps that direction, 0 elsewhere. */
+   strain increment there (path_dir[8 g + 4..6], 0 elsewhere). */
 static void upfem__control_points(upfem_model *m)
 {
     double big_miss = 0, big_strain = 0;
     for (int g = 0; g < m->n_points; g++) {
-        const double *p = m->path_dir + 4 * g;
+        const double *p = m->path_dir + 8 * g;
         big_miss = fmax(big_miss, p[3]);
         big_strain = fmax(big_strain, sqrt(p[0] * p[0] + p[1] * p[1] + p[2] * p[2]));
     }
     m->path_weight = 0;
     for (int g = 0; g < m->n_points; g++) {
-        double *p = m->path_dir + 4 * g, n = sqrt(p[0] * p[0] + p[1] * p[1] + p[2] * p[2]);
+        double *p = m->path_dir + 8 * g, n = sqrt(p[0] * p[0] + p[1] * p[1] + p[2] * p[2]);
         bool in = big_miss > 0 ? p[3] >= 0.5 * big_miss : n >= 0.5 * big_strain;
-        if (in && n > 0) {
-            for (int k = 0; k < 3; k++) p[k] /= n;
-            m->path_weight += m->point_w[g];
-        } else p[0] = p[1] = p[2] = 0;
+        for (int k = 0; k < 3; k++) p[4 + k] = in && n > 0 ? p[k] / n : 0.0;
+        if (in && n > 0) m->path_weight += m->point_w[g];
     }
 }
 
@@ -2362,7 +2362,7 @@ static double upfem__control_strain(const upfem_model *m, const double *x)
 {
     double s = 0;
     for (int g = 0; g < m->n_points; g++) {
-        const double *d = m->path_dir + 4 * g;
+        const double *d = m->path_dir + 8 * g + 4;
         if (d[0] == 0 && d[1] == 0 && d[2] == 0) continue;
         double e[3];
         upfem__point_strain(m, g, x, e);
@@ -2418,6 +2418,7 @@ static upfem_status upfem__arc_substep(upfem_model *m, int tie_id, double *arc, 
         int done = 0;
         st = upfem__evaluate(m, dt_sub, it, &done, info, err);
         if (st) return st;
+        if (it == 1) upfem__path_probe(m); /* where this sub-step fails, should it */
         if (done) return UPFEM_OK;
         if (it >= limit)
             return upfem__fail(err, UPFEM_ERR_NOT_CONVERGED, "path sub-step: %d iterations, force residual %.3g (tol %.3g)",
@@ -2474,10 +2475,11 @@ static upfem_status upfem__path(upfem_model *m, double dt, double *dt_used, upfe
     if (st) return st;
     double arc = -par->path_arc, furthest = d, advance = 0, span = fabs(target - d), t_left = dt;
     *dt_used = 0;
-    int fails = 0, n = 0;
+    int fails = 0, n = 0, landed_from = -1;
     upfem_error sub;
     while (n < par->path_max_substeps) {
-        if (n > 0 && advance > 0 && dir * (target - d) <= 1.5 * advance) {
+        if (n > 0 && landed_from < n && advance > 0 && dir * (target - d) <= 1.5 * advance) {
+            landed_from = n;
             /* within reach: land on the target under displacement control */
             tie->fixed = true;
             tie->target = target;
@@ -2547,6 +2549,12 @@ static upfem_status upfem__path(upfem_model *m, double dt, double *dt_used, upfe
         if (++fails > par->max_cuts + 6) break;
         info->cuts++;
         arc = 0.5 * used; /* a fraction (< 0) while no arc has been sized */
+        if (fails == 2) {
+            /* failing twice in a row: other points break now; control those, from the first
+               iteration of the sub-step that failed */
+            upfem__control_points(m);
+            arc = -par->path_arc;
+        }
         upfem__log(m, "step %d: path sub-step %d cut to arc %.3g (%s)", m->step_count + 1, n + 1, fabs(arc), sub.message);
     }
     tie->fixed = true;
