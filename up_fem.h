@@ -74,10 +74,8 @@
      between loading and unloading of the softening part). The first arc is
      params.path_arc times the control strain the committed tangent gives for the rest
      of the step; it grows by 1.5 after a sub-step of at most 3 iterations, shrinks by
-     0.6 after one of more than 6, and halves on a failure (at most 3 path_after
-     iterations per sub-step, up to max_cuts + 6 failures in a row; after the second the
-     control points are chosen again, from the first iteration of the sub-step that failed:
-     other points are breaking now); a sub-step that would
+     0.6 after one of more than 6, and halves on a failure (max_iterations per sub-step, up
+     to max_cuts + 3 failures in a row); a sub-step that would
      carry the tie past the target is shortened to it. Once the tie has come back and the
      target lies within 1.5 sub-steps' advance, a displacement-controlled sub-step (of
      path_after iterations, once from each sub-step's state) lands on it. Time runs with the tie's furthest advance, as on a test
@@ -2394,8 +2392,6 @@ static upfem_status upfem__arc_substep(upfem_model *m, int tie_id, double *arc, 
     size_t nn = (size_t)m->n_nodes;
     int member = tie->members[0], qt = m->eq[member];
     double *c = m->path_work, *bu = m->path_work + 2 * nn;
-    /* a shorter sub-step is cheaper than a long iteration: 3 path_after iterations at most */
-    int limit = par->max_iterations < 3 * par->path_after ? par->max_iterations : 3 * par->path_after;
     tie->force = tie->force_committed;
     upfem__substep_begin(m, 1.0);
     upfem_status st = upfem__predictor(m, dt_sub, qt, info, err);
@@ -2418,9 +2414,8 @@ static upfem_status upfem__arc_substep(upfem_model *m, int tie_id, double *arc, 
         int done = 0;
         st = upfem__evaluate(m, dt_sub, it, &done, info, err);
         if (st) return st;
-        if (it == 1) upfem__path_probe(m); /* where this sub-step fails, should it */
         if (done) return UPFEM_OK;
-        if (it >= limit)
+        if (it >= par->max_iterations)
             return upfem__fail(err, UPFEM_ERR_NOT_CONVERGED, "path sub-step: %d iterations, force residual %.3g (tol %.3g)",
                                it, info->res_force, par->tol_force);
         double t2 = upfem__now();
@@ -2546,15 +2541,9 @@ static upfem_status upfem__path(upfem_model *m, double dt, double *dt_used, upfe
             continue;
         }
         if (st != UPFEM_ERR_NOT_CONVERGED && st != UPFEM_ERR_MATERIAL) return upfem__fail(err, st, "%s", sub.message);
-        if (++fails > par->max_cuts + 6) break;
+        if (++fails > par->max_cuts + 3) break;
         info->cuts++;
         arc = 0.5 * used; /* a fraction (< 0) while no arc has been sized */
-        if (fails == 2) {
-            /* failing twice in a row: other points break now; control those, from the first
-               iteration of the sub-step that failed */
-            upfem__control_points(m);
-            arc = -par->path_arc;
-        }
         upfem__log(m, "step %d: path sub-step %d cut to arc %.3g (%s)", m->step_count + 1, n + 1, fabs(arc), sub.message);
     }
     tie->fixed = true;
