@@ -7,7 +7,8 @@
    Prints a table; writes DIR/trade.csv and, with gnuplot, DIR/pareto.png (error against
    wall time).
    Build: cc -O2 -std=c11 -ffp-contract=off -fopenmp -I. bench/trade.c -llapacke -lm -o build/bench_trade
-   Run:   build/bench_trade                 (short: three settings to 0.4 %, about a minute)
+   Run:   build/bench_trade                 (short: three settings to 0.28 %, through the peak and the
+                                            band's first snap-backs, a few minutes)
           build/bench_trade --full          (every knob to 2 %: hours on two cores)
           build/bench_trade --full --strain 0.006 --only tol,settle   (some knobs: tol, settle, steps,
                                                   rule, noise, discs, mesh, to 0.6 %; --append adds
@@ -188,7 +189,7 @@ int main(int argc, char **argv)
     const char *only = NULL, *out = "build/trade";
     ex_option opts[] = {
         { "--full", EX_FLAG, &full, "every knob (to 2 % unless --strain)", 0, 0 },
-        { "--strain", EX_DOUBLE, &strain, "final axial strain (default 0.02 with --full, 0.004 without)", 1e-4, 0.2 },
+        { "--strain", EX_DOUBLE, &strain, "final axial strain (default 0.02 with --full, 0.0028 without)", 1e-4, 0.2 },
         { "--only", EX_STRING, &only, "knobs, comma-separated: tol, settle, steps, rule, noise, discs, mesh", 0, 0 },
         { "--append", EX_FLAG, &append, "add the rows to an existing DIR/trade.csv (the plot shows them all)", 0, 0 },
         { "--out", EX_STRING, &out, "folder for trade.csv and pareto.png", 0, 0 },
@@ -197,7 +198,7 @@ int main(int argc, char **argv)
     if (rc) return rc > 0 ? 0 : 2;
     const setting *set = full ? full_settings : short_settings;
     int n = full ? (int)(sizeof full_settings / sizeof *set) : (int)(sizeof short_settings / sizeof *set);
-    double final_strain = strain > 0 ? strain : full ? 0.02 : 0.004;
+    double final_strain = strain > 0 ? strain : full ? 0.02 : 0.0028;
     if (ex_mkdir_p(out)) { fprintf(stderr, "bench_trade: cannot create '%s'\n", out); return 1; }
     char path[4200];
     snprintf(path, sizeof path, "%s/trade.csv", out);
