@@ -324,8 +324,8 @@ typedef struct upfem_model {
     double col_scale[2];    /* column scales of the last solve (u, p) */
     double row_scale[2];    /* row scales of the last solve (force, flow) */
     double *path_b;         /* n3: the response to a unit tie force (equations) */
-    double *path_dir;       /* 8 per point: the probe's strain increment and shortfall (4), then
-                               a control point's strain direction, or 0 (3, and 1 unused) */
+    double *path_dir;       /* 4 per point: the probe's strain increment and shortfall; then a
+                               control point's strain direction, or 0 */
     double path_weight;     /* the control points' area */
     double *path_work;      /* 4 per node: scratch of the path's sub-steps */
     double *res, *res_terms, *ext, *sol, *mat_a;
@@ -1227,7 +1227,7 @@ UPFEM_API upfem_status upfem_model_init(upfem_model *model, const upfem_mesh *me
     UPFEM__ALLOC(m.p_best, nn, double);
     UPFEM__ALLOC(m.prev_corr, n3, double);
     UPFEM__ALLOC(m.path_b, n3, double);
-    UPFEM__ALLOC(m.path_dir, 8 * (size_t)np, double);
+    UPFEM__ALLOC(m.path_dir, 4 * (size_t)np, double);
     UPFEM__ALLOC(m.path_work, 4 * (size_t)nn, double);
     UPFEM__ALLOC(m.point_xy, 2 * (size_t)np, double);
     UPFEM__ALLOC(m.point_w, np, double);
@@ -2021,23 +2021,38 @@ static upfem_status upfem__solve_unit(upfem_model *m, int q, double *x, upfem_er
 }
 
 /* Gradients of the trial displacement increment at every Gauss point. */
+/* The gradient at point g of the displacement field x - minus (2 per node; minus may be
+   NULL). */
+static void upfem__point_gradient(const upfem_model *m, int g, const double *x, const double *minus, double H[4])
+{
+    const int *conn = m->mesh->conn + 8 * (g / 4);
+    const double *dN = m->point_dN + 16 * g;
+    H[0] = H[1] = H[2] = H[3] = 0;
+    for (int a = 0; a < 8; a++) {
+        double dux = x[2 * conn[a]] - (minus ? minus[2 * conn[a]] : 0.0);
+        double duy = x[2 * conn[a] + 1] - (minus ? minus[2 * conn[a] + 1] : 0.0);
+        H[0] += dux * dN[2 * a];
+        H[1] += dux * dN[2 * a + 1];
+        H[2] += duy * dN[2 * a];
+        H[3] += duy * dN[2 * a + 1];
+    }
+}
+
+/* The displacement dof (3 node + comp) in a nodal field (2 per node). */
+static double upfem__dof_value(const double *u, int dof)
+{
+    return u[2 * (dof / 3) + dof % 3];
+}
+
+/* Iterations of a displacement-controlled try before path following takes over. */
+static int upfem__path_try_iterations(const upfem_params *par)
+{
+    return par->path_after < par->max_iterations ? par->path_after : par->max_iterations;
+}
+
 static void upfem__grad_du(upfem_model *m)
 {
-    const upfem_mesh *mesh = m->mesh;
-    for (int g = 0; g < m->n_points; g++) {
-        const int *conn = mesh->conn + 8 * (g / 4);
-        const double *dN = m->point_dN + 16 * g;
-        double *H = m->grad_du + 4 * g;
-        H[0] = H[1] = H[2] = H[3] = 0;
-        for (int a = 0; a < 8; a++) {
-            double dux = m->u_trial[2 * conn[a]] - m->u[2 * conn[a]];
-            double duy = m->u_trial[2 * conn[a] + 1] - m->u[2 * conn[a] + 1];
-            H[0] += dux * dN[2 * a];
-            H[1] += dux * dN[2 * a + 1];
-            H[2] += duy * dN[2 * a];
-            H[3] += duy * dN[2 * a + 1];
-        }
-    }
+    for (int g = 0; g < m->n_points; g++) upfem__point_gradient(m, g, m->u_trial, m->u, m->grad_du + 4 * g);
 }
 
 /* Prescribed values at the fraction f of the step. */
@@ -2295,19 +2310,10 @@ static void upfem__commit_loads(upfem_model *m, double f)
 
 /* ---- path following (see PATH FOLLOWING) ---- */
 
-/* Strain (e11, e22, sqrt(2) e12) at point g of a displacement field x (2 per node). */
-static void upfem__point_strain(const upfem_model *m, int g, const double *x, double e[3])
+/* The strain of a displacement gradient as (e11, e22, sqrt(2) e12), whose dot product is
+   the tensors' double contraction. */
+static void upfem__strain_vector(const double H[4], double e[3])
 {
-    const int *conn = m->mesh->conn + 8 * (g / 4);
-    const double *dN = m->point_dN + 16 * g;
-    double H[4] = { 0, 0, 0, 0 };
-    for (int a = 0; a < 8; a++) {
-        double ux = x[2 * conn[a]], uy = x[2 * conn[a] + 1];
-        H[0] += ux * dN[2 * a];
-        H[1] += ux * dN[2 * a + 1];
-        H[2] += uy * dN[2 * a];
-        H[3] += uy * dN[2 * a + 1];
-    }
     e[0] = H[0];
     e[1] = H[3];
     e[2] = 0.70710678118654752440 * (H[1] + H[2]);
@@ -2320,36 +2326,34 @@ static void upfem__path_probe(upfem_model *m)
 {
     for (int g = 0; g < m->n_points; g++) {
         const double *H = m->grad_du + 4 * g, *D = m->tangent + 16 * g;
-        double *p = m->path_dir + 8 * g, miss = 0;
+        double *p = m->path_dir + 4 * g, miss = 0;
         for (int i = 0; i < 4; i++) {
             double pred = m->stress[4 * g + i];
             for (int k = 0; k < 4; k++) pred += D[4 * i + k] * H[k];
             double d = m->stress_trial[4 * g + i] - pred;
             miss += d * d;
         }
-        p[0] = H[0];
-        p[1] = H[3];
-        p[2] = 0.70710678118654752440 * (H[1] + H[2]);
+        upfem__strain_vector(H, p);
         p[3] = sqrt(miss);
     }
 }
 
 /* The control points: where the probe saw at least half the largest shortfall (or, with
    none, at least half the largest strain increment), each with the unit direction of its
-   strain increment there (path_dir[8 g + 4..6], 0 elsewhere). */
+   strain increment there, written over the probe's increment (0 elsewhere). */
 static void upfem__control_points(upfem_model *m)
 {
     double big_miss = 0, big_strain = 0;
     for (int g = 0; g < m->n_points; g++) {
-        const double *p = m->path_dir + 8 * g;
+        const double *p = m->path_dir + 4 * g;
         big_miss = fmax(big_miss, p[3]);
         big_strain = fmax(big_strain, sqrt(p[0] * p[0] + p[1] * p[1] + p[2] * p[2]));
     }
     m->path_weight = 0;
     for (int g = 0; g < m->n_points; g++) {
-        double *p = m->path_dir + 8 * g, n = sqrt(p[0] * p[0] + p[1] * p[1] + p[2] * p[2]);
+        double *p = m->path_dir + 4 * g, n = sqrt(p[0] * p[0] + p[1] * p[1] + p[2] * p[2]);
         bool in = big_miss > 0 ? p[3] >= 0.5 * big_miss : n >= 0.5 * big_strain;
-        for (int k = 0; k < 3; k++) p[4 + k] = in && n > 0 ? p[k] / n : 0.0;
+        for (int k = 0; k < 3; k++) p[k] = in && n > 0 ? p[k] / n : 0.0;
         if (in && n > 0) m->path_weight += m->point_w[g];
     }
 }
@@ -2360,10 +2364,11 @@ static double upfem__control_strain(const upfem_model *m, const double *x)
 {
     double s = 0;
     for (int g = 0; g < m->n_points; g++) {
-        const double *d = m->path_dir + 8 * g + 4;
+        const double *d = m->path_dir + 4 * g;
         if (d[0] == 0 && d[1] == 0 && d[2] == 0) continue;
-        double e[3];
-        upfem__point_strain(m, g, x, e);
+        double H[4], e[3];
+        upfem__point_gradient(m, g, x, NULL, H);
+        upfem__strain_vector(H, e);
         s += m->point_w[g] * (d[0] * e[0] + d[1] * e[1] + d[2] * e[2]);
     }
     return m->path_weight > 0 ? s / m->path_weight : 0;
@@ -2379,36 +2384,49 @@ static void upfem__eq_to_u(const upfem_model *m, const double *x, const double *
         }
 }
 
+/* The correction a + x b of the path: a the Newton correction in m->sol (plus base, the
+   prescribed increments, at the predictor), b the response to a unit tie load (path_b), x
+   the tie load that keeps the control strain of the increment at *arc; applied to the trial
+   state. *arc < 0 is first sized as -*arc of the control strain that b gives for the tie's
+   `remaining` displacement. */
+static upfem_status upfem__arc_correct(upfem_model *m, upfem_tie *tie, double *arc, double remaining, const double *base,
+                                       double *cu, double *cp, upfem_error *err)
+{
+    size_t nn = (size_t)m->n_nodes;
+    int member = tie->members[0];
+    double *c = m->path_work, *bu = m->path_work + 2 * nn;
+    upfem__eq_to_u(m, m->sol, base, c);
+    for (size_t k = 0; k < 2 * nn; k++) c[k] += m->u_trial[k] - m->u[k];
+    upfem__eq_to_u(m, m->path_b, NULL, bu);
+    double phi_c = upfem__control_strain(m, c), phi_b = upfem__control_strain(m, bu);
+    if (*arc < 0) *arc = -*arc * fabs(remaining / m->path_b[m->eq[member]] * phi_b);
+    if (!(*arc > 0) || !(fabs(phi_b) > 0))
+        return upfem__fail(err, UPFEM_ERR_NOT_CONVERGED, "path: the tie's load does not strain the control points");
+    double x = (*arc - phi_c) / phi_b;
+    for (int i = 0; i < m->n_eq; i++) m->sol[i] += x * m->path_b[i];
+    upfem__update(m, cu, cp);
+    upfem__apply_prescribed(m, 1.0);
+    tie->force += x;
+    m->ext[member] += x;
+    return UPFEM_OK;
+}
+
 /* One sub-step of the path from the committed state over dt_sub: the tie carries its
    committed force plus an unknown increment, found with the displacements so that the
-   control strain grows by *arc. *arc < 0 asks for -*arc of the control strain that the
-   committed tangent gives for the tie's `remaining` displacement (the arc used is
+   control strain grows by *arc (*arc < 0: see upfem__arc_correct; the arc used is
    returned). */
 static upfem_status upfem__arc_substep(upfem_model *m, int tie_id, double *arc, double remaining, double dt_sub,
                                        upfem_step_info *info, upfem_error *err)
 {
     const upfem_params *par = &m->par;
     upfem_tie *tie = &m->ties[tie_id];
-    size_t nn = (size_t)m->n_nodes;
-    int member = tie->members[0], qt = m->eq[member];
-    double *c = m->path_work, *bu = m->path_work + 2 * nn;
+    int qt = m->eq[tie->members[0]];
     tie->force = tie->force_committed;
     upfem__substep_begin(m, 1.0);
     upfem_status st = upfem__predictor(m, dt_sub, qt, info, err);
-    if (st) return st;
-    upfem__eq_to_u(m, m->sol, m->presc, c);
-    upfem__eq_to_u(m, m->path_b, NULL, bu);
-    double phi_c = upfem__control_strain(m, c), phi_b = upfem__control_strain(m, bu);
-    if (*arc < 0) *arc = -*arc * fabs(remaining / m->path_b[qt] * phi_b);
-    if (!(*arc > 0) || !(fabs(phi_b) > 0))
-        return upfem__fail(err, UPFEM_ERR_NOT_CONVERGED, "path: the tie's load does not strain the control points");
-    double x = (*arc - phi_c) / phi_b;
-    for (int i = 0; i < m->n_eq; i++) m->sol[i] += x * m->path_b[i];
     double cu, cp;
-    upfem__update(m, &cu, &cp);
-    upfem__apply_prescribed(m, 1.0);
-    tie->force += x;
-    m->ext[member] += x;
+    if (!st) st = upfem__arc_correct(m, tie, arc, remaining, m->presc, &cu, &cp, err);
+    if (st) return st;
     info->iterations++;
     for (int it = 1;; it++) {
         int done = 0;
@@ -2422,30 +2440,11 @@ static upfem_status upfem__arc_substep(upfem_model *m, int tie_id, double *arc, 
         st = upfem__solve(m, err);
         if (!st) st = upfem__solve_unit(m, qt, m->path_b, err);
         info->time_solve += upfem__now() - t2;
+        if (!st) st = upfem__arc_correct(m, tie, arc, remaining, NULL, &cu, &cp, err);
         if (st) return st;
         info->iterations++;
-        /* the correction a + x b that keeps the control strain of the increment at *arc */
-        for (size_t k = 0; k < 2 * nn; k++) c[k] = m->u_trial[k] - m->u[k];
-        upfem__eq_to_u(m, m->sol, NULL, bu);
-        for (size_t k = 0; k < 2 * nn; k++) c[k] += bu[k];
-        upfem__eq_to_u(m, m->path_b, NULL, bu);
-        phi_c = upfem__control_strain(m, c);
-        phi_b = upfem__control_strain(m, bu);
-        if (!(fabs(phi_b) > 0))
-            return upfem__fail(err, UPFEM_ERR_NOT_CONVERGED, "path: the tie's load does not strain the control points");
-        x = (*arc - phi_c) / phi_b;
-        for (int i = 0; i < m->n_eq; i++) m->sol[i] += x * m->path_b[i];
-        upfem__update(m, &cu, &cp);
-        upfem__apply_prescribed(m, 1.0);
-        tie->force += x;
-        m->ext[member] += x;
         upfem__corrections(m, cu, cp, info);
     }
-}
-
-static double upfem__dof_value(const upfem_model *m, int dof)
-{
-    return m->u[2 * (dof / 3) + dof % 3];
 }
 
 /* Follow the path from the committed state until the prescribed tie par.path_tie lands on
@@ -2456,7 +2455,7 @@ static upfem_status upfem__path(upfem_model *m, double dt, double *dt_used, upfe
     const upfem_params *par = &m->par;
     upfem_tie *tie = &m->ties[par->path_tie];
     size_t nn = (size_t)m->n_nodes;
-    double target = tie->target, d = upfem__dof_value(m, tie->members[0]);
+    double target = tie->target, d = upfem__dof_value(m->u, tie->members[0]);
     int dir = target >= d ? 1 : -1;
     upfem__control_points(m);
     /* the force that holds the committed state is the tie's load along the path */
@@ -2482,8 +2481,7 @@ static upfem_status upfem__path(upfem_model *m, double dt, double *dt_used, upfe
             if (st) return st;
             memcpy(m->u_start, m->u, sizeof(double) * 2 * nn);
             memcpy(m->p_start, m->p, sizeof(double) * nn);
-            st = upfem__substep(m, 1.0, t_left, 0, par->path_after < par->max_iterations ? par->path_after : par->max_iterations,
-                                0, info, &sub);
+            st = upfem__substep(m, 1.0, t_left, 0, upfem__path_try_iterations(par), 0, info, &sub);
             if (!st) st = upfem__commit(m, 1.0, &sub);
             if (!st) {
                 m->time += t_left;
@@ -2513,8 +2511,7 @@ static upfem_status upfem__path(upfem_model *m, double dt, double *dt_used, upfe
         /* a sub-step that would carry the tie past the target is shortened (its control
            strain scaled to the target, twice at most), so the landing starts close by */
         for (int shorten = 0; !st && shorten < 2; shorten++) {
-            int q = tie->members[0];
-            double step_adv = dir * (m->u_trial[2 * (q / 3) + q % 3] - d), left = dir * (target - d);
+            double step_adv = dir * (upfem__dof_value(m->u_trial, tie->members[0]) - d), left = dir * (target - d);
             if (!(step_adv > 0 && left > 0 && step_adv > 1.02 * left)) break;
             used *= 0.99 * left / step_adv;
             st = upfem__arc_substep(m, par->path_tie, &used, target - d, dt_sub, info, &sub);
@@ -2525,7 +2522,7 @@ static upfem_status upfem__path(upfem_model *m, double dt, double *dt_used, upfe
             m->time += dt_sub;
             t_left -= dt_sub;
             *dt_used += dt_sub;
-            double d_new = upfem__dof_value(m, tie->members[0]);
+            double d_new = upfem__dof_value(m->u, tie->members[0]);
             advance = dir * (d_new - d);
             d = d_new;
             if (dir * (d - furthest) > 0) furthest = d;
@@ -2588,7 +2585,7 @@ UPFEM_API upfem_status upfem_model_step(upfem_model *m, double dt, upfem_error *
         memcpy(m->u_start, m->u, sizeof(double) * 2 * nn);
         memcpy(m->p_start, m->p, sizeof(double) * nn);
         memset(&sub_err, 0, sizeof sub_err);
-        int limit = path && m->par.path_after < m->par.max_iterations ? m->par.path_after : m->par.max_iterations;
+        int limit = path ? upfem__path_try_iterations(&m->par) : m->par.max_iterations;
         double dt_sub = f0 >= path_f ? path_t_left * (f1 - f0) / (1 - path_f) : dt * (f1 - f0);
         st = upfem__substep(m, frac, dt_sub, !path && info.cuts >= m->par.max_cuts, limit, path, &info, &sub_err);
         if (st == UPFEM_OK) st = upfem__commit(m, f1, &sub_err);
@@ -2698,8 +2695,7 @@ UPFEM_API double upfem_model_tie_reaction(const upfem_model *m, int id)
 UPFEM_API double upfem_model_tie_value(const upfem_model *m, int id)
 {
     if (!m || id < 0 || id >= m->n_ties) return 0;
-    int d = m->ties[id].members[0];
-    return m->u[2 * (d / 3) + d % 3];
+    return upfem__dof_value(m->u, m->ties[id].members[0]);
 }
 
 /* ---- writers ---- */
