@@ -176,7 +176,11 @@ typedef enum femdem_tangent {
    on from the previous trial's settled state by the difference of the increments (warm
    start), and a trial whose increment moved by at most reuse_strain since the last
    settled answer reuses that answer. Before the cells are copied, the packing itself is
-   brought to rest (at most 10 settle_max steps). The reference rule
+   brought to rest, to the tighter packing_tol (at most 10 settle_max steps): a packing at
+   rest only to settle_tol still creeps, and every later answer would wait for that creep.
+   With predict, each increment carries the discs' fluctuation predicted from the
+   packing's relaxed response (rve_cell_deform_predicted): an elastic cell then starts its
+   settling next to rest, and the rest check decides the answer as before. The reference rule
    (femdem_rve_options_reference) is the reference implementation's: no settling, 1e-5
    per DEM step, the contact tangent; its answers are partly dynamic and depend on the
    DEM steps per increment.
@@ -207,6 +211,15 @@ typedef struct femdem_rve_options {
     bool warm_start;          /* later trials of a try go on from the previous trial's settled
                                  cell (true) or start again from the committed one (false);
                                  default true */
+    double packing_tol;       /* the packing is brought to rest once, before it is copied to
+                                 the points: its stress moved by at most this fraction of the
+                                 stress scale over a window, in (0, 1); default 1e-6 (1e-4 in
+                                 the reference options); at most 10 settle_max steps */
+    bool predict;             /* a trial's increment carries the discs' predicted fluctuation
+                                 (the packing's relaxed response, rve_cell_deform_predicted),
+                                 so that an elastic cell settles in fewer steps; the rest check
+                                 still decides the answer; default true (false in the reference
+                                 options) */
     int tangent_refresh;      /* FEMDEM_TANGENT_RELAXED: new relaxed tangent of a cell after
                                  this many more broken bonds, >= 1; default 10 */
     double strain_per_step;   /* largest |dH_ij| per DEM step; steps = max(min_steps,
@@ -280,6 +293,8 @@ typedef struct femdem_cells {
     int *qs_tangent_at, *qs_tangent_at_c; /* broken bonds at the last relaxed tangent */
     double *qs_H;             /* per point: the increment the trial cell stands at (4) */
     double *qs_s;             /* per point: its settled stress (4) and porosity (1) */
+    double *qs_modes;         /* the packing's fluctuation per unit strain (12 per disc, see
+                                 rve_cell_tangent_relaxed_modes), NULL without rve.predict */
     int *qs_state;            /* per point: 0 = nothing run in this try, 1 = the trial cell
                                  holds this try's answer, 2 = still (answer = committed) */
     int *qs_moving;           /* per point: 1 when the last answer hit settle_max */
@@ -776,6 +791,8 @@ FEMDEM_API void femdem_rve_options_reference(femdem_rve_options *opt)
     opt->reuse_strain = 1e-6;
     opt->tangent_refresh = 10;
     opt->warm_start = true;
+    opt->packing_tol = 1e-4;
+    opt->predict = false;
     opt->strain_per_step = 1e-5;
     opt->min_steps = 2;
     opt->max_steps = 1000000;
@@ -792,6 +809,8 @@ FEMDEM_API void femdem_rve_options_default(femdem_rve_options *opt)
 {
     femdem_rve_options_reference(opt);
     opt->quasi_static = true;
+    opt->packing_tol = 1e-6;
+    opt->predict = true;
     opt->strain_per_step = 2.5e-6;
     opt->tangent = FEMDEM_TANGENT_RELAXED;
 }
@@ -836,6 +855,8 @@ static femdem_status femdem__check_options(const femdem_rve_options *o, femdem_e
                             o->settle_window, o->settle_max);
     if (!(isfinite(o->settle_tol) && o->settle_tol > 0 && o->settle_tol < 1))
         return femdem__fail(err, FEMDEM_ERR_BAD_ARG, "rve.settle_tol = %g: must be in (0, 1)", o->settle_tol);
+    if (!(isfinite(o->packing_tol) && o->packing_tol > 0 && o->packing_tol < 1))
+        return femdem__fail(err, FEMDEM_ERR_BAD_ARG, "rve.packing_tol = %g: must be in (0, 1)", o->packing_tol);
     if (!(isfinite(o->reuse_strain) && o->reuse_strain >= 0 && o->reuse_strain < 0.01))
         return femdem__fail(err, FEMDEM_ERR_BAD_ARG, "rve.reuse_strain = %g: must be in [0, 0.01)", o->reuse_strain);
     if (o->tangent_refresh < 1)
@@ -869,6 +890,7 @@ FEMDEM_API void femdem_cells_free(femdem_cells *fc)
     femdem__free(fc->qs_D);
     femdem__free(fc->qs_tangent_at);
     femdem__free(fc->qs_count);
+    femdem__free(fc->qs_modes);
     femdem__free(fc->summary);
     femdem__free(fc->rank_points);
     femdem__free(fc->exchange);
@@ -1016,15 +1038,26 @@ static rve_settle femdem__qs_rule(const femdem_cells *fc, int max_steps)
 }
 
 /* The tangent a quasi-static cell starts from: the relaxed one (the contact tangent if
-   the condensation fails), or the contact tangent when the options ask for it. */
-static bool femdem__qs_start_tangent(const femdem_rve_options *opt, const rve_cell *cell, double D[16])
+   the condensation fails), or the contact tangent when the options ask for it. With
+   *modes set, the same condensation gives the predictor's fluctuation (12 per disc);
+   where it fails, *modes is freed and set to NULL (no predictor). */
+static bool femdem__qs_start_tangent(const femdem_rve_options *opt, const rve_cell *cell, double D[16], double **modes)
 {
-    if (opt->tangent == FEMDEM_TANGENT_RELAXED) {
+    double *m = modes ? *modes : NULL;
+    bool ok = false;
+    if (opt->tangent == FEMDEM_TANGENT_RELAXED || m) {
         rve_error re;
-        bool ok = rve_cell_tangent_relaxed(cell, D, NULL, &re) == RVE_OK;
-        for (int k = 0; k < 16 && ok; k++) ok = isfinite(D[k]);
-        if (ok) return true;
+        double Dr[16];
+        ok = rve_cell_tangent_relaxed_modes(cell, Dr, NULL, m, &re) == RVE_OK;
+        for (int k = 0; k < 16 && ok; k++) ok = isfinite(Dr[k]);
+        for (int k = 0; k < 12 * cell->s.n && ok && m; k++) ok = isfinite(m[k]);
+        if (ok && opt->tangent == FEMDEM_TANGENT_RELAXED) memcpy(D, Dr, sizeof Dr);
     }
+    if (m && !ok) {
+        femdem__free(m);
+        *modes = NULL;
+    }
+    if (ok && opt->tangent == FEMDEM_TANGENT_RELAXED) return true;
     rve_cell_tangent(cell, D);
     return false;
 }
@@ -1042,13 +1075,18 @@ static femdem_status femdem__qs_packing(femdem_cells *t, const rve_cell *prototy
     rve_cell_stress(base, s);
     t->qs_scale = fmax(1e3, femdem__stress_max(s));
     rve_settle rule = femdem__qs_rule(t, 10 * t->opt.settle_max);
+    rule.tol = t->opt.packing_tol * t->qs_scale;
     int steps = 0;
     bool settled = false;
     if ((st = rve_cell_settle(base, &rule, &steps, &settled, &re)))
         return femdem__fail(err, FEMDEM_ERR_CELL, "packing, brought to rest: %s", re.message);
     t->total_dem_steps += steps; /* not in n_settle_steps: that is the answers' settling */
     double D[16];
-    femdem__qs_start_tangent(&t->opt, base, D);
+    if (t->opt.predict) {
+        t->qs_modes = (double *)femdem__calloc(12 * (size_t)base->s.n + 1, sizeof(double));
+        if (!t->qs_modes) return femdem__fail(err, FEMDEM_ERR_NO_MEMORY, "packing: the predictor of %d discs", base->s.n);
+    }
+    femdem__qs_start_tangent(&t->opt, base, D, &t->qs_modes);
     int broken = rve_cell_broken_bonds(base);
     for (int g = 0; g < t->n_points; g++) {
         memcpy(t->qs_Dc + 16 * (size_t)g, D, sizeof D);
@@ -1280,7 +1318,8 @@ static rve_status femdem__qs_run(femdem_cells *fc, int g, const double inc[4], r
 {
     long long *count = fc->qs_count[g];
     int steps = femdem_rve_steps(&fc->opt, inc);
-    rve_status st = rve_cell_deform(fc->trial[g], inc, steps, re);
+    rve_status st = fc->qs_modes && steps >= 1 ? rve_cell_deform_predicted(fc->trial[g], inc, steps, fc->qs_modes, re)
+                                               : rve_cell_deform(fc->trial[g], inc, steps, re);
     count[0] += steps;
     if (st) return st;
     rve_settle rule = femdem__qs_rule(fc, fc->opt.settle_max);
@@ -1306,7 +1345,7 @@ static void femdem__qs_tangent(femdem_cells *fc, int g, const double dH[4], cons
     if (broken - fc->qs_tangent_at[g] >= fc->opt.tangent_refresh) {
         double Dn[16];
         fc->qs_tangent_at[g] = broken;
-        if (femdem__qs_start_tangent(&fc->opt, t, Dn)) {
+        if (femdem__qs_start_tangent(&fc->opt, t, Dn, NULL)) {
             memcpy(D, Dn, sizeof Dn);
             fc->qs_count[g][4]++;
         }
@@ -2275,7 +2314,7 @@ FEMDEM_API femdem_status femdem_sim_run(femdem_sim *sim, femdem_error *err)
 /* ---- save and resume ---- */
 
 #define FEMDEM__MAGIC 0x4b434446u /* "FDCK" */
-#define FEMDEM__CKPT_VERSION 6u
+#define FEMDEM__CKPT_VERSION 7u
 #define FEMDEM__FNV_START 1469598103934665603ull
 
 static uint64_t femdem__fnv(uint64_t h, const void *data, size_t n)
@@ -2300,7 +2339,7 @@ static uint64_t femdem__scene_key(const femdem_scene *sc)
                    (double)sc->rve.quasi_static, (double)sc->rve.settle_window, sc->rve.settle_tol,
                    (double)sc->rve.settle_max, sc->rve.reuse_strain, (double)sc->rve.tangent_refresh,
                    (double)sc->rve.warm_start, (double)sc->path_after, sc->path_arc,
-                   (double)sc->path_max_substeps };
+                   (double)sc->path_max_substeps, sc->rve.packing_tol, (double)sc->rve.predict };
     return femdem__fnv(FEMDEM__FNV_START, v, sizeof v);
 }
 
@@ -2398,6 +2437,10 @@ static femdem_status femdem__save_to(const femdem_sim *sim, femdem__stream *w, f
     femdem__put(w, hdr, sizeof hdr);
     femdem__put(w, &key, sizeof key);
     for (int k = 0; k < FEMDEM__N_BLOCKS; k++) femdem__put(w, b[k].p, b[k].n);
+    /* the predictor's fluctuation (from the packing, which a resume does not prepare) */
+    uint64_t modes_bytes = fc->qs_modes ? sizeof(double) * 12 * (uint64_t)fc->committed[fc->point_begin]->s.n : 0;
+    femdem__put(w, &modes_bytes, sizeof modes_bytes);
+    if (modes_bytes) femdem__put(w, fc->qs_modes, (size_t)modes_bytes);
     /* the model's and the cells' own images through one scratch buffer; counting needs
        only their sizes (a NULL buffer asks for them) */
     size_t cap = 0, n = 0;
@@ -2629,7 +2672,14 @@ static femdem_status femdem__resume_cells(femdem_sim *s, femdem__stream *r, cons
        trial cell of each point starts as its committed one) */
     unsigned char *buf = NULL;
     size_t mcap = 0, cap = 0, size = 0;
-    fs = femdem__get_image(r, model_image, &mcap, model_size, name, err);
+    size_t modes_cap = 0, modes_bytes = 0;
+    unsigned char *modes = NULL;
+    fs = femdem__get_image(r, &modes, &modes_cap, &modes_bytes, name, err);
+    /* none when the packing's condensation failed */
+    if (!fs && modes_bytes > 0 && !(s->scene.rve.quasi_static && s->scene.rve.predict))
+        fs = femdem__fail(err, FEMDEM_ERR_BAD_FILE, "'%s' holds a predictor this scene does not use", name);
+    fc->qs_modes = (double *)(void *)modes; /* freed with the cells from here on */
+    if (!fs) fs = femdem__get_image(r, model_image, &mcap, model_size, name, err);
     for (int g = 0; g < np && !fs; g++) {
         rve_error re;
         fs = femdem__get_image(r, &buf, &cap, &size, name, err);
@@ -2639,6 +2689,9 @@ static femdem_status femdem__resume_cells(femdem_sim *s, femdem__stream *r, cons
             fs = femdem__fail(err, FEMDEM_ERR_BAD_FILE, "'%s': cell %d: %s", name, g, re.message);
     }
     femdem__free(buf);
+    if (!fs && modes_bytes && modes_bytes != sizeof(double) * 12 * (size_t)fc->committed[fc->point_begin]->s.n)
+        fs = femdem__fail(err, FEMDEM_ERR_BAD_FILE, "'%s': the predictor's fluctuation has %zu bytes for cells of %d discs",
+                          name, modes_bytes, fc->committed[fc->point_begin]->s.n);
     if (!fs) fs = femdem__fill_scratch(fc, err);
     uint64_t want = r->hash, got;
     if (!fs && !femdem__get(r, &got, sizeof got)) fs = femdem__fail(err, FEMDEM_ERR_BAD_FILE, "'%s' is truncated", name);

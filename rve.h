@@ -411,6 +411,13 @@ RVE_API void rve_cell_free(rve_cell *cell);
    dynamics. Returns RVE_OK, RVE_ERR_BAD_ARG (cell unchanged) or RVE_ERR_DIVERGED. */
 RVE_API rve_status rve_cell_deform(rve_cell *cell, const double dH[4], int n_steps,
                                    rve_error *err);
+/* rve_cell_deform with the discs' predicted fluctuation (rve_cell_tangent_relaxed_modes,
+   computed at this or an earlier state) travelling with the affine field: an elastic cell
+   ends the steps close to its equilibrium instead of far from it, so that settling it
+   (rve_cell_settle) takes fewer steps. The same physics: the predictor only sets the
+   discs' speeds during the steps, and it is taken off after them. n_steps >= 1. */
+RVE_API rve_status rve_cell_deform_predicted(rve_cell *cell, const double dH[4], int n_steps, const double *modes,
+                                             rve_error *err);
 /* Same with servo components (element tests): see rve_control. */
 RVE_API rve_status rve_cell_deform_mixed(rve_cell *cell, const rve_control *ctl, int n_steps,
                                          rve_error *err);
@@ -485,6 +492,13 @@ RVE_API void rve_cell_tangent(const rve_cell *cell, double D[16]);
    written only on success. Thread-safe for distinct cells. */
 RVE_API rve_status rve_cell_tangent_relaxed(const rve_cell *cell, double D[16], rve_relaxed_info *info,
                                             rve_error *err);
+/* The same, and with modes != NULL (12 n doubles, n = discs) the discs' fluctuation per
+   unit strain increment: modes[(3 e + c) n + i] is disc i's displacement (c = 0: x,
+   1: y, m) or rotation (c = 2, rad, beyond the affine spin) per unit G_e, G the
+   displacement gradient of the current configuration (x -> (I + G) x; e = 2 k + l for
+   G_kl). Removed discs and unknowns get 0. Written only on success. */
+RVE_API rve_status rve_cell_tangent_relaxed_modes(const rve_cell *cell, double D[16], rve_relaxed_info *info,
+                                                  double *modes, rve_error *err);
 /* Areal porosity 1 - sum(pi r^2) / |det h|. */
 RVE_API double rve_cell_porosity(const rve_cell *cell);
 /* Bonds broken since the reference state (rve_info.n_broken without the rest of rve_info). */
@@ -2166,6 +2180,52 @@ RVE_API rve_status rve_cell_deform(rve_cell *cell, const double dH[4], int n_ste
     return rve__run(cell, &dv, n_steps, err);
 }
 
+RVE_API rve_status rve_cell_deform_predicted(rve_cell *cell, const double dH[4], int n_steps, const double *modes,
+                                             rve_error *err)
+{
+    rve_status st = rve__check_cell(cell, err);
+    if (st) return st;
+    RVE__REQ(dH, "dH: NULL pointer");
+    RVE__REQ(modes, "modes: NULL pointer");
+    for (int a = 0; a < 4; a++)
+        RVE__REQ(isfinite(dH[a]) && fabs(dH[a]) < 1.0, "dH[%d] = %g: must be finite and |dH| < 1", a, dH[a]);
+    RVE__REQ(n_steps >= 1, "n_steps = %d: must be >= 1", n_steps);
+    rve_cell *c = cell;
+    const int n = c->s.n;
+    /* G = dH F^-1, the increment in the current configuration */
+    double F[4] = { 1 + c->s.H[0], c->s.H[1], c->s.H[2], 1 + c->s.H[3] }, Fi[4], G[4];
+    rve__inv2(F, Fi);
+    rve__mul2(dH, Fi, G);
+    const double rate = 1.0 / ((double)n_steps * c->s.dt);
+    double *vx = c->vx, *vy = c->vy, *om = c->om;
+    /* the predicted fluctuation travels with the steps as a drift of the discs' speeds:
+       added before them, taken off after, so the forces in between see it */
+    for (int pass = 0; pass < 2; pass++) {
+        const double sgn = pass == 0 ? rate : -rate;
+        double v2max = 0;
+        for (int i = 0; i < n; i++) {
+            double qx = 0, qy = 0, qt = 0;
+            for (int e = 0; e < 4; e++) {
+                qx += modes[(3 * (size_t)e + 0) * (size_t)n + (size_t)i] * G[e];
+                qy += modes[(3 * (size_t)e + 1) * (size_t)n + (size_t)i] * G[e];
+                qt += modes[(3 * (size_t)e + 2) * (size_t)n + (size_t)i] * G[e];
+            }
+            vx[i] += sgn * qx;
+            vy[i] += sgn * qy;
+            om[i] += sgn * qt;
+            const double v2 = vx[i] * vx[i] + vy[i] * vy[i];
+            v2max = v2 > v2max ? v2 : v2max;
+        }
+        c->s.vmax = sqrt(v2max);
+        if (pass == 1) break;
+        rve__drive dv;
+        memset(&dv, 0, sizeof dv);
+        memcpy(dv.dH, dH, sizeof dv.dH);
+        if ((st = rve__run(c, &dv, n_steps, err))) return st;
+    }
+    return RVE_OK;
+}
+
 RVE_API rve_status rve_cell_deform_mixed(rve_cell *cell, const rve_control *ctl, int n_steps, rve_error *err)
 {
     rve_status st = rve__check_cell(cell, err);
@@ -2787,6 +2847,12 @@ static void rve__relax_stress(const rve_cell *c, const rve__relax_work *w, int n
 
 RVE_API rve_status rve_cell_tangent_relaxed(const rve_cell *cell, double D[16], rve_relaxed_info *info, rve_error *err)
 {
+    return rve_cell_tangent_relaxed_modes(cell, D, info, NULL, err);
+}
+
+RVE_API rve_status rve_cell_tangent_relaxed_modes(const rve_cell *cell, double D[16], rve_relaxed_info *info,
+                                                  double *modes, rve_error *err)
+{
     rve_status st = rve__check_cell(cell, err);
     if (st) return st;
     RVE__REQ(D, "D: NULL pointer");
@@ -2832,6 +2898,20 @@ RVE_API rve_status rve_cell_tangent_relaxed(const rve_cell *cell, double D[16], 
     if (nd > 0) rve__band_solve(band, nd, hb, w.rhs);
     rve__relax_stress(cell, &w, nrc, nd > 0 ? w.rhs : NULL, DG);
     rve__tangent_finish(cell, DG, D);
+    if (modes) {
+        /* K q + B G = 0: the fluctuation per unit G_e is -x_e; removed unknowns stay */
+        const size_t n = (size_t)cell->s.n;
+        memset(modes, 0, sizeof(double) * 12 * n);
+        for (size_t i = 0; i < n; i++)
+            for (int e = 0; e < 4; e++) {
+                const int du = w.dof[i], dr = w.rdof[i];
+                if (du >= 0) {
+                    modes[(3 * (size_t)e + 0) * n + i] = -w.rhs[4 * (size_t)du + (size_t)e];
+                    modes[(3 * (size_t)e + 1) * n + i] = -w.rhs[4 * ((size_t)du + 1) + (size_t)e];
+                }
+                if (dr >= 0) modes[(3 * (size_t)e + 2) * n + i] = -w.rhs[4 * (size_t)dr + (size_t)e];
+            }
+    }
     if (info) {
         info->n_unknowns = nd - n_fixed;
         info->half_band = hb;

@@ -53,7 +53,7 @@ typedef struct args {
     const char *mesh, *condition, *platens, *snapshots, *resume, *cell_file, *out, *history, *tangent;
     const char *rule, *relaxation;
     int threads, no_plots, quiet;
-    int weak, shortcut, accept, quasi_static, warm_start; /* the scene's bool fields, parsed as 0 or 1 */
+    int weak, shortcut, accept, quasi_static, warm_start, predict; /* the scene's bool fields, parsed as 0 or 1 */
     /* the flags in effect: the command line's, or after --resume those of DIR/command.txt */
     int argc;
     char **argv;
@@ -161,6 +161,7 @@ static inline int scene_parse(int argc, char **argv, args *a, const scene_progra
     a->accept = sc->accept_unconverged;
     a->quasi_static = sc->rve.quasi_static;
     a->warm_start = sc->rve.warm_start;
+    a->predict = sc->rve.predict;
     const ex_option all[] = {
         { "--mesh", EX_STRING, &a->mesh, "elements NXxNY", 0, 0 },
         { "--width", EX_DOUBLE, &sc->width, "specimen width (m)", 1e-6, 1e3 },
@@ -194,6 +195,8 @@ static inline int scene_parse(int argc, char **argv, args *a, const scene_progra
         { "--settle-max", EX_INT, &sc->rve.settle_max, "DEM steps of settling before a point counts as still settling", 1, 100000000 },
         { "--reuse-strain", EX_DOUBLE, &sc->rve.reuse_strain, "a trial whose increment moved less reuses the last answer", 0, 0.009 },
         { "--warm-start", EX_INT, &a->warm_start, "1 = a later Newton trial goes on from the previous trial's cell, 0 = from the committed one", 0, 1 },
+        { "--packing-tol", EX_DOUBLE, &sc->rve.packing_tol, "the packing's rest, once before the run: stress moved by at most this fraction of the stress scale over a window", 1e-12, 0.999 },
+        { "--predict", EX_INT, &a->predict, "1 = an increment carries the discs' predicted fluctuation (settles in fewer steps), 0 = affine only", 0, 1 },
         { "--tangent-refresh", EX_INT, &sc->rve.tangent_refresh, "new relaxed tangent after this many more broken bonds", 1, 100000000 },
         { "--strain-per-step", EX_DOUBLE, &sc->rve.strain_per_step, "largest strain per DEM step", 1e-15, 1 },
         { "--min-steps", EX_INT, &sc->rve.min_steps, "least DEM steps per cell evaluation", 1, 100000000 },
@@ -248,6 +251,7 @@ static inline int scene_parse(int argc, char **argv, args *a, const scene_progra
     sc->accept_unconverged = a->accept;
     sc->rve.quasi_static = a->quasi_static;
     sc->rve.warm_start = a->warm_start;
+    sc->rve.predict = a->predict;
     sc->log = a->quiet ? NULL : scene_log_stderr;
     int nx, ny;
     char extra;

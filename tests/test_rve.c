@@ -1715,6 +1715,125 @@ static int test_rve_tangent_relaxed(void)
     return 0;
 }
 
+
+/* The predicted fluctuation (rve_cell_tangent_relaxed_modes, rve_cell_deform_predicted):
+   zero on a lattice whose discs are centres of symmetry (the affine field is the
+   equilibrium); on the prepared cell, the discs' settled non-affine displacement under a
+   small G, the unbalanced force after the increment against the affine increment's, the
+   settled answers of both within a few tol of each other and of a tight rest, in fewer
+   settling steps; bad input refused with the cell untouched. */
+static int test_rve_predicted_fluctuation(void)
+{
+    rve_params p;
+    rve_params_default(&p);
+    rve_cell c = { 0 }, a = { 0 }, b = { 0 };
+    rve_error e;
+    double D[16], Dm[16];
+    const double r = 0.25e-3;
+    CHECK(rvet_lattice(&c, &p, 6, 6, r) == 0);
+    double *m = malloc(sizeof(double) * 12 * (size_t)c.s.n);
+    CHECK(m != NULL);
+    CHECK(rve_cell_tangent_relaxed_modes(&c, Dm, NULL, m, &e) == RVE_OK);
+    CHECK(rve_cell_tangent_relaxed(&c, D, NULL, &e) == RVE_OK);
+    CHECK(memcmp(D, Dm, sizeof D) == 0);
+    double mmax = 0;
+    for (int k = 0; k < 12 * c.s.n; k++) mmax = fmax(mmax, fabs(m[k]));
+    NOTE("lattice: largest fluctuation per unit strain %.2e r", mmax / r);
+    CHECK(mmax <= 1e-9 * r);
+    rve_cell_free(&c);
+    free(m);
+
+    CHECK(rvet_settled_cell(&c) == 0);
+    const int n = c.s.n;
+    m = malloc(sizeof(double) * 12 * (size_t)n);
+    CHECK(m != NULL);
+    CHECK(rve_cell_tangent_relaxed_modes(&c, Dm, NULL, m, &e) == RVE_OK);
+    /* the settled cell's own fluctuation under G = dH (F = I at the reference state):
+       x_after - (I + G) x_before, the mean (a rigid drift) taken off */
+    const double dH[4] = { -2e-5, 5e-6, 5e-6, 1e-5 };
+    rve_settle tight = { 1000, 2.0, 1000000 };
+    bool ok = false;
+    CHECK(rve_cell_copy(&a, &c, NULL) == RVE_OK);
+    CHECK(rve_cell_deform(&a, dH, 20, NULL) == RVE_OK);
+    CHECK(rve_cell_settle(&a, &tight, NULL, &ok, NULL) == RVE_OK && ok);
+    CHECK(a.s.n_broken == c.s.n_broken);
+    double mean[2] = { 0, 0 }, pmean[2] = { 0, 0 };
+    double *q = malloc(sizeof(double) * 4 * (size_t)n);
+    CHECK(q != NULL);
+    for (int i = 0; i < n; i++) {
+        double ux = a.x[i] - ((1 + dH[0]) * c.x[i] + dH[1] * c.y[i]);
+        double uy = a.y[i] - (dH[2] * c.x[i] + (1 + dH[3]) * c.y[i]);
+        double px = 0, py = 0;
+        for (int k = 0; k < 4; k++) {
+            px += m[(3 * k + 0) * n + i] * dH[k];
+            py += m[(3 * k + 1) * n + i] * dH[k];
+        }
+        q[4 * i] = ux; q[4 * i + 1] = uy; q[4 * i + 2] = px; q[4 * i + 3] = py;
+        mean[0] += ux / n; mean[1] += uy / n; pmean[0] += px / n; pmean[1] += py / n;
+    }
+    double num = 0, den = 0, aff = 0;
+    for (int i = 0; i < n; i++)
+        for (int k = 0; k < 2; k++) {
+            const double u = q[4 * i + k] - mean[k], pr = q[4 * i + 2 + k] - pmean[k];
+            num += (u - pr) * (u - pr);
+            den += u * u;
+        }
+    for (int k = 0; k < 4; k++) aff = fmax(aff, fabs(dH[k]));
+    NOTE("settled fluctuation: RMS %.3g r (the affine increment across the cell %.3g r), predicted to %.3g of it", sqrt(den / n) / r,
+         aff * c.s.h[0] / r, sqrt(num / den));
+    CHECK(den > 0 && sqrt(num / den) < 0.02);
+    free(q);
+    /* the increment with and without the predictor, then the default rest check */
+    rve_settle s;
+    rve_settle_default(&s);
+    double sr[4], sa[4], sb[4];
+    rve_cell_stress(&a, sr);
+    CHECK(rve_cell_copy(&a, &c, NULL) == RVE_OK);
+    CHECK(rve_cell_copy(&b, &c, NULL) == RVE_OK);
+    CHECK(rve_cell_deform(&a, dH, 20, NULL) == RVE_OK);
+    CHECK(rve_cell_deform_predicted(&b, dH, 20, m, NULL) == RVE_OK);
+    CHECK(a.s.steps == b.s.steps && memcmp(a.s.H, b.s.H, sizeof a.s.H) == 0);
+    rve_info ia, ib;
+    rve_cell_info(&a, &ia);
+    rve_cell_info(&b, &ib);
+    int na = 0, nb = 0;
+    bool oa = false, ob = false;
+    CHECK(rve_cell_settle(&a, &s, &na, &oa, NULL) == RVE_OK && oa);
+    CHECK(rve_cell_settle(&b, &s, &nb, &ob, NULL) == RVE_OK && ob);
+    rve_cell_stress(&a, sa);
+    rve_cell_stress(&b, sb);
+    double da = 0, db = 0;
+    for (int k = 0; k < 4; k++) {
+        da = fmax(da, fabs(sa[k] - sr[k]));
+        db = fmax(db, fabs(sb[k] - sr[k]));
+    }
+    NOTE("after the increment: unbalanced force %.3g affine, %.3g predicted; settled in %d and %d steps, %.4g and %.4g Pa "
+         "from the tight rest (tol %.3g Pa)", ia.unbalanced, ib.unbalanced, na, nb, da, db, s.tol);
+    CHECK(ib.unbalanced < 0.01 * ia.unbalanced);
+    CHECK(nb < na);
+    CHECK(da <= 3 * s.tol && db <= 3 * s.tol && db < da);
+    CHECK(a.s.n_broken == c.s.n_broken && b.s.n_broken == c.s.n_broken);
+    /* bad input: refused by name, the cell untouched */
+    size_t n0 = 0, n1 = 0;
+    unsigned char *img0 = rvet_image(&b, &n0);
+    CHECK(img0 != NULL);
+    const double bad_dH[4] = { NAN, 0, 0, 0 };
+    memset(&e, 0, sizeof e);
+    CHECK(rve_cell_deform_predicted(&b, dH, 20, NULL, &e) == RVE_ERR_BAD_ARG && strstr(e.message, "modes") != NULL);
+    CHECK(rve_cell_deform_predicted(&b, dH, 0, m, &e) == RVE_ERR_BAD_ARG && strstr(e.message, "n_steps") != NULL);
+    CHECK(rve_cell_deform_predicted(&b, bad_dH, 20, m, &e) == RVE_ERR_BAD_ARG && strstr(e.message, "dH[0]") != NULL);
+    CHECK(rve_cell_tangent_relaxed_modes(&b, NULL, NULL, m, &e) == RVE_ERR_BAD_ARG);
+    unsigned char *img1 = rvet_image(&b, &n1);
+    CHECK(img1 != NULL && n0 == n1 && memcmp(img0, img1, n0) == 0);
+    free(img0);
+    free(img1);
+    free(m);
+    rve_cell_free(&a);
+    rve_cell_free(&b);
+    rve_cell_free(&c);
+    return 0;
+}
+
 static const test_case rve_tests[] = {
     { "rve_two_disc_normal", test_rve_two_disc_normal },
     { "rve_two_disc_tangential", test_rve_two_disc_tangential },
@@ -1728,6 +1847,7 @@ static const test_case rve_tests[] = {
     { "rve_tangent_fd", test_rve_tangent_fd },
     { "rve_settle", test_rve_settle },
     { "rve_tangent_relaxed", test_rve_tangent_relaxed },
+    { "rve_predicted_fluctuation", test_rve_predicted_fluctuation },
     { "rve_rigid_rotation", test_rve_rigid_rotation },
     { "rve_servo", test_rve_servo },
     { "rve_save_restore", test_rve_save_restore },
