@@ -104,7 +104,10 @@
      discs' fluctuations (displacements and rotations) condensed out of the contact
      springs, sliding contacts without k_t, rattlers and floating clusters removed. It
      matches the finite difference of a settled cell (rve_cell_settle) to about 0.03 %
-     and costs about 11 ms (some 900 DEM steps) for the default cell.
+     and costs about 11 ms (some 900 DEM steps) for the default cell. The same solve
+     gives the discs' fluctuation per unit strain (rve_cell_tangent_relaxed_modes);
+     rve_cell_deform_predicted carries it along an increment, so that an elastic cell
+     reaches rest in a fraction of the settling steps.
 
    Errors
      Every call that can fail returns rve_status (RVE_OK = 0) and fills the optional
