@@ -1039,25 +1039,22 @@ static rve_settle femdem__qs_rule(const femdem_cells *fc, int max_steps)
 
 /* The tangent a quasi-static cell starts from: the relaxed one (the contact tangent if
    the condensation fails), or the contact tangent when the options ask for it. With
-   *modes set, the same condensation gives the predictor's fluctuation (12 per disc);
-   where it fails, *modes is freed and set to NULL (no predictor). */
-static bool femdem__qs_start_tangent(const femdem_rve_options *opt, const rve_cell *cell, double D[16], double **modes)
+   modes != NULL the same condensation gives the predictor's fluctuation (12 per disc);
+   *modes_ok says whether it did. */
+static bool femdem__qs_start_tangent(const femdem_rve_options *opt, const rve_cell *cell, double D[16], double *modes,
+                                     bool *modes_ok)
 {
-    double *m = modes ? *modes : NULL;
-    bool ok = false;
-    if (opt->tangent == FEMDEM_TANGENT_RELAXED || m) {
+    bool relaxed = opt->tangent == FEMDEM_TANGENT_RELAXED, ok = false;
+    if (relaxed || modes) {
         rve_error re;
         double Dr[16];
-        ok = rve_cell_tangent_relaxed_modes(cell, Dr, NULL, m, &re) == RVE_OK;
+        ok = rve_cell_tangent_relaxed_modes(cell, Dr, NULL, modes, &re) == RVE_OK;
         for (int k = 0; k < 16 && ok; k++) ok = isfinite(Dr[k]);
-        for (int k = 0; k < 12 * cell->s.n && ok && m; k++) ok = isfinite(m[k]);
-        if (ok && opt->tangent == FEMDEM_TANGENT_RELAXED) memcpy(D, Dr, sizeof Dr);
+        for (int k = 0; k < 12 * cell->s.n && ok && modes; k++) ok = isfinite(modes[k]);
+        if (ok && relaxed) memcpy(D, Dr, sizeof Dr);
     }
-    if (m && !ok) {
-        femdem__free(m);
-        *modes = NULL;
-    }
-    if (ok && opt->tangent == FEMDEM_TANGENT_RELAXED) return true;
+    if (modes_ok) *modes_ok = ok && modes;
+    if (ok && relaxed) return true;
     rve_cell_tangent(cell, D);
     return false;
 }
@@ -1086,7 +1083,12 @@ static femdem_status femdem__qs_packing(femdem_cells *t, const rve_cell *prototy
         t->qs_modes = (double *)femdem__calloc(12 * (size_t)base->s.n + 1, sizeof(double));
         if (!t->qs_modes) return femdem__fail(err, FEMDEM_ERR_NO_MEMORY, "packing: the predictor of %d discs", base->s.n);
     }
-    femdem__qs_start_tangent(&t->opt, base, D, &t->qs_modes);
+    bool modes_ok = false;
+    femdem__qs_start_tangent(&t->opt, base, D, t->qs_modes, &modes_ok);
+    if (!modes_ok) { /* a packing whose condensation fails runs without the predictor */
+        femdem__free(t->qs_modes);
+        t->qs_modes = NULL;
+    }
     int broken = rve_cell_broken_bonds(base);
     for (int g = 0; g < t->n_points; g++) {
         memcpy(t->qs_Dc + 16 * (size_t)g, D, sizeof D);
@@ -1318,8 +1320,8 @@ static rve_status femdem__qs_run(femdem_cells *fc, int g, const double inc[4], r
 {
     long long *count = fc->qs_count[g];
     int steps = femdem_rve_steps(&fc->opt, inc);
-    rve_status st = fc->qs_modes && steps >= 1 ? rve_cell_deform_predicted(fc->trial[g], inc, steps, fc->qs_modes, re)
-                                               : rve_cell_deform(fc->trial[g], inc, steps, re);
+    rve_status st = fc->qs_modes ? rve_cell_deform_predicted(fc->trial[g], inc, steps, fc->qs_modes, re)
+                                 : rve_cell_deform(fc->trial[g], inc, steps, re);
     count[0] += steps;
     if (st) return st;
     rve_settle rule = femdem__qs_rule(fc, fc->opt.settle_max);
@@ -1345,7 +1347,7 @@ static void femdem__qs_tangent(femdem_cells *fc, int g, const double dH[4], cons
     if (broken - fc->qs_tangent_at[g] >= fc->opt.tangent_refresh) {
         double Dn[16];
         fc->qs_tangent_at[g] = broken;
-        if (femdem__qs_start_tangent(&fc->opt, t, Dn, NULL)) {
+        if (femdem__qs_start_tangent(&fc->opt, t, Dn, NULL, NULL)) {
             memcpy(D, Dn, sizeof Dn);
             fc->qs_count[g][4]++;
         }

@@ -2169,63 +2169,69 @@ RVE_API void rve_cell_free(rve_cell *cell)
 }
 
 /* ---- run ----------------------------------------------------------------------- */
-RVE_API rve_status rve_cell_deform(rve_cell *cell, const double dH[4], int n_steps, rve_error *err)
+/* The checks of an increment dH over at least min_steps DEM steps (cell unchanged on failure). */
+static rve_status rve__check_increment(const rve_cell *cell, const double dH[4], int n_steps, int min_steps,
+                                       rve_error *err)
 {
     rve_status st = rve__check_cell(cell, err);
     if (st) return st;
     RVE__REQ(dH, "dH: NULL pointer");
     for (int a = 0; a < 4; a++)
         RVE__REQ(isfinite(dH[a]) && fabs(dH[a]) < 1.0, "dH[%d] = %g: must be finite and |dH| < 1", a, dH[a]);
-    RVE__REQ(n_steps >= 0, "n_steps = %d: must be >= 0", n_steps);
+    RVE__REQ(n_steps >= min_steps, "n_steps = %d: must be >= %d", n_steps, min_steps);
+    return RVE_OK;
+}
+
+/* dH applied linearly over n_steps DEM steps. */
+static rve_status rve__deform_run(rve_cell *cell, const double dH[4], int n_steps, rve_error *err)
+{
     rve__drive dv;
     memset(&dv, 0, sizeof dv);
     memcpy(dv.dH, dH, sizeof dv.dH);
     return rve__run(cell, &dv, n_steps, err);
 }
 
+RVE_API rve_status rve_cell_deform(rve_cell *cell, const double dH[4], int n_steps, rve_error *err)
+{
+    rve_status st = rve__check_increment(cell, dH, n_steps, 0, err);
+    return st ? st : rve__deform_run(cell, dH, n_steps, err);
+}
+
+/* Adds rate x (modes . G) to the discs' speeds and rotation rates; the largest speed after. */
+static void rve__drift(rve_cell *c, const double *modes, const double G[4], double rate)
+{
+    const size_t n = (size_t)c->s.n;
+    double v2max = 0;
+    for (size_t i = 0; i < n; i++) {
+        double q[3] = { 0, 0, 0 };
+        for (size_t e = 0; e < 4; e++)
+            for (size_t k = 0; k < 3; k++) q[k] += modes[(3 * e + k) * n + i] * G[e];
+        c->vx[i] += rate * q[0];
+        c->vy[i] += rate * q[1];
+        c->om[i] += rate * q[2];
+        const double v2 = c->vx[i] * c->vx[i] + c->vy[i] * c->vy[i];
+        v2max = v2 > v2max ? v2 : v2max;
+    }
+    c->s.vmax = sqrt(v2max);
+}
+
 RVE_API rve_status rve_cell_deform_predicted(rve_cell *cell, const double dH[4], int n_steps, const double *modes,
                                              rve_error *err)
 {
-    rve_status st = rve__check_cell(cell, err);
+    rve_status st = rve__check_increment(cell, dH, n_steps, 1, err);
     if (st) return st;
-    RVE__REQ(dH, "dH: NULL pointer");
     RVE__REQ(modes, "modes: NULL pointer");
-    for (int a = 0; a < 4; a++)
-        RVE__REQ(isfinite(dH[a]) && fabs(dH[a]) < 1.0, "dH[%d] = %g: must be finite and |dH| < 1", a, dH[a]);
-    RVE__REQ(n_steps >= 1, "n_steps = %d: must be >= 1", n_steps);
-    rve_cell *c = cell;
-    const int n = c->s.n;
     /* G = dH F^-1, the increment in the current configuration */
-    double F[4] = { 1 + c->s.H[0], c->s.H[1], c->s.H[2], 1 + c->s.H[3] }, Fi[4], G[4];
+    const double *H = cell->s.H;
+    double F[4] = { 1 + H[0], H[1], H[2], 1 + H[3] }, Fi[4], G[4];
     rve__inv2(F, Fi);
     rve__mul2(dH, Fi, G);
-    const double rate = 1.0 / ((double)n_steps * c->s.dt);
-    double *vx = c->vx, *vy = c->vy, *om = c->om;
     /* the predicted fluctuation travels with the steps as a drift of the discs' speeds:
        added before them, taken off after, so the forces in between see it */
-    for (int pass = 0; pass < 2; pass++) {
-        const double sgn = pass == 0 ? rate : -rate;
-        double v2max = 0;
-        for (int i = 0; i < n; i++) {
-            double qx = 0, qy = 0, qt = 0;
-            for (int e = 0; e < 4; e++) {
-                qx += modes[(3 * (size_t)e + 0) * (size_t)n + (size_t)i] * G[e];
-                qy += modes[(3 * (size_t)e + 1) * (size_t)n + (size_t)i] * G[e];
-                qt += modes[(3 * (size_t)e + 2) * (size_t)n + (size_t)i] * G[e];
-            }
-            vx[i] += sgn * qx;
-            vy[i] += sgn * qy;
-            om[i] += sgn * qt;
-            const double v2 = vx[i] * vx[i] + vy[i] * vy[i];
-            v2max = v2 > v2max ? v2 : v2max;
-        }
-        c->s.vmax = sqrt(v2max);
-        if (pass == 1) break;
-        rve__drive dv;
-        memset(&dv, 0, sizeof dv);
-        memcpy(dv.dH, dH, sizeof dv.dH);
-        if ((st = rve__run(c, &dv, n_steps, err))) return st;
-    }
+    const double rate = 1.0 / ((double)n_steps * cell->s.dt);
+    rve__drift(cell, modes, G, rate);
+    if ((st = rve__deform_run(cell, dH, n_steps, err))) return st;
+    rve__drift(cell, modes, G, -rate);
     return RVE_OK;
 }
 
