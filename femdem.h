@@ -403,8 +403,10 @@ typedef struct femdem_scene {
                                  rule, femdem_scene_reference_rule) */
     int max_cuts;             /* step halvings; default 0: halving does not help where
                                  single bond breaks make the response discontinuous */
-    upfem_relaxation relaxation; /* Newton corrections: UPFEM_RELAX_NONE or UPFEM_RELAX_AITKEN
-                                 (default none; Aitken in the reference rule; see up_fem.h) */
+    upfem_relaxation relaxation; /* Newton corrections: UPFEM_RELAX_NONE, _AITKEN or _ANDERSON
+                                 (default Anderson: the band's cells hand over a relaxed tangent
+                                 blind to their breaking bonds, and the mixing learns the slope
+                                 they miss; Aitken in the reference rule; see up_fem.h) */
     int path_after;           /* a load step not converged after this many iterations follows
                                  the equilibrium path through its snap-back, on the strain of
                                  the points that fail, to the platen's target (up_fem.h, PATH
@@ -1741,7 +1743,7 @@ FEMDEM_API void femdem_scene_default(femdem_scene *sc)
     sc->max_iterations = 60;
     sc->max_cuts = 0;
     sc->accept_unconverged = true;
-    sc->relaxation = UPFEM_RELAX_NONE;
+    sc->relaxation = UPFEM_RELAX_ANDERSON;
     sc->path_after = 8;
     sc->path_arc = 0.25;
     sc->path_max_substeps = 200;
@@ -1790,8 +1792,9 @@ FEMDEM_API femdem_status femdem_scene_check(const femdem_scene *sc, femdem_error
                 "tol_force = %g, tol_flow = %g: must be > 0", sc->tol_force, sc->tol_flow);
     FEMDEM__REQ(sc->max_iterations >= 1 && sc->max_cuts >= 0 && sc->max_cuts <= 30, "max_iterations = %d, max_cuts = %d",
                 sc->max_iterations, sc->max_cuts);
-    FEMDEM__REQ(sc->relaxation == UPFEM_RELAX_NONE || sc->relaxation == UPFEM_RELAX_AITKEN,
-                "relaxation = %d: UPFEM_RELAX_NONE or UPFEM_RELAX_AITKEN", (int)sc->relaxation);
+    FEMDEM__REQ(sc->relaxation == UPFEM_RELAX_NONE || sc->relaxation == UPFEM_RELAX_AITKEN ||
+                    sc->relaxation == UPFEM_RELAX_ANDERSON,
+                "relaxation = %d: UPFEM_RELAX_NONE, UPFEM_RELAX_AITKEN or UPFEM_RELAX_ANDERSON", (int)sc->relaxation);
     FEMDEM__REQ(sc->path_after >= 0 && sc->path_after <= 10000, "path_after = %d: must be in [0, 10000]", sc->path_after);
     FEMDEM__REQ(sc->path_arc > 0 && sc->path_arc <= 1, "path_arc = %g: must be in (0, 1]", sc->path_arc);
     FEMDEM__REQ(sc->path_max_substeps >= 1 && sc->path_max_substeps <= 100000,

@@ -210,7 +210,10 @@ typedef struct upfem_material {
     int (*unsettled)(void *user);
 } upfem_material;
 
-typedef enum upfem_relaxation { UPFEM_RELAX_NONE = 0, UPFEM_RELAX_AITKEN = 1 } upfem_relaxation;
+typedef enum upfem_relaxation { UPFEM_RELAX_NONE = 0, UPFEM_RELAX_AITKEN = 1, UPFEM_RELAX_ANDERSON = 2 } upfem_relaxation;
+
+/* Corrections that UPFEM_RELAX_ANDERSON mixes. */
+#define UPFEM_ANDERSON_DEPTH 5
 
 typedef void (*upfem_log_fn)(void *user, const char *message);
 typedef double (*upfem_permeability_fn)(void *user, double porosity);
@@ -234,10 +237,14 @@ typedef struct upfem_params {
     double tol_flow;        /* relative flow residual (see TIME INTEGRATION), > 0; default 1e-8 */
     double tol_correction;  /* relative last correction per field, 0 = not checked; default 0 */
     int max_cuts;           /* step halvings before giving up, >= 0; default 6 */
-    upfem_relaxation relaxation; /* UPFEM_RELAX_NONE (default) or UPFEM_RELAX_AITKEN: scale each
+    upfem_relaxation relaxation; /* UPFEM_RELAX_NONE (default), UPFEM_RELAX_AITKEN: scale each
                                Newton correction by Aitken's dynamic factor, computed from
                                the last two corrections; accelerates an iteration whose
-                               tangent is too stiff and damps one that oscillates */
+                               tangent is too stiff and damps one that oscillates.
+                               UPFEM_RELAX_ANDERSON: mix each correction with the try's last
+                               UPFEM_ANDERSON_DEPTH ones (Anderson acceleration, a multisecant
+                               update: where a fixed tangent makes the iteration converge
+                               linearly, it learns the missing slopes from the residuals) */
     bool accept_unconverged;/* a sub-step still unconverged after max_cuts halvings is
                                committed at its best iterate (smallest residual) and
                                counted in step_info.unconverged, instead of an error; for
@@ -328,6 +335,11 @@ typedef struct upfem_model {
                                control point's strain direction, or 0 */
     double path_weight;     /* the control points' area */
     double *path_work;      /* 4 per node: scratch of the path's sub-steps */
+    double *mix;            /* UPFEM_RELAX_ANDERSON: (2 + 2 depth) (3 n_nodes + 1): the last
+                               correction and step, then the differences of the corrections and
+                               of the iterates (scaled unknowns, the tie force last) */
+    int mix_count, mix_next; /* differences held, and the slot of the next one; -1 = none yet */
+    double mix_res;         /* the force residual at the last mixed correction */
     double *res, *res_terms, *ext, *sol, *mat_a;
     double *mat_copy;       /* the scaled matrix before factoring, for iterative refinement */
     double *refine;         /* 3 * n3: right-hand side, residual, row magnitudes */
@@ -905,8 +917,9 @@ UPFEM_API upfem_status upfem_params_check(const upfem_params *par, upfem_error *
     UPFEM__REQ(isfinite(par->tol_correction) && par->tol_correction >= 0, "tol_correction",
                 par->tol_correction, "must be >= 0");
     UPFEM__REQ(par->max_cuts >= 0 && par->max_cuts <= 30, "max_cuts", par->max_cuts, "must be in [0, 30]");
-    UPFEM__REQ(par->relaxation == UPFEM_RELAX_NONE || par->relaxation == UPFEM_RELAX_AITKEN, "relaxation",
-                par->relaxation, "must be UPFEM_RELAX_NONE or UPFEM_RELAX_AITKEN");
+    UPFEM__REQ(par->relaxation == UPFEM_RELAX_NONE || par->relaxation == UPFEM_RELAX_AITKEN ||
+                   par->relaxation == UPFEM_RELAX_ANDERSON,
+               "relaxation", par->relaxation, "must be UPFEM_RELAX_NONE, UPFEM_RELAX_AITKEN or UPFEM_RELAX_ANDERSON");
     UPFEM__REQ(par->path_after >= 0 && par->path_after <= 10000, "path_after", par->path_after,
                 "must be in [0, 10000] (0 = no path following)");
     UPFEM__REQ(par->path_tie >= 0, "path_tie", par->path_tie, "must be >= 0");
@@ -1025,7 +1038,7 @@ UPFEM_API void upfem_model_free(upfem_model *m)
                       m->point_w, m->point_N, m->point_dN, m->point_Np, m->point_dNp, m->target,
                       m->f_reaction, m->u_trial, m->p_trial, m->u_start, m->p_start,
                       m->stress_trial, m->tangent_trial, m->porosity_trial, m->grad_du, m->presc,
-                      m->u_best, m->p_best, m->prev_corr, m->path_b, m->path_dir, m->path_work,
+                      m->u_best, m->p_best, m->prev_corr, m->path_b, m->path_dir, m->path_work, m->mix,
                       m->res, m->res_terms,
                       m->ext, m->sol, m->mat_a, m->mat_copy, m->refine };
     for (size_t i = 0; i < sizeof dbl / sizeof dbl[0]; i++) UPFEM_FREE(dbl[i]);
@@ -1226,6 +1239,7 @@ UPFEM_API upfem_status upfem_model_init(upfem_model *model, const upfem_mesh *me
     UPFEM__ALLOC(m.u_best, 2 * (size_t)nn, double);
     UPFEM__ALLOC(m.p_best, nn, double);
     UPFEM__ALLOC(m.prev_corr, n3, double);
+    UPFEM__ALLOC(m.mix, (2 + 2 * UPFEM_ANDERSON_DEPTH) * (n3 + 1), double);
     UPFEM__ALLOC(m.path_b, n3, double);
     UPFEM__ALLOC(m.path_dir, 4 * (size_t)np, double);
     UPFEM__ALLOC(m.path_work, 4 * (size_t)nn, double);
@@ -2103,6 +2117,100 @@ static const char *upfem__settling_note(int unsettled, char note[64])
 
 static void upfem__path_probe(upfem_model *m);
 
+/* Anderson mixing of the correction c (n_eq values, the solver's units) and, with
+   extra != NULL, one more unknown (*extra, scaled by extra_scale to the solver's scaled
+   units): the correction becomes f - (dX + dF) gamma, gamma the least-squares fit of f by
+   the last corrections' differences dF, dX those of the iterates, all in scaled unknowns.
+   Its result is an affine combination of the try's earlier corrected iterates, so linear
+   constraints they all meet (the path's control strain) still hold. The history is
+   dropped, and the plain correction taken, when the force residual res has grown since the
+   last correction (a jump of the material's response makes old differences lie) or the
+   mixed step would be more than twice the plain one, or not finite. */
+static void upfem__anderson(upfem_model *m, double *c, double *extra, double extra_scale, double res)
+{
+    enum { M = UPFEM_ANDERSON_DEPTH };
+    int n = m->n_eq, N = n + (extra ? 1 : 0);
+    size_t L = 3 * (size_t)m->n_nodes + 1;
+    double *f_prev = m->mix, *s_prev = m->mix + L, *dF = m->mix + 2 * L, *dX = m->mix + (2 + M) * L;
+    double *f = m->refine; /* scratch: the scaled correction */
+    for (int i = 0; i < n; i++) f[i] = c[i] / m->col_scale[m->eq_field[i]];
+    if (extra) f[n] = *extra * extra_scale;
+    if (m->mix_next >= 0 && !(res <= m->mix_res)) {
+        m->mix_count = 0;
+        m->mix_next = -1;
+    }
+    m->mix_res = res;
+    if (m->mix_next >= 0) {
+        int j = m->mix_next;
+        for (int i = 0; i < N; i++) {
+            dF[(size_t)j * L + i] = f[i] - f_prev[i];
+            dX[(size_t)j * L + i] = s_prev[i];
+        }
+        if (m->mix_count < M) m->mix_count++;
+        m->mix_next = (j + 1) % M;
+    } else m->mix_next = 0;
+    int k = m->mix_count;
+    double A[M * M], g[M], ff = 0;
+    for (int i = 0; i < N; i++) ff += f[i] * f[i];
+    for (int a = 0; a < k; a++) {
+        const double *Fa = dF + (size_t)a * L;
+        g[a] = 0;
+        for (int i = 0; i < N; i++) g[a] += Fa[i] * f[i];
+        for (int b = 0; b <= a; b++) {
+            const double *Fb = dF + (size_t)b * L;
+            double v = 0;
+            for (int i = 0; i < N; i++) v += Fa[i] * Fb[i];
+            A[a * M + b] = A[b * M + a] = v;
+        }
+    }
+    /* Cholesky of the normal equations, lifted by 1e-10 of the trace against near-parallel
+       differences */
+    double tr = 0;
+    for (int a = 0; a < k; a++) tr += A[a * M + a];
+    for (int a = 0; a < k; a++) A[a * M + a] += 1e-10 * tr;
+    int ok = k > 0 && tr > 0;
+    for (int a = 0; ok && a < k; a++) {
+        for (int b = 0; b < a; b++) {
+            double v = A[a * M + b];
+            for (int q = 0; q < b; q++) v -= A[a * M + q] * A[b * M + q];
+            A[a * M + b] = v / A[b * M + b];
+        }
+        double v = A[a * M + a];
+        for (int q = 0; q < a; q++) v -= A[a * M + q] * A[a * M + q];
+        if (!(v > 0)) ok = 0;
+        else A[a * M + a] = sqrt(v);
+    }
+    double *s = f_prev; /* f_prev becomes f below; the step goes to s_prev */
+    if (ok) {
+        for (int a = 0; a < k; a++) {
+            double v = g[a];
+            for (int q = 0; q < a; q++) v -= A[a * M + q] * g[q];
+            g[a] = v / A[a * M + a];
+        }
+        for (int a = k - 1; a >= 0; a--) {
+            double v = g[a];
+            for (int q = a + 1; q < k; q++) v -= A[q * M + a] * g[q];
+            g[a] = v / A[a * M + a];
+        }
+        double ss = 0;
+        for (int i = 0; i < N; i++) {
+            double v = f[i];
+            for (int a = 0; a < k; a++) v -= (dX[(size_t)a * L + i] + dF[(size_t)a * L + i]) * g[a];
+            s_prev[i] = v;
+            ss += v * v;
+        }
+        if (!(ss <= 4 * ff)) ok = 0;
+    }
+    if (!ok) {
+        memcpy(s_prev, f, sizeof(double) * (size_t)N);
+        m->mix_count = 0;
+        m->mix_next = 0;
+    }
+    memcpy(s, f, sizeof(double) * (size_t)N);
+    for (int i = 0; i < n; i++) c[i] = s_prev[i] * m->col_scale[m->eq_field[i]];
+    if (extra) *extra = s_prev[n] / extra_scale;
+}
+
 /* A try of a (sub)step starts: the material from its committed state, the prescribed
    increments to the fraction f1 of the step (into presc), the trial state at the
    committed one, the external forces at f1. */
@@ -2110,6 +2218,8 @@ static void upfem__substep_begin(upfem_model *m, double f1)
 {
     size_t nn = (size_t)m->n_nodes;
     if (m->mat.begin) m->mat.begin(m->mat.user);
+    m->mix_count = 0;
+    m->mix_next = -1;
     memcpy(m->u_trial, m->u, sizeof(double) * 2 * nn);
     memcpy(m->p_trial, m->p, sizeof(double) * nn);
     upfem__apply_prescribed(m, f1);
@@ -2259,7 +2369,7 @@ static upfem_status upfem__substep(upfem_model *m, double f1, double dt_sub, int
             else omega = 1.0;
             if (omega != 1.0)
                 for (int i = 0; i < n; i++) m->sol[i] *= omega;
-        }
+        } else if (par->relaxation == UPFEM_RELAX_ANDERSON) upfem__anderson(m, m->sol, NULL, 0, info->res_force);
         upfem__update(m, &cu, &cp);
         upfem__corrections(m, cu, cp, info);
     }
@@ -2388,9 +2498,9 @@ static void upfem__eq_to_u(const upfem_model *m, const double *x, const double *
    prescribed increments, at the predictor), b the response to a unit tie load (path_b), x
    the tie load that keeps the control strain of the increment at *arc; applied to the trial
    state. *arc < 0 is first sized as -*arc of the control strain that b gives for the tie's
-   `remaining` displacement. */
+   `remaining` displacement. res: the force residual the correction answers (Anderson). */
 static upfem_status upfem__arc_correct(upfem_model *m, upfem_tie *tie, double *arc, double remaining, const double *base,
-                                       double *cu, double *cp, upfem_error *err)
+                                       double res, double *cu, double *cp, upfem_error *err)
 {
     size_t nn = (size_t)m->n_nodes;
     int member = tie->members[0];
@@ -2404,6 +2514,11 @@ static upfem_status upfem__arc_correct(upfem_model *m, upfem_tie *tie, double *a
         return upfem__fail(err, UPFEM_ERR_NOT_CONVERGED, "path: the tie's load does not strain the control points");
     double x = (*arc - phi_c) / phi_b;
     for (int i = 0; i < m->n_eq; i++) m->sol[i] += x * m->path_b[i];
+    if (!base && m->par.relaxation == UPFEM_RELAX_ANDERSON) {
+        /* the tie force in the units of the displacement it makes at the tie */
+        double scale = fabs(m->path_b[m->eq[member]]) / m->col_scale[0];
+        if (scale > 0 && isfinite(scale)) upfem__anderson(m, m->sol, &x, scale, res);
+    }
     upfem__update(m, cu, cp);
     upfem__apply_prescribed(m, 1.0);
     tie->force += x;
@@ -2425,7 +2540,7 @@ static upfem_status upfem__arc_substep(upfem_model *m, int tie_id, double *arc, 
     upfem__substep_begin(m, 1.0);
     upfem_status st = upfem__predictor(m, dt_sub, qt, info, err);
     double cu, cp;
-    if (!st) st = upfem__arc_correct(m, tie, arc, remaining, m->presc, &cu, &cp, err);
+    if (!st) st = upfem__arc_correct(m, tie, arc, remaining, m->presc, 0.0, &cu, &cp, err);
     if (st) return st;
     info->iterations++;
     for (int it = 1;; it++) {
@@ -2440,7 +2555,7 @@ static upfem_status upfem__arc_substep(upfem_model *m, int tie_id, double *arc, 
         st = upfem__solve(m, err);
         if (!st) st = upfem__solve_unit(m, qt, m->path_b, err);
         info->time_solve += upfem__now() - t2;
-        if (!st) st = upfem__arc_correct(m, tie, arc, remaining, NULL, &cu, &cp, err);
+        if (!st) st = upfem__arc_correct(m, tie, arc, remaining, NULL, info->res_force, &cu, &cp, err);
         if (st) return st;
         info->iterations++;
         upfem__corrections(m, cu, cp, info);

@@ -170,18 +170,6 @@ static int run_one(const setting *st, double final_strain, result *r)
 
 static double rel(double a, double b) { return fabs(a - b) / fabs(b); }
 
-/* 1 when knob is one of the comma-separated names in list */
-static int knob_listed(const char *list, const char *knob)
-{
-    size_t n = strlen(knob);
-    for (const char *p = list; *p;) {
-        size_t len = strcspn(p, ",");
-        if (len == n && !strncmp(p, knob, n)) return 1;
-        p += len + (p[len] == ',');
-    }
-    return 0;
-}
-
 int main(int argc, char **argv)
 {
     int full = 0, append = 0;
@@ -219,7 +207,7 @@ int main(int argc, char **argv)
     for (int i = 0; i < n;) {
         int j = i;
         while (j < n && !strcmp(set[j].knob, set[i].knob)) j++;
-        if (only && !knob_listed(only, set[i].knob)) { i = j; continue; }
+        if (only && !ex_listed(only, set[i].knob)) { i = j; continue; }
         int ref = i;
         for (int k = i; k < j; k++) {
             int is_base = !strcmp(set[k].label, "base");

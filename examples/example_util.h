@@ -386,6 +386,18 @@ static inline int ex_check_picture_paths(const char *prog, const char *dir, cons
     return 0;
 }
 
+/* 1 when name is one of the comma-separated names in list */
+static inline int ex_listed(const char *list, const char *name)
+{
+    size_t n = strlen(name);
+    for (const char *p = list; *p;) {
+        size_t len = strcspn(p, ",");
+        if (len == n && !strncmp(p, name, n)) return 1;
+        p += len + (p[len] == ',');
+    }
+    return 0;
+}
+
 static inline double ex_now(void)
 {
     struct timespec ts;

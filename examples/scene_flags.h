@@ -125,7 +125,7 @@ static inline int scene__rule(int argc, char **argv, args *a)
         return -1;
     }
     a->tangent = scene__tangent_name(a->sc.rve.tangent);
-    a->relaxation = a->sc.relaxation == UPFEM_RELAX_AITKEN ? "aitken" : "none";
+    a->relaxation = a->sc.relaxation == UPFEM_RELAX_AITKEN ? "aitken" : a->sc.relaxation == UPFEM_RELAX_ANDERSON ? "anderson" : "none";
     return 0;
 }
 
@@ -210,7 +210,7 @@ static inline int scene_parse(int argc, char **argv, args *a, const scene_progra
         { "--tol", EX_DOUBLE, &sc->tol_force, "relative force residual tolerance", 1e-16, 1 },
         { "--tol-flow", EX_DOUBLE, &sc->tol_flow, "relative flow residual tolerance", 1e-16, 1 },
         { "--max-iters", EX_INT, &sc->max_iterations, "Newton iterations per try", 1, 10000 },
-        { "--relaxation", EX_STRING, &a->relaxation, "Newton corrections: none | aitken", 0, 0 },
+        { "--relaxation", EX_STRING, &a->relaxation, "Newton corrections: none | aitken | anderson", 0, 0 },
         { "--max-cuts", EX_INT, &sc->max_cuts, "step halvings before giving up", 0, 30 },
         { "--path-after", EX_INT, &sc->path_after,
           "iterations before an unconverged load step follows the path through its snap-back (0 = never)", 0, 10000 },
@@ -275,7 +275,8 @@ static inline int scene_parse(int argc, char **argv, args *a, const scene_progra
     else { fprintf(stderr, "--tangent '%s': relaxed, contact, secant or fd\n", a->tangent); return -1; }
     if (!strcmp(a->relaxation, "none")) sc->relaxation = UPFEM_RELAX_NONE;
     else if (!strcmp(a->relaxation, "aitken")) sc->relaxation = UPFEM_RELAX_AITKEN;
-    else { fprintf(stderr, "--relaxation '%s': none or aitken\n", a->relaxation); return -1; }
+    else if (!strcmp(a->relaxation, "anderson")) sc->relaxation = UPFEM_RELAX_ANDERSON;
+    else { fprintf(stderr, "--relaxation '%s': none, aitken or anderson\n", a->relaxation); return -1; }
     if (scene__list_double("--snapshots", a->snapshots, sc->snapshot_strain, &sc->n_snapshots, FEMDEM_MAX_SNAPSHOTS)) return -1;
     sc->n_history = 0;
     for (const char *s = a->history; *s;) {

@@ -482,6 +482,19 @@ static int hold_bottom_find_top(upfem_model *m, const upfem_mesh *mesh, double h
     return upfem_mesh_nodes_where(mesh, 1, height, 1e-12, top, cap);
 }
 
+/* A dry 1 m x 1 m column of nx x ny elements on rollers, its top nodes tied (tie) in y. */
+static int column_with_top_tie(upfem_model *m, upfem_mesh *mesh, int nx, int ny, const upfem_params *par,
+                               upfem_material mat, int *tie)
+{
+    CHECK(upfem_mesh_rectangle(mesh, 1.0, 1.0, nx, ny, NULL) == UPFEM_OK);
+    CHECK(upfem_model_init(m, mesh, par, mat, NULL) == UPFEM_OK);
+    int nodes[16];
+    int n = hold_bottom_find_top(m, mesh, 1.0, nodes, 16);
+    CHECK(n > 0);
+    CHECK(upfem_model_add_tie(m, n, nodes, 1, tie, NULL) == UPFEM_OK);
+    return 0;
+}
+
 static int test_upfem_step_cutting(void)
 {
     upfem_mesh mesh = { 0 };
@@ -531,6 +544,7 @@ typedef struct softening {
     double E, kappa0, Hs, s_res, Hr;
     int n, weak_lo, weak_hi;         /* points [weak_lo, weak_hi) soften */
     double *eps, *eps_trial, *kappa, *kappa_trial;
+    int secant;                      /* 1: hand over the secant (1 - w) D, blind to softening */
 } softening;
 
 static double softening_strength(const softening *sm, double k, double *slope)
@@ -567,7 +581,7 @@ static upfem_status softening_trial(void *user, int n, const double *grad_du, do
             if (k > sm->kappa0) {
                 double slope, s = softening_strength(sm, k, &slope);
                 w = 1 - s / (sm->E * k);
-                if (-e[3] >= sm->kappa[g]) dw = (s - slope * k) / (sm->E * k * k);
+                if (-e[3] >= sm->kappa[g] && !sm->secant) dw = (s - slope * k) / (sm->E * k * k);
             }
         }
         for (int a = 0; a < 4; a++) stress[4 * g + a] = (1 - w) * De[a];
@@ -590,16 +604,15 @@ static upfem_status softening_commit(void *user, int n, upfem_error *err)
 
 /* The softening column of 5 rows, loaded by its top tie in steps of 1e-4 m to 1.5e-3 m.
    path_after 0: the step past the peak must fail; otherwise the committed states. */
-static int softening_run(int path_after, int *failed_at, double d_out[16], double s_out[16], double k_out[16],
+static int softening_run(int path_after, upfem_relaxation relax, int secant, int *failed_at, double d_out[16], double s_out[16], double k_out[16],
                          upfem_step_info infos[16])
 {
     enum { ROWS = 5, NP = 4 * ROWS };
     double eps[4 * NP], eps_t[4 * NP], kap[NP], kap_t[NP];
     memset(eps, 0, sizeof eps);
     memset(kap, 0, sizeof kap);
-    softening sm = { 1e9, 0.95e-3, 1e9, 3e5, 2e7, NP, 8, 12, eps, eps_t, kap, kap_t };
+    softening sm = { 1e9, 0.95e-3, 1e9, 3e5, 2e7, NP, 8, 12, eps, eps_t, kap, kap_t, secant };
     upfem_mesh mesh = { 0 };
-    CHECK(upfem_mesh_rectangle(&mesh, 1.0, 1.0, 1, ROWS, NULL) == UPFEM_OK);
     upfem_params par;
     upfem_params_default(&par);
     par.dry = 1;
@@ -607,14 +620,11 @@ static int softening_run(int path_after, int *failed_at, double d_out[16], doubl
     par.max_iterations = 30;
     par.max_cuts = 4;
     par.path_after = path_after;
+    par.relaxation = relax;
     upfem_material mat = { softening_trial, softening_commit, &sm, NULL, NULL };
     upfem_model m = { 0 };
-    CHECK(upfem_model_init(&m, &mesh, &par, mat, NULL) == UPFEM_OK);
-    int nodes[16];
-    int n = hold_bottom_find_top(&m, &mesh, 1.0, nodes, 16);
-    CHECK(n > 0);
     int tie;
-    CHECK(upfem_model_add_tie(&m, n, nodes, 1, &tie, NULL) == UPFEM_OK);
+    CHECK(column_with_top_tie(&m, &mesh, 1, ROWS, &par, mat, &tie) == 0);
     *failed_at = 0;
     for (int k = 1; k <= 15; k++) {
         CHECK(upfem_model_set_tie_displacement(&m, tie, -1e-4 * k, NULL) == UPFEM_OK);
@@ -639,20 +649,22 @@ static int softening_run(int path_after, int *failed_at, double d_out[16], doubl
    softening column lies on d = (L - h) s / E + h kappa with s = s(kappa), each step lands
    on its prescribed displacement, and without path following the step past the peak has no
    equilibrium near the last one. */
-static int test_upfem_path_snap_back(void)
+static int path_snap_back(upfem_relaxation relax, int secant, int *iterations)
 {
     double d[16], s[16], k[16];
     upfem_step_info info[16];
     int failed;
-    CHECK(softening_run(0, &failed, d, s, k, info) == 0);
-    CHECK(failed == 10);
-    CHECK(softening_run(6, &failed, d, s, k, info) == 0);
+    if (!secant) {
+        CHECK(softening_run(0, UPFEM_RELAX_NONE, 0, &failed, d, s, k, info) == 0);
+        CHECK(failed == 10);
+    }
+    CHECK(softening_run(6, relax, secant, &failed, d, s, k, info) == 0);
     CHECK(failed == 0);
     const double E = 1e9, h = 0.2, L = 1.0, kappa0 = 0.95e-3, Hs = 1e9, s_res = 3e5;
     double worst_d = 0, worst_s = 0, retreat = 0;
     int path_steps = 0, its = 0;
     for (int j = 1; j <= 15; j++) {
-        softening sm = { E, kappa0, Hs, s_res, 2e7, 0, 0, 0, NULL, NULL, NULL, NULL };
+        softening sm = { E, kappa0, Hs, s_res, 2e7, 0, 0, 0, NULL, NULL, NULL, NULL, 0 };
         double slope, want_s = j * 1e-4 <= L * kappa0 ? E * j * 1e-4 : softening_strength(&sm, k[j], &slope);
         double want_d = (L - h) * want_s / E + h * (j * 1e-4 <= L * kappa0 ? want_s / E : k[j]);
         worst_d = fmax(worst_d, fabs(d[j] - 1e-4 * j) / 1e-4);
@@ -672,9 +684,124 @@ static int test_upfem_path_snap_back(void)
          "stress off %.2g of the peak; retreat %.4g mm (closed form at most %.4g)", path_steps, its, worst_d, worst_s,
          1e3 * retreat, 1e3 * back);
     CHECK(path_steps >= 1);
-    CHECK(worst_d < 1e-9 && worst_s < 1e-9);
+    /* a softening row blind to its softening may localise within itself, off the uniform
+       closed form: only equilibrium (convergence) is asked of it */
+    CHECK(secant || (worst_d < 1e-9 && worst_s < 1e-9));
     CHECK(retreat > 0.5 * back && retreat <= back * (1 + 1e-9));
     CHECK(s[15] > s_res && s[10] < 0.5 * E * kappa0); /* past the snap, on the residual branch */
+    *iterations = its;
+    return 0;
+}
+
+static int test_upfem_path_snap_back(void)
+{
+    int its;
+    return path_snap_back(UPFEM_RELAX_NONE, 0, &its);
+}
+
+/* The same snap-back with Anderson-mixed corrections: a mixed correction is an affine
+   combination of corrected iterates, so each still meets the path's control strain, and
+   every committed state must lie on the closed form as before. */
+static int test_upfem_path_snap_back_anderson(void)
+{
+    int its_plain, its_mixed;
+    CHECK(path_snap_back(UPFEM_RELAX_ANDERSON, 0, &its_mixed) == 0);
+    /* the softening row handing over its secant, blind to the softening */
+    CHECK(path_snap_back(UPFEM_RELAX_NONE, 1, &its_plain) == 0);
+    CHECK(path_snap_back(UPFEM_RELAX_ANDERSON, 1, &its_mixed) == 0);
+    NOTE("secant tangent in the softening row: %d iterations with plain corrections, %d with Anderson", its_plain,
+         its_mixed);
+    CHECK(its_mixed < its_plain);
+    return 0;
+}
+
+/* A column that stiffens, sigma = E (1 + b eps^2) eps (uniaxial, Poisson 0, eps the axial
+   strain), handed to Newton with a fixed tangent twice too stiff: plain corrections then
+   converge linearly (by |1 - slope / 2E| per iteration); Anderson's must reach the same
+   state, the root of F = E (1 + b eps^2) eps A, in far fewer iterations. */
+typedef struct stiffening {
+    double E, b;
+    double *eps, *eps_trial; /* 4 per point */
+} stiffening;
+
+static upfem_status stiffening_trial(void *user, int n, const double *grad_du, double dt, double *stress,
+                                     double *tangent, double *porosity, upfem_error *err)
+{
+    stiffening *st = (stiffening *)user;
+    (void)dt;
+    (void)err;
+    for (int g = 0; g < n; g++) {
+        const double *H = grad_du + 4 * g;
+        double *e = st->eps_trial + 4 * g;
+        e[0] = st->eps[4 * g] + H[0];
+        e[1] = e[2] = st->eps[4 * g + 1] + 0.5 * (H[1] + H[2]);
+        e[3] = st->eps[4 * g + 3] + H[3];
+        double f = st->E * (1 + st->b * e[3] * e[3]), *D = tangent + 16 * g;
+        for (int a = 0; a < 4; a++) stress[4 * g + a] = f * e[a];
+        memset(D, 0, 16 * sizeof(double));
+        D[0] = D[15] = 2 * st->E;
+        D[5] = D[6] = D[9] = D[10] = st->E;
+        porosity[g] = 0.3;
+    }
+    return UPFEM_OK;
+}
+
+static upfem_status stiffening_commit(void *user, int n, upfem_error *err)
+{
+    stiffening *st = (stiffening *)user;
+    (void)err;
+    memcpy(st->eps, st->eps_trial, sizeof(double) * 4 * (size_t)n);
+    return UPFEM_OK;
+}
+
+static int stiffening_run(upfem_relaxation relax, int *iterations, double *eps_top)
+{
+    enum { NP = 16 };
+    double eps[4 * NP], eps_t[4 * NP];
+    memset(eps, 0, sizeof eps);
+    stiffening st = { 1e9, 4e4, eps, eps_t };
+    upfem_mesh mesh = { 0 };
+    upfem_params par;
+    upfem_params_default(&par);
+    par.dry = 1;
+    par.tol_force = 1e-10;
+    par.max_iterations = 200;
+    par.max_cuts = 0;
+    par.relaxation = relax;
+    upfem_material mat = { stiffening_trial, stiffening_commit, &st, NULL, NULL };
+    upfem_model m = { 0 };
+    int tie;
+    CHECK(column_with_top_tie(&m, &mesh, 2, 2, &par, mat, &tie) == 0);
+    *iterations = 0;
+    for (int k = 1; k <= 3; k++) {
+        CHECK(upfem_model_set_tie_force(&m, tie, -2e6 * k, NULL) == UPFEM_OK); /* width 1 m, thickness 1 m */
+        upfem_error err;
+        if (upfem_model_step(&m, 1.0, &err)) {
+            NOTE("step %d: %s", k, err.message);
+            return 1;
+        }
+        *iterations += m.last.iterations;
+    }
+    *eps_top = upfem_model_tie_value(&m, tie); /* the column's height is 1 m */
+    upfem_model_free(&m);
+    upfem_mesh_free(&mesh);
+    return 0;
+}
+
+static int test_upfem_anderson(void)
+{
+    int plain_its, mixed_its;
+    double plain, mixed;
+    CHECK(stiffening_run(UPFEM_RELAX_NONE, &plain_its, &plain) == 0);
+    CHECK(stiffening_run(UPFEM_RELAX_ANDERSON, &mixed_its, &mixed) == 0);
+    /* the closed form: E (1 + b e^2) e = -6e6 Pa, by Newton on the scalar */
+    const double E = 1e9, b = 4e4, sigma = -6e6;
+    double e = sigma / E;
+    for (int i = 0; i < 50; i++) e -= (E * (1 + b * e * e) * e - sigma) / (E * (1 + 3 * b * e * e));
+    NOTE("3 force steps to %.3g MPa: plain corrections %d iterations, Anderson %d; top strain %.10g and %.10g "
+         "(closed form %.10g)", sigma / 1e6, plain_its, mixed_its, plain, mixed, e);
+    CHECK(fabs(plain - e) < 1e-8 * fabs(e) && fabs(mixed - e) < 1e-8 * fabs(e));
+    CHECK(2 * mixed_its <= plain_its);
     return 0;
 }
 
@@ -1252,6 +1379,8 @@ static const test_case upfem_tests[] = {
     { "upfem_step_cutting", test_upfem_step_cutting },
     { "upfem_accept_unconverged", test_upfem_accept_unconverged },
     { "upfem_path_snap_back", test_upfem_path_snap_back },
+    { "upfem_path_snap_back_anderson", test_upfem_path_snap_back_anderson },
+    { "upfem_anderson", test_upfem_anderson },
     { "upfem_settling_material", test_upfem_settling_material },
     { "upfem_loads_in_place", test_upfem_loads_in_place },
     { "upfem_checkpoint", test_upfem_checkpoint },
