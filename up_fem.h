@@ -339,7 +339,7 @@ typedef struct upfem_model {
                                correction and step, then the differences of the corrections and
                                of the iterates (scaled unknowns, the tie force last) */
     int mix_count, mix_next; /* differences held, and the slot of the next one; -1 = none yet */
-    double mix_res;         /* the force residual at the last mixed correction */
+    double mix_res;         /* the force residual the last correction answered */
     double *res, *res_terms, *ext, *sol, *mat_a;
     double *mat_copy;       /* the scaled matrix before factoring, for iterative refinement */
     double *refine;         /* 3 * n3: right-hand side, residual, row magnitudes */
@@ -2180,7 +2180,6 @@ static void upfem__anderson(upfem_model *m, double *c, double *extra, double ext
         if (!(v > 0)) ok = 0;
         else A[a * M + a] = sqrt(v);
     }
-    double *s = f_prev; /* f_prev becomes f below; the step goes to s_prev */
     if (ok) {
         for (int a = 0; a < k; a++) {
             double v = g[a];
@@ -2206,7 +2205,7 @@ static void upfem__anderson(upfem_model *m, double *c, double *extra, double ext
         m->mix_count = 0;
         m->mix_next = 0;
     }
-    memcpy(s, f, sizeof(double) * (size_t)N);
+    memcpy(f_prev, f, sizeof(double) * (size_t)N);
     for (int i = 0; i < n; i++) c[i] = s_prev[i] * m->col_scale[m->eq_field[i]];
     if (extra) *extra = s_prev[n] / extra_scale;
 }

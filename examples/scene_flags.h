@@ -113,6 +113,11 @@ static inline const char *scene__tangent_name(femdem_tangent t)
                                                                                                                   : "contact";
 }
 
+static inline const char *scene__relaxation_name(upfem_relaxation r)
+{
+    return r == UPFEM_RELAX_AITKEN ? "aitken" : r == UPFEM_RELAX_ANDERSON ? "anderson" : "none";
+}
+
 /* --rule, read before the other flags so that they override it and --help shows its
    values: quasi-static (the library's defaults) or reference (femdem_scene_reference_rule). */
 static inline int scene__rule(int argc, char **argv, args *a)
@@ -125,7 +130,7 @@ static inline int scene__rule(int argc, char **argv, args *a)
         return -1;
     }
     a->tangent = scene__tangent_name(a->sc.rve.tangent);
-    a->relaxation = a->sc.relaxation == UPFEM_RELAX_AITKEN ? "aitken" : a->sc.relaxation == UPFEM_RELAX_ANDERSON ? "anderson" : "none";
+    a->relaxation = scene__relaxation_name(a->sc.relaxation);
     return 0;
 }
 
