@@ -175,7 +175,12 @@ typedef enum femdem_tangent {
    The first trial of each try of a step starts from the committed cell; later trials go
    on from the previous trial's settled state by the difference of the increments (warm
    start), and a trial whose increment moved by at most reuse_strain since the last
-   settled answer reuses that answer. Before the cells are copied, the packing itself is
+   settled answer reuses that answer. With settle_loose > 0 (inexact Newton) a trial that
+   follows a large force residual r settles only to settle_loose x r (at most 100 settle_tol,
+   never below settle_tol): far from equilibrium an exact answer buys nothing. Such an answer
+   counts as still settling, is never reused where a tighter one is due, and the next trial
+   goes on settling the same cell, so Newton converges only on answers at settle_tol and a
+   committed cell is settled as before. Before the cells are copied, the packing itself is
    brought to rest, to the tighter packing_tol (at most 10 settle_max steps): a packing at
    rest only to settle_tol still creeps, and every later answer would wait for that creep.
    With predict, each increment carries the discs' fluctuation predicted from the
@@ -205,6 +210,12 @@ typedef struct femdem_rve_options {
                                  scale over a window, > 0; default 1e-4 */
     int settle_max;           /* DEM steps of settling per answer before the point is
                                  reported as still settling, >= settle_window; default 5000 */
+    double settle_loose;      /* inexact Newton: while the force residual r left by Newton's
+                                 last trial is large, a trial settles its cell only to
+                                 max(settle_tol, min(settle_loose r, 100 settle_tol)); such an
+                                 answer counts as still settling, so Newton converges only on
+                                 answers at settle_tol. 0 = always settle_tol; default 0.01
+                                 (0 in the reference options) */
     double reuse_strain;      /* a trial whose increment moved by at most this (max |dH_ij|)
                                  since the cell's last settled answer reuses it, >= 0;
                                  default 1e-6 */
@@ -298,9 +309,12 @@ typedef struct femdem_cells {
     int *qs_state;            /* per point: 0 = nothing run in this try, 1 = the trial cell
                                  holds this try's answer, 2 = still (answer = committed) */
     int *qs_moving;           /* per point: 1 when the last answer hit settle_max */
-    long long (*qs_count)[7]; /* per point, last trial: deform steps, settle steps, answers,
+    double *qs_tol;           /* per point: the rest tolerance its answer was settled to */
+    double qs_tol_now;        /* the rest tolerance of this trial (rve.settle_loose) */
+    long long (*qs_count)[8]; /* per point, last trial: deform steps, settle steps, answers,
                                  reuses, relaxed tangents, and of the answers those that
-                                 broke bonds (failing cells) with their settle steps */
+                                 broke bonds (failing cells) with their settle steps; 1 when
+                                 the answer is settled looser than settle_tol */
     long long n_answers;      /* settled answers (DEM runs) since the start */
     long long n_reused;       /* trials that reused an answer */
     long long n_settle_steps; /* DEM steps spent settling the answers (the packing's are in
@@ -414,6 +428,11 @@ typedef struct femdem_scene {
     double path_arc;          /* the path's first sub-step, as a fraction of what the rest
                                  of the step would strain the failing points; default 0.25 */
     int path_max_substeps;    /* sub-steps before the path is given up; default 200 */
+    int path_stall;           /* a path sub-step whose force residual has not halved within
+                                 this many iterations is cut (up_fem.h); 0 = only at
+                                 max_iterations. Default 0: on the cells' snap a sub-step
+                                 wanders for tens of iterations before it converges past
+                                 the snap, and cutting it there keeps the band from snapping */
     bool accept_unconverged;  /* a sub-step still unconverged after max_cuts halvings is
                                  committed at its best iterate and recorded (converged = 0
                                  in global.csv, its residual in steps.csv); false: the run
@@ -708,7 +727,7 @@ static int femdem__owner(const femdem_cells *fc, int g)
 /* One point's answer to a trial as it travels between the ranks. */
 typedef struct femdem__answer {
     double stress[4], tangent[16], porosity;
-    long long dem_steps, count[7];
+    long long dem_steps, count[8];
     int status, ran, qs_state, qs_moving;
 } femdem__answer;
 
@@ -813,6 +832,7 @@ FEMDEM_API void femdem_rve_options_default(femdem_rve_options *opt)
     opt->quasi_static = true;
     opt->packing_tol = 1e-6;
     opt->predict = true;
+    opt->settle_loose = 0.01;
     opt->strain_per_step = 2.5e-6;
     opt->tangent = FEMDEM_TANGENT_RELAXED;
 }
@@ -857,6 +877,8 @@ static femdem_status femdem__check_options(const femdem_rve_options *o, femdem_e
                             o->settle_window, o->settle_max);
     if (!(isfinite(o->settle_tol) && o->settle_tol > 0 && o->settle_tol < 1))
         return femdem__fail(err, FEMDEM_ERR_BAD_ARG, "rve.settle_tol = %g: must be in (0, 1)", o->settle_tol);
+    if (!(isfinite(o->settle_loose) && o->settle_loose >= 0 && o->settle_loose <= 1))
+        return femdem__fail(err, FEMDEM_ERR_BAD_ARG, "rve.settle_loose = %g: must be in [0, 1]", o->settle_loose);
     if (!(isfinite(o->packing_tol) && o->packing_tol > 0 && o->packing_tol < 1))
         return femdem__fail(err, FEMDEM_ERR_BAD_ARG, "rve.packing_tol = %g: must be in (0, 1)", o->packing_tol);
     if (!(isfinite(o->reuse_strain) && o->reuse_strain >= 0 && o->reuse_strain < 0.01))
@@ -961,9 +983,9 @@ static femdem_status femdem__cells_alloc(femdem_cells *t, int n_points, const fe
         t->scratch = (rve_cell *)femdem__calloc((size_t)t->n_scratch, sizeof(rve_cell));
     }
     if (opt->quasi_static) {
-        t->qs_D = (double *)femdem__calloc(41 * np, sizeof(double));
+        t->qs_D = (double *)femdem__calloc(42 * np, sizeof(double));
         t->qs_tangent_at = (int *)femdem__calloc(4 * np, sizeof(int));
-        t->qs_count = (long long (*)[7])femdem__calloc(np, sizeof *t->qs_count);
+        t->qs_count = (long long (*)[8])femdem__calloc(np, sizeof *t->qs_count);
     }
     if (!t->storage || !t->committed || !t->trial || !t->status || !t->message || !t->dem_steps || !t->last_dH || !t->summary ||
         (t->n_scratch && !t->scratch) || (opt->quasi_static && (!t->qs_D || !t->qs_tangent_at || !t->qs_count))) {
@@ -981,6 +1003,8 @@ static femdem_status femdem__cells_alloc(femdem_cells *t, int n_points, const fe
         t->qs_Dc = t->qs_D + 16 * np;
         t->qs_H = t->qs_D + 32 * np;
         t->qs_s = t->qs_D + 36 * np;
+        t->qs_tol = t->qs_D + 41 * np;
+        t->qs_tol_now = opt->settle_tol;
         t->qs_tangent_at_c = t->qs_tangent_at + np;
         t->qs_state = t->qs_tangent_at + 2 * np;
         t->qs_moving = t->qs_tangent_at + 3 * np;
@@ -1033,9 +1057,9 @@ static void femdem__summarize(femdem_cells *fc)
     femdem__qs_rescale(fc);
 }
 
-static rve_settle femdem__qs_rule(const femdem_cells *fc, int max_steps)
+static rve_settle femdem__qs_rule(const femdem_cells *fc, double tol, int max_steps)
 {
-    rve_settle rule = { fc->opt.settle_window, fc->opt.settle_tol * fc->qs_scale, max_steps };
+    rve_settle rule = { fc->opt.settle_window, tol * fc->qs_scale, max_steps };
     return rule;
 }
 
@@ -1073,7 +1097,7 @@ static femdem_status femdem__qs_packing(femdem_cells *t, const rve_cell *prototy
     double s[4];
     rve_cell_stress(base, s);
     t->qs_scale = fmax(1e3, femdem__stress_max(s));
-    rve_settle rule = femdem__qs_rule(t, 10 * t->opt.settle_max);
+    rve_settle rule = femdem__qs_rule(t, t->opt.settle_tol, 10 * t->opt.settle_max);
     rule.tol = t->opt.packing_tol * t->qs_scale;
     int steps = 0;
     bool settled = false;
@@ -1326,13 +1350,14 @@ static rve_status femdem__qs_run(femdem_cells *fc, int g, const double inc[4], r
                                  : rve_cell_deform(fc->trial[g], inc, steps, re);
     count[0] += steps;
     if (st) return st;
-    rve_settle rule = femdem__qs_rule(fc, fc->opt.settle_max);
+    rve_settle rule = femdem__qs_rule(fc, fc->qs_tol_now, fc->opt.settle_max);
     int settle_steps = 0;
     bool settled = false;
     st = rve_cell_settle(fc->trial[g], &rule, &settle_steps, &settled, re);
     count[1] += settle_steps;
     count[2]++;
     fc->qs_moving[g] = !settled;
+    fc->qs_tol[g] = fc->qs_tol_now;
     return st;
 }
 
@@ -1405,11 +1430,12 @@ static void femdem__qs_point_trial(femdem_cells *fc, int g, const double dH[4], 
         st = rve_cell_copy(fc->trial[g], fc->committed[g], &re);
         if (!st) st = femdem__qs_run(fc, g, dH, &re);
     } else {
-        if (moved <= fc->opt.reuse_strain && !fc->qs_moving[g]) {
+        if (moved <= fc->opt.reuse_strain && !fc->qs_moving[g] && fc->qs_tol[g] <= fc->qs_tol_now) {
             memcpy(s, answer, sizeof(double) * 4);
             *porosity = answer[4];
             memcpy(D, Dg, sizeof(double) * 16);
             count[3] = 1;
+            count[7] = fc->qs_tol[g] > fc->opt.settle_tol;
             fc->ran[g] = FEMDEM__RAN;
             return;
         }
@@ -1425,6 +1451,7 @@ static void femdem__qs_point_trial(femdem_cells *fc, int g, const double dH[4], 
         return;
     }
     memcpy(H, dH, sizeof(double) * 4);
+    count[7] = fc->qs_tol[g] > fc->opt.settle_tol;
     if (rve_cell_broken_bonds(fc->trial[g]) > rve_cell_broken_bonds(fc->committed[g])) {
         count[5] = 1;
         count[6] = count[1];
@@ -1455,8 +1482,17 @@ static int femdem__cells_unsettled(void *user)
     const femdem_cells *fc = (const femdem_cells *)user;
     int n = 0;
     if (fc->opt.quasi_static)
-        for (int g = 0; g < fc->n_points; g++) n += fc->qs_state[g] == 1 && fc->qs_moving[g];
+        for (int g = 0; g < fc->n_points; g++) n += fc->qs_state[g] == 1 && (fc->qs_moving[g] || fc->qs_count[g][7]);
     return n;
+}
+
+/* The rest tolerance of the next trial from the force residual Newton's last trial left
+   (rve.settle_loose; r < 0: none, the try's first trial). */
+static void femdem__cells_residual(void *user, double r)
+{
+    femdem_cells *fc = (femdem_cells *)user;
+    double tight = fc->opt.settle_tol, loose = fc->opt.settle_loose * r;
+    fc->qs_tol_now = r < 0 || !(loose > tight) ? tight : fmin(loose, 100 * tight);
 }
 
 /* The lowest failing point of the last evaluation as the solver's error. */
@@ -1651,7 +1687,8 @@ static upfem_status femdem__cells_commit(void *user, int n, upfem_error *err)
 
 FEMDEM_API upfem_material femdem_cells_material(femdem_cells *fc)
 {
-    upfem_material m = { femdem__cells_trial, femdem__cells_commit, fc, femdem__cells_begin, femdem__cells_unsettled };
+    upfem_material m = { femdem__cells_trial, femdem__cells_commit, fc, femdem__cells_begin, femdem__cells_unsettled,
+                         fc->opt.settle_loose > 0 ? femdem__cells_residual : NULL };
     return m;
 }
 
@@ -1747,6 +1784,7 @@ FEMDEM_API void femdem_scene_default(femdem_scene *sc)
     sc->path_after = 8;
     sc->path_arc = 0.25;
     sc->path_max_substeps = 200;
+    sc->path_stall = 0;
     sc->checkpoint_every = 10;
     sc->n_history = 2;
     sc->history_points[0] = -1;
@@ -1799,6 +1837,8 @@ FEMDEM_API femdem_status femdem_scene_check(const femdem_scene *sc, femdem_error
     FEMDEM__REQ(sc->path_arc > 0 && sc->path_arc <= 1, "path_arc = %g: must be in (0, 1]", sc->path_arc);
     FEMDEM__REQ(sc->path_max_substeps >= 1 && sc->path_max_substeps <= 100000,
                 "path_max_substeps = %d: must be in [1, 100000]", sc->path_max_substeps);
+    FEMDEM__REQ(sc->path_stall >= 0 && sc->path_stall <= 10000, "path_stall = %d: must be in [0, 10000] (0 = never)",
+                sc->path_stall);
     FEMDEM__REQ(sc->n_snapshots >= 0 && sc->n_snapshots <= FEMDEM_MAX_SNAPSHOTS, "n_snapshots = %d: in [0, %d]", sc->n_snapshots,
                 FEMDEM_MAX_SNAPSHOTS);
     for (int k = 0; k < sc->n_snapshots; k++)
@@ -2081,6 +2121,7 @@ static femdem_status femdem__sim_model(femdem_sim *sim, femdem_error *err)
     par.path_after = sc->path_after;
     par.path_arc = sc->path_arc;
     par.path_max_substeps = sc->path_max_substeps;
+    par.path_stall = sc->path_stall;
     if (sc->log) {
         par.log = femdem__model_log;
         par.log_user = sim;
@@ -2344,7 +2385,8 @@ static uint64_t femdem__scene_key(const femdem_scene *sc)
                    (double)sc->rve.quasi_static, (double)sc->rve.settle_window, sc->rve.settle_tol,
                    (double)sc->rve.settle_max, sc->rve.reuse_strain, (double)sc->rve.tangent_refresh,
                    (double)sc->rve.warm_start, (double)sc->path_after, sc->path_arc,
-                   (double)sc->path_max_substeps, sc->rve.packing_tol, (double)sc->rve.predict };
+                   (double)sc->path_max_substeps, sc->rve.packing_tol, (double)sc->rve.predict, (double)sc->path_stall,
+                   sc->rve.settle_loose };
     return femdem__fnv(FEMDEM__FNV_START, v, sizeof v);
 }
 

@@ -74,9 +74,10 @@
      between loading and unloading of the softening part). The first arc is
      params.path_arc times the control strain the committed tangent gives for the rest
      of the step; it grows by 1.5 after a sub-step of at most 3 iterations, shrinks by
-     0.6 after one of more than 6, and halves on a failure (max_iterations per sub-step, up
-     to max_cuts + 3 failures in a row); a sub-step that would
-     carry the tie past the target is shortened to it. Once the tie has come back and the
+     0.6 after one of more than 6, and halves on a failure (max_iterations per sub-step,
+     or params.path_stall iterations in which the force residual did not halve; up to
+     max_cuts + 3 failures in a row); a sub-step that would carry the tie past the target
+     is shortened to it. Once the tie has come back and the
      target lies within 1.5 sub-steps' advance, a displacement-controlled sub-step (of
      path_after iterations, once from each sub-step's state) lands on it. Time runs with the tie's furthest advance, as on a test
      machine's displacement-rate clock: a sub-step that takes the tie back (the snap) takes
@@ -205,9 +206,14 @@ typedef struct upfem_material {
     /* Optional (NULL = absent). begin: a new try of a (sub)step starts from the committed
        state (before its first trial). unsettled: how many points' last trial answers are not
        yet at rest (a quasi-static material still relaxing); an iteration converges only
-       when it is 0, so Newton never stops on an answer that would still move. */
+       when it is 0, so Newton never stops on an answer that would still move. residual:
+       called before each trial with the relative force residual the try's last trial left
+       (-1 before a try's first trial, and before the best iterate's evaluation again); a
+       material whose answers are approximations may answer less exactly while it is large
+       (inexact Newton), and must then count those answers in unsettled. */
     void (*begin)(void *user);
     int (*unsettled)(void *user);
+    void (*residual)(void *user, double res_force);
 } upfem_material;
 
 typedef enum upfem_relaxation { UPFEM_RELAX_NONE = 0, UPFEM_RELAX_AITKEN = 1, UPFEM_RELAX_ANDERSON = 2 } upfem_relaxation;
@@ -256,6 +262,9 @@ typedef struct upfem_params {
     double path_arc;        /* first sub-step's control strain, fraction of the rest of the
                                step's, (0, 1]; default 0.25 */
     int path_max_substeps;  /* path sub-steps per step, >= 1; default 200 */
+    int path_stall;         /* a path sub-step whose force residual has not halved within
+                               this many iterations is given up and cut (as at
+                               max_iterations); 0 = never (default) */
     upfem_log_fn log;       /* progress messages, or NULL for silence */
     bool log_iterations;    /* also one message per Newton iteration; default false */
     void *log_user;
@@ -926,6 +935,8 @@ UPFEM_API upfem_status upfem_params_check(const upfem_params *par, upfem_error *
     UPFEM__REQ(par->path_arc > 0 && par->path_arc <= 1, "path_arc", par->path_arc, "must be in (0, 1]");
     UPFEM__REQ(par->path_max_substeps >= 1 && par->path_max_substeps <= 100000, "path_max_substeps",
                 par->path_max_substeps, "must be in [1, 100000]");
+    UPFEM__REQ(par->path_stall >= 0 && par->path_stall <= 10000, "path_stall", par->path_stall,
+                "must be in [0, 10000] (0 = never)");
 #undef UPFEM__REQ
     return UPFEM_OK;
 }
@@ -1018,7 +1029,7 @@ UPFEM_API upfem_status upfem_elastic_init(upfem_elastic *el, int n_points, doubl
 
 UPFEM_API upfem_material upfem_elastic_material(upfem_elastic *el)
 {
-    upfem_material m = { upfem__elastic_trial, upfem__elastic_commit, el, NULL, NULL };
+    upfem_material m = { upfem__elastic_trial, upfem__elastic_commit, el, NULL, NULL, NULL };
     return m;
 }
 
@@ -2273,6 +2284,7 @@ static upfem_status upfem__evaluate(upfem_model *m, double dt_sub, int it, int *
     char note[64];
     double t0 = upfem__now();
     upfem__grad_du(m);
+    if (m->mat.residual) m->mat.residual(m->mat.user, it > 1 ? info->res_force : -1.0);
     upfem_status st = m->mat.trial(m->mat.user, m->n_points, m->grad_du, dt_sub, m->stress_trial, m->tangent_trial,
                                    m->porosity_trial, err);
     if (st) return st;
@@ -2334,6 +2346,7 @@ static upfem_status upfem__substep(upfem_model *m, double f1, double dt_sub, int
                 memcpy(m->u_trial, m->u_best, sizeof(double) * 2 * nn);
                 memcpy(m->p_trial, m->p_best, sizeof(double) * nn);
                 upfem__grad_du(m);
+                if (m->mat.residual) m->mat.residual(m->mat.user, -1.0);
                 st = m->mat.trial(m->mat.user, m->n_points, m->grad_du, dt_sub, m->stress_trial, m->tangent_trial,
                                   m->porosity_trial, err);
                 if (!st) st = upfem__check_material_output(m, m->stress_trial, m->tangent_trial, m->porosity_trial, err);
@@ -2542,6 +2555,8 @@ static upfem_status upfem__arc_substep(upfem_model *m, int tie_id, double *arc, 
     if (!st) st = upfem__arc_correct(m, tie, arc, remaining, m->presc, 0.0, &cu, &cp, err);
     if (st) return st;
     info->iterations++;
+    double mark = INFINITY; /* the force residual when it last halved, and the iteration */
+    int mark_it = 1;
     for (int it = 1;; it++) {
         int done = 0;
         st = upfem__evaluate(m, dt_sub, it, &done, info, err);
@@ -2550,6 +2565,13 @@ static upfem_status upfem__arc_substep(upfem_model *m, int tie_id, double *arc, 
         if (it >= par->max_iterations)
             return upfem__fail(err, UPFEM_ERR_NOT_CONVERGED, "path sub-step: %d iterations, force residual %.3g (tol %.3g)",
                                it, info->res_force, par->tol_force);
+        if (info->res_force <= 0.5 * mark) {
+            mark = info->res_force;
+            mark_it = it;
+        } else if (par->path_stall > 0 && it - mark_it >= par->path_stall)
+            return upfem__fail(err, UPFEM_ERR_NOT_CONVERGED,
+                               "path sub-step: force residual %.3g, not halved in %d iterations (tol %.3g)",
+                               info->res_force, it - mark_it, par->tol_force);
         double t2 = upfem__now();
         st = upfem__solve(m, err);
         if (!st) st = upfem__solve_unit(m, qt, m->path_b, err);

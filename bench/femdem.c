@@ -5,8 +5,9 @@
    Run:   build/bench_femdem [--steps N] [--full] [--mesh NXxNY] [--cell FILE] [--threads N] [--rule R]
           (default: the first 5 load steps; --full: the whole scene to 2 % axial strain; --rule
           reference: the reference implementation's rule instead of quasi-static cells)
-   It also times one cell alone on one thread (the committed cell of point 0 after the run,
-   2000 DEM steps) and gives the coupled run's DEM rate per thread against it. */
+   It also times the committed cell of point 0 after the run (2000 DEM steps, median of three)
+   alone on one thread and as one copy per thread at once, and gives the coupled run's DEM rate
+   per thread against both: the second is what the cores give when all of them are busy. */
 #define _POSIX_C_SOURCE 200809L
 #define RVE_IMPLEMENTATION
 #define UPFEM_IMPLEMENTATION
@@ -17,6 +18,12 @@
 #ifdef _OPENMP
 #include <omp.h>
 #endif
+
+static double median3(const double v[3])
+{
+    double lo = fmin(v[0], v[1]), hi = fmax(v[0], v[1]);
+    return fmax(lo, fmin(hi, v[2]));
+}
 
 int main(int argc, char **argv)
 {
@@ -102,24 +109,36 @@ int main(int argc, char **argv)
                elastic, sim.cells.n_failing ? (double)sim.cells.n_failing_settle / sim.cells.n_failing : 0.0,
                sim.cells.n_failing);
     }
-    /* one cell alone on this thread, for the per-thread rate of the coupled run */
-    rve_cell lone = { 0 };
-    const double zero[4] = { 0, 0, 0, 0 };
-    double lone_rate = NAN;
-    if (rve_cell_copy(&lone, sim.cells.committed[0], NULL) == RVE_OK) {
-        rve_cell_deform(&lone, zero, 200, NULL); /* warm caches */
-        timespec_get(&ts, TIME_UTC);
-        double a = ts.tv_sec + 1e-9 * ts.tv_nsec;
-        if (rve_cell_deform(&lone, zero, 2000, NULL) == RVE_OK) {
-            timespec_get(&ts, TIME_UTC);
-            lone_rate = 2000.0 * cell_info.n_discs / (ts.tv_sec + 1e-9 * ts.tv_nsec - a);
+    /* the committed cell of point 0 run alone on one thread (the other cores idle), and one
+       copy per thread at once (every core busy, as in the scene): medians of three runs */
+    double lone_rate = NAN, busy_rate = NAN;
+    rve_cell *copies = calloc((size_t)n_threads, sizeof *copies);
+    int copied = copies != NULL;
+    for (int t = 0; copied && t < n_threads; t++) copied = rve_cell_copy(&copies[t], sim.cells.committed[0], NULL) == RVE_OK;
+    if (copied) {
+        const double zero[4] = { 0, 0, 0, 0 };
+        double alone[3], busy[3];
+        rve_cell_deform(&copies[0], zero, 200, NULL); /* warm caches */
+        for (int rep = 0; rep < 3; rep++) {
+            double a = ex_now();
+            rve_cell_deform(&copies[0], zero, 2000, NULL);
+            alone[rep] = 2000.0 * cell_info.n_discs / (ex_now() - a);
+            a = ex_now();
+#ifdef _OPENMP
+#pragma omp parallel for schedule(static, 1) num_threads(n_threads)
+#endif
+            for (int t = 0; t < n_threads; t++) rve_cell_deform(&copies[t], zero, 2000, NULL);
+            busy[rep] = 2000.0 * cell_info.n_discs / (ex_now() - a);
         }
-        rve_cell_free(&lone);
+        lone_rate = median3(alone);
+        busy_rate = median3(busy);
     }
+    for (int t = 0; copies && t < n_threads; t++) rve_cell_free(&copies[t]);
+    free(copies);
     double per_thread = disc_steps / dem / n_threads;
     printf("bench_femdem: per thread %.1f million disc-steps per second in the scene (DEM time, tangents and copies "
-           "included), one cell alone %.1f million: %.0f %%\n", per_thread / 1e6, lone_rate / 1e6,
-           100 * per_thread / lone_rate);
+           "included); one cell alone %.1f million (%.0f %%), one cell per thread at once %.1f million (%.0f %%)\n",
+           per_thread / 1e6, lone_rate / 1e6, 100 * per_thread / lone_rate, busy_rate / 1e6, 100 * per_thread / busy_rate);
     printf("bench_femdem: peak resident memory %.0f MiB\n", ru.ru_maxrss / 1024.0);
     femdem_sim_free(&sim);
     return 0;

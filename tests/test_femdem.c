@@ -209,7 +209,7 @@ static int test_femdem_elastic_solution(void)
     l.porosity = rve_cell_porosity(&proto);
     l.H = (double *)calloc(8 * (size_t)l.n, sizeof(double));
     l.H_trial = l.H + 4 * l.n;
-    upfem_material mat = { fdt_linear_trial, fdt_linear_commit, &l, NULL, NULL };
+    upfem_material mat = { fdt_linear_trial, fdt_linear_commit, &l, NULL, NULL, NULL };
     upfem_model m = { 0 };
     upfem_params par = sim.model.par;
     par.tol_force = 1e-10;
@@ -558,6 +558,10 @@ static int test_femdem_bad_input(void)
     femdem_scene_default(&sc);
     sc.rve.strain_per_step = 0;
     CHECK(femdem_scene_check(&sc, &err) == FEMDEM_ERR_BAD_ARG);
+    NOTE("%s", err.message);
+    femdem_scene_default(&sc);
+    sc.path_stall = -1;
+    CHECK(femdem_scene_check(&sc, &err) == FEMDEM_ERR_BAD_ARG && strstr(err.message, "path_stall"));
     NOTE("%s", err.message);
     femdem_scene_default(&sc);
     sc.cell_file = "/nonexistent/cell.rve";
@@ -940,6 +944,63 @@ static int test_femdem_quasi_static_answer(void)
     return 0;
 }
 
+/* Inexact Newton (rve.settle_loose): a trial after a large force residual settles its cell
+   only loosely, and that answer must count as still settling; the next trial at the same
+   increment after a small residual must settle it on (not reuse the loose answer), to the
+   answer of a run that settled tightly throughout, within the rest check. */
+static int loose_run(const rve_cell *proto, double settle_loose, const double residual[2], double s[4],
+                     long long settle_steps[2], int unsettled[2], double *tol)
+{
+    femdem_rve_options o;
+    femdem_rve_options_default(&o);
+    o.settle_loose = settle_loose;
+    o.predict = false; /* without the predicted fluctuation the cell settles over several windows */
+    femdem_cells fc;
+    CHECK(femdem_cells_init(&fc, 1, proto, NULL, &o, NULL) == FEMDEM_OK);
+    upfem_material mat = femdem_cells_material(&fc);
+    CHECK((settle_loose > 0) == (mat.residual != NULL));
+    double dH1[4] = { 0, 0, 0, -2e-4 }, dH2[4] = { 1e-5, 0, 0, -3e-4 }, D[16], por;
+    mat.begin(mat.user);
+    if (mat.residual) mat.residual(mat.user, -1);
+    CHECK(mat.trial(mat.user, 1, dH1, 1.0, s, D, &por, NULL) == UPFEM_OK);
+    CHECK(mat.unsettled(mat.user) == 0);
+    for (int k = 0; k < 2; k++) {
+        if (mat.residual) mat.residual(mat.user, residual[k]);
+        long long before = fc.n_settle_steps;
+        CHECK(mat.trial(mat.user, 1, dH2, 1.0, s, D, &por, NULL) == UPFEM_OK);
+        settle_steps[k] = fc.n_settle_steps - before;
+        unsettled[k] = mat.unsettled(mat.user);
+    }
+    *tol = o.settle_tol * fc.qs_scale;
+    femdem_cells_free(&fc);
+    return 0;
+}
+
+static int test_femdem_loose_settling(void)
+{
+    const char *path = fdt_cell_file();
+    CHECK(path != NULL);
+    rve_cell proto = { 0 };
+    CHECK(rve_cell_load_file(&proto, path, NULL) == RVE_OK);
+    const double big_then_small[2] = { 0.5, 1e-3 };
+    double s_ref[4], s[4], tol;
+    long long steps_ref[2], steps[2];
+    int uns_ref[2], uns[2];
+    CHECK(loose_run(&proto, 0, big_then_small, s_ref, steps_ref, uns_ref, &tol) == 0);
+    CHECK(loose_run(&proto, 0.01, big_then_small, s, steps, uns, &tol) == 0);
+    double gap = 0;
+    for (int k = 0; k < 4; k++) gap = fmax(gap, fabs(s[k] - s_ref[k]));
+    NOTE("settled tightly: %lld settling steps (then %lld, reused); loosely after a residual of 0.5: %lld steps, %d point "
+         "still settling, then %lld more steps and %d; answers %.3g Pa apart (rest check %.3g Pa)", steps_ref[0],
+         steps_ref[1], steps[0], uns[0], steps[1], uns[1], gap, tol);
+    CHECK(uns_ref[0] == 0 && uns_ref[1] == 0 && steps_ref[1] == 0);
+    CHECK(uns[0] == 1 && uns[1] == 0);     /* the loose answer was not final, the next one is */
+    CHECK(steps[0] < steps_ref[0] && steps[1] > 0);
+    CHECK(gap <= 2 * tol);
+    rve_cell_free(&proto);
+    return 0;
+}
+
 /* After the peak: the 2x4 undrained scene on the test cell, 25 load steps of 2e-4 to
    0.5 %, well past its peak. Every load step must converge (force residual below the
    tolerance with every cell at rest; the steps where the band snaps back by following the
@@ -1113,6 +1174,7 @@ static const test_case femdem_tests[] = {
     { "femdem_packing_fits_sigma3", test_femdem_packing_fits_sigma3 },
     { "femdem_zero_increment", test_femdem_zero_increment },
     { "femdem_quasi_static_answer", test_femdem_quasi_static_answer },
+    { "femdem_loose_settling", test_femdem_loose_settling },
     { "femdem_post_peak_converges", test_femdem_post_peak_converges },
     { "femdem_fd_tangent", test_femdem_fd_tangent },
     { "femdem_elastic_shortcut", test_femdem_elastic_shortcut },

@@ -505,7 +505,7 @@ static int test_upfem_step_cutting(void)
     par.max_cuts = 4;
     picky pk = { { 0 }, 1.1e-3, 0 };
     CHECK(upfem_elastic_init(&pk.el, 16, 1e9, 0.2, 0.3, NULL, NULL) == UPFEM_OK);
-    upfem_material mat = { picky_trial, picky_commit, &pk, NULL, NULL };
+    upfem_material mat = { picky_trial, picky_commit, &pk, NULL, NULL, NULL };
     upfem_model m = { 0 };
     CHECK(upfem_model_init(&m, &mesh, &par, mat, NULL) == UPFEM_OK);
     int nodes[32];
@@ -545,6 +545,10 @@ typedef struct softening {
     int n, weak_lo, weak_hi;         /* points [weak_lo, weak_hi) soften */
     double *eps, *eps_trial, *kappa, *kappa_trial;
     int secant;                      /* 1: hand over the secant (1 - w) D, blind to softening */
+    double jitter_above;             /* > 0: a weak point whose strain moved by more than this
+                                        since the commit answers 5 % off, alternately up and
+                                        down (a cell whose bonds break differently per trial) */
+    int calls;
 } softening;
 
 static double softening_strength(const softening *sm, double k, double *slope)
@@ -584,12 +588,17 @@ static upfem_status softening_trial(void *user, int n, const double *grad_du, do
                 if (-e[3] >= sm->kappa[g] && !sm->secant) dw = (s - slope * k) / (sm->E * k * k);
             }
         }
-        for (int a = 0; a < 4; a++) stress[4 * g + a] = (1 - w) * De[a];
+        double jitter = 1;
+        if (sm->jitter_above > 0 && g >= sm->weak_lo && g < sm->weak_hi &&
+            fabs(e[3] - sm->eps[4 * g + 3]) > sm->jitter_above)
+            jitter = sm->calls % 2 ? 1.05 : 0.95;
+        for (int a = 0; a < 4; a++) stress[4 * g + a] = jitter * (1 - w) * De[a];
         for (int a = 0; a < 16; a++) D[a] *= 1 - w;
         /* d sigma_a / d H_22 gains -d w / d H_22 De_a = dw De_a (kappa = -eps_22) */
         for (int a = 0; a < 4; a++) D[4 * a + 3] += dw * De[a];
         porosity[g] = 0.3;
     }
+    sm->calls++;
     return UPFEM_OK;
 }
 
@@ -602,16 +611,24 @@ static upfem_status softening_commit(void *user, int n, upfem_error *err)
     return UPFEM_OK;
 }
 
+/* What a run of the softening column varies. */
+typedef struct softening_case {
+    int path_after;
+    upfem_relaxation relax;
+    int secant, path_stall;
+    double jitter_above;
+} softening_case;
+
 /* The softening column of 5 rows, loaded by its top tie in steps of 1e-4 m to 1.5e-3 m.
    path_after 0: the step past the peak must fail; otherwise the committed states. */
-static int softening_run(int path_after, upfem_relaxation relax, int secant, int *failed_at, double d_out[16], double s_out[16], double k_out[16],
+static int softening_run(const softening_case *sc, int *failed_at, double d_out[16], double s_out[16], double k_out[16],
                          upfem_step_info infos[16])
 {
     enum { ROWS = 5, NP = 4 * ROWS };
     double eps[4 * NP], eps_t[4 * NP], kap[NP], kap_t[NP];
     memset(eps, 0, sizeof eps);
     memset(kap, 0, sizeof kap);
-    softening sm = { 1e9, 0.95e-3, 1e9, 3e5, 2e7, NP, 8, 12, eps, eps_t, kap, kap_t, secant };
+    softening sm = { 1e9, 0.95e-3, 1e9, 3e5, 2e7, NP, 8, 12, eps, eps_t, kap, kap_t, sc->secant, sc->jitter_above, 0 };
     upfem_mesh mesh = { 0 };
     upfem_params par;
     upfem_params_default(&par);
@@ -619,9 +636,10 @@ static int softening_run(int path_after, upfem_relaxation relax, int secant, int
     par.tol_force = 1e-10;
     par.max_iterations = 30;
     par.max_cuts = 4;
-    par.path_after = path_after;
-    par.relaxation = relax;
-    upfem_material mat = { softening_trial, softening_commit, &sm, NULL, NULL };
+    par.path_after = sc->path_after;
+    par.path_stall = sc->path_stall;
+    par.relaxation = sc->relax;
+    upfem_material mat = { softening_trial, softening_commit, &sm, NULL, NULL, NULL };
     upfem_model m = { 0 };
     int tie;
     CHECK(column_with_top_tie(&m, &mesh, 1, ROWS, &par, mat, &tie) == 0);
@@ -649,22 +667,23 @@ static int softening_run(int path_after, upfem_relaxation relax, int secant, int
    softening column lies on d = (L - h) s / E + h kappa with s = s(kappa), each step lands
    on its prescribed displacement, and without path following the step past the peak has no
    equilibrium near the last one. */
-static int path_snap_back(upfem_relaxation relax, int secant, int *iterations)
+static int path_snap_back(const softening_case *sc, int *iterations, int *cuts)
 {
     double d[16], s[16], k[16];
     upfem_step_info info[16];
-    int failed;
-    if (!secant) {
-        CHECK(softening_run(0, UPFEM_RELAX_NONE, 0, &failed, d, s, k, info) == 0);
+    int failed, secant = sc->secant;
+    if (!secant && !(sc->jitter_above > 0)) {
+        softening_case fixed = { 0, UPFEM_RELAX_NONE, 0, 0, 0 };
+        CHECK(softening_run(&fixed, &failed, d, s, k, info) == 0);
         CHECK(failed == 10);
     }
-    CHECK(softening_run(6, relax, secant, &failed, d, s, k, info) == 0);
+    CHECK(softening_run(sc, &failed, d, s, k, info) == 0);
     CHECK(failed == 0);
     const double E = 1e9, h = 0.2, L = 1.0, kappa0 = 0.95e-3, Hs = 1e9, s_res = 3e5;
     double worst_d = 0, worst_s = 0, retreat = 0;
-    int path_steps = 0, its = 0;
+    int path_steps = 0, its = 0, n_cuts = 0;
     for (int j = 1; j <= 15; j++) {
-        softening sm = { E, kappa0, Hs, s_res, 2e7, 0, 0, 0, NULL, NULL, NULL, NULL, 0 };
+        softening sm = { E, kappa0, Hs, s_res, 2e7, 0, 0, 0, NULL, NULL, NULL, NULL, 0, 0, 0 };
         double slope, want_s = j * 1e-4 <= L * kappa0 ? E * j * 1e-4 : softening_strength(&sm, k[j], &slope);
         double want_d = (L - h) * want_s / E + h * (j * 1e-4 <= L * kappa0 ? want_s / E : k[j]);
         worst_d = fmax(worst_d, fabs(d[j] - 1e-4 * j) / 1e-4);
@@ -674,9 +693,10 @@ static int path_snap_back(upfem_relaxation relax, int secant, int *iterations)
         path_steps += info[j].path_substeps > 0;
         retreat = fmax(retreat, info[j].path_retreat);
         its += info[j].iterations;
+        n_cuts += info[j].cuts;
         if (info[j].path_substeps)
-            NOTE("step %d: %d path sub-steps, %d iterations, back %.4g mm; lands at s = %.6g MPa, kappa %.6g", j,
-                 info[j].path_substeps, info[j].iterations, 1e3 * info[j].path_retreat, s[j] / 1e6, k[j]);
+            NOTE("step %d: %d path sub-steps, %d cuts, %d iterations, back %.4g mm; lands at s = %.6g MPa, kappa %.6g", j,
+                 info[j].path_substeps, info[j].cuts, info[j].iterations, 1e3 * info[j].path_retreat, s[j] / 1e6, k[j]);
     }
     /* the furthest back the path can go: from the peak to where the residual branch starts */
     double k1 = kappa0 + (E * kappa0 - s_res) / Hs, back = L * kappa0 - ((L - h) * s_res / E + h * k1);
@@ -690,13 +710,15 @@ static int path_snap_back(upfem_relaxation relax, int secant, int *iterations)
     CHECK(retreat > 0.5 * back && retreat <= back * (1 + 1e-9));
     CHECK(s[15] > s_res && s[10] < 0.5 * E * kappa0); /* past the snap, on the residual branch */
     *iterations = its;
+    if (cuts) *cuts = n_cuts;
     return 0;
 }
 
 static int test_upfem_path_snap_back(void)
 {
+    softening_case sc = { 6, UPFEM_RELAX_NONE, 0, 0, 0 };
     int its;
-    return path_snap_back(UPFEM_RELAX_NONE, 0, &its);
+    return path_snap_back(&sc, &its, NULL);
 }
 
 /* The same snap-back with Anderson-mixed corrections: a mixed correction is an affine
@@ -705,13 +727,33 @@ static int test_upfem_path_snap_back(void)
 static int test_upfem_path_snap_back_anderson(void)
 {
     int its_plain, its_mixed;
-    CHECK(path_snap_back(UPFEM_RELAX_ANDERSON, 0, &its_mixed) == 0);
+    softening_case exact = { 6, UPFEM_RELAX_ANDERSON, 0, 0, 0 };
+    CHECK(path_snap_back(&exact, &its_mixed, NULL) == 0);
     /* the softening row handing over its secant, blind to the softening */
-    CHECK(path_snap_back(UPFEM_RELAX_NONE, 1, &its_plain) == 0);
-    CHECK(path_snap_back(UPFEM_RELAX_ANDERSON, 1, &its_mixed) == 0);
+    softening_case plain = { 6, UPFEM_RELAX_NONE, 1, 0, 0 }, mixed = { 6, UPFEM_RELAX_ANDERSON, 1, 0, 0 };
+    CHECK(path_snap_back(&plain, &its_plain, NULL) == 0);
+    CHECK(path_snap_back(&mixed, &its_mixed, NULL) == 0);
     NOTE("secant tangent in the softening row: %d iterations with plain corrections, %d with Anderson", its_plain,
          its_mixed);
     CHECK(its_mixed < its_plain);
+    return 0;
+}
+
+/* The snap-back with a weak row that answers 5 % off, alternately up and down, while its
+   strain has moved by more than 1.5e-4 within a sub-step: a large path sub-step cannot
+   converge and wanders until it is cut, a small one converges. With path_stall the
+   wandering sub-step is cut once its residual has not halved for that many iterations
+   instead of at max_iterations; every committed state must still lie on the closed form. */
+static int test_upfem_path_stall(void)
+{
+    int its_limit, its_stall, cuts_limit, cuts_stall;
+    softening_case at_limit = { 6, UPFEM_RELAX_NONE, 0, 0, 1.5e-4 }, stall = { 6, UPFEM_RELAX_NONE, 0, 4, 1.5e-4 };
+    CHECK(path_snap_back(&at_limit, &its_limit, &cuts_limit) == 0);
+    CHECK(path_snap_back(&stall, &its_stall, &cuts_stall) == 0);
+    NOTE("jittering weak row: %d iterations and %d cuts cut at max_iterations, %d and %d with path_stall 4", its_limit,
+         cuts_limit, its_stall, cuts_stall);
+    CHECK(cuts_limit >= 1 && cuts_stall >= 1);
+    CHECK(its_stall < its_limit);
     return 0;
 }
 
@@ -768,7 +810,7 @@ static int stiffening_run(upfem_relaxation relax, int *iterations, double *eps_t
     par.max_iterations = 200;
     par.max_cuts = 0;
     par.relaxation = relax;
-    upfem_material mat = { stiffening_trial, stiffening_commit, &st, NULL, NULL };
+    upfem_material mat = { stiffening_trial, stiffening_commit, &st, NULL, NULL, NULL };
     upfem_model m = { 0 };
     int tie;
     CHECK(column_with_top_tie(&m, &mesh, 2, 2, &par, mat, &tie) == 0);
@@ -889,6 +931,10 @@ static int test_upfem_bad_input(void)
     upfem_params_default(&par);
     par.permeability = -1;
     CHECK(upfem_params_check(&par, &err) == UPFEM_ERR_BAD_ARG);
+    upfem_params_default(&par);
+    par.path_stall = -1;
+    CHECK(upfem_params_check(&par, &err) == UPFEM_ERR_BAD_ARG && strstr(err.message, "path_stall"));
+    NOTE("%s", err.message);
     /* a pressure condition in a dry model, and a non-corner pressure */
     upfem_params_default(&par);
     par.dry = 1;
@@ -1041,7 +1087,7 @@ static int test_upfem_accept_unconverged(void)
         par.accept_unconverged = accept;
         jumpy j = { { 0 }, 1e-3 };
         CHECK(upfem_elastic_init(&j.el, 4, 1e9, 0.0, 0.3, NULL, NULL) == UPFEM_OK);
-        upfem_material mat = { jumpy_trial, jumpy_commit, &j, NULL, NULL };
+        upfem_material mat = { jumpy_trial, jumpy_commit, &j, NULL, NULL, NULL };
         upfem_model m = { 0 };
         CHECK(upfem_model_init(&m, &mesh, &par, mat, NULL) == UPFEM_OK);
         CHECK(square_under_force(&m, &mesh, -1.25e6) == 0);
@@ -1114,7 +1160,7 @@ static int settling_run(int settle_after, int with_callbacks, upfem_status *st, 
     par.max_iterations = 8;
     settling s = { { 0 }, settle_after, 0, 0 };
     CHECK(upfem_elastic_init(&s.el, 4, 1e9, 0.0, 0.3, NULL, NULL) == UPFEM_OK);
-    upfem_material mat = { settling_trial, settling_commit, &s, NULL, NULL };
+    upfem_material mat = { settling_trial, settling_commit, &s, NULL, NULL, NULL };
     if (with_callbacks) {
         mat.begin = settling_begin;
         mat.unsettled = settling_unsettled;
@@ -1380,6 +1426,7 @@ static const test_case upfem_tests[] = {
     { "upfem_accept_unconverged", test_upfem_accept_unconverged },
     { "upfem_path_snap_back", test_upfem_path_snap_back },
     { "upfem_path_snap_back_anderson", test_upfem_path_snap_back_anderson },
+    { "upfem_path_stall", test_upfem_path_stall },
     { "upfem_anderson", test_upfem_anderson },
     { "upfem_settling_material", test_upfem_settling_material },
     { "upfem_loads_in_place", test_upfem_loads_in_place },
