@@ -1097,8 +1097,7 @@ static femdem_status femdem__qs_packing(femdem_cells *t, const rve_cell *prototy
     double s[4];
     rve_cell_stress(base, s);
     t->qs_scale = fmax(1e3, femdem__stress_max(s));
-    rve_settle rule = femdem__qs_rule(t, t->opt.settle_tol, 10 * t->opt.settle_max);
-    rule.tol = t->opt.packing_tol * t->qs_scale;
+    rve_settle rule = femdem__qs_rule(t, t->opt.packing_tol, 10 * t->opt.settle_max);
     int steps = 0;
     bool settled = false;
     if ((st = rve_cell_settle(base, &rule, &steps, &settled, &re)))

@@ -551,6 +551,15 @@ typedef struct softening {
     int calls;
 } softening;
 
+/* The strain after the increment grad_du H of a point whose committed strain is eps (4,
+   the shear stored twice). */
+static void strain_after(const double eps[4], const double H[4], double e[4])
+{
+    e[0] = eps[0] + H[0];
+    e[1] = e[2] = eps[1] + 0.5 * (H[1] + H[2]);
+    e[3] = eps[3] + H[3];
+}
+
 static double softening_strength(const softening *sm, double k, double *slope)
 {
     double f = sm->E * sm->kappa0, k1 = sm->kappa0 + (f - sm->s_res) / sm->Hs;
@@ -567,11 +576,8 @@ static upfem_status softening_trial(void *user, int n, const double *grad_du, do
     (void)dt;
     (void)err;
     for (int g = 0; g < n; g++) {
-        const double *H = grad_du + 4 * g;
         double *e = sm->eps_trial + 4 * g;
-        e[0] = sm->eps[4 * g] + H[0];
-        e[1] = e[2] = sm->eps[4 * g + 1] + 0.5 * (H[1] + H[2]);
-        e[3] = sm->eps[4 * g + 3] + H[3];
+        strain_after(sm->eps + 4 * g, grad_du + 4 * g, e);
         /* plane strain, nu = 0: sigma = E eps, D_ijkl = E/2 (d_ik d_jl + d_il d_jk) */
         double De[4] = { sm->E * e[0], sm->E * e[1], sm->E * e[2], sm->E * e[3] };
         double *D = tangent + 16 * g;
@@ -773,11 +779,8 @@ static upfem_status stiffening_trial(void *user, int n, const double *grad_du, d
     (void)dt;
     (void)err;
     for (int g = 0; g < n; g++) {
-        const double *H = grad_du + 4 * g;
         double *e = st->eps_trial + 4 * g;
-        e[0] = st->eps[4 * g] + H[0];
-        e[1] = e[2] = st->eps[4 * g + 1] + 0.5 * (H[1] + H[2]);
-        e[3] = st->eps[4 * g + 3] + H[3];
+        strain_after(st->eps + 4 * g, grad_du + 4 * g, e);
         double f = st->E * (1 + st->b * e[3] * e[3]), *D = tangent + 16 * g;
         for (int a = 0; a < 4; a++) stress[4 * g + a] = f * e[a];
         memset(D, 0, 16 * sizeof(double));
