@@ -67,7 +67,11 @@
      order, scalar), so the vector width changes no bit. On x86-64 with gcc or clang the
      step and the tangent are compiled for the baseline (SSE2), AVX2 and AVX-512 and use
      the widest the processor has (AVX-512 only when this file is compiled without
-     contraction, which is checked at run time); rve_cell.simd caps the choice.
+     contraction, which is checked at run time); rve_cell.simd caps the choice. AVX2,
+     whose four-lane gathers are slow, reads each disc's x, y, vx, vy, om, r from one
+     cache line of the cell's work array (written at the start of the step) and adds a
+     pair's force, torques and stress terms as quads: the same operations in the same
+     order, so the same bits.
      Blow-up: a non-finite stress or velocity, an overlap above overlap_limit (r1 + r2),
      or an inverted cell returns RVE_ERR_DIVERGED with the step and the quantity.
 
@@ -321,6 +325,8 @@ typedef struct rve_cell {
     /* cold */
     double *r, *minv, *iinv;  /* m, 1/kg, 1/(kg m^2) */
     rve_pair_list pair;       /* s.n_pairs used, pair.cap allocated, sorted by (i, j) */
+    double *work;             /* step scratch, 12 n on a 64-byte line: disc i's x, y, vx, vy,
+                                 om, r at 8 i, then its contact resultants at 8 n + 4 i */
     rve_pair_list pair_tmp;   /* rebuild scratch, pair.cap */
     int *bin_head, *bin_next, *bin_of; /* cell-list scratch */
     int bin_cap;
@@ -586,6 +592,32 @@ RVE_API rve_status rve_cell_load_file(rve_cell *cell, const char *path, rve_erro
 #endif
 #define RVE__CHUNK 256     /* discs per vector pass, results kept on the stack */
 #define RVE__PAIR_CHUNK 64 /* pairs per vector pass: its 22 arrays stay in the first-level cache */
+#if RVE__DISPATCH
+/* Four doubles as one value (the compiler's vector types; two halves on SSE2): the step
+   adds a pair's results into its discs and into the stress as quads, lane by lane the
+   same additions in the same order as one at a time. may_alias: they read double arrays. */
+typedef double rve__quad __attribute__((vector_size(32), aligned(8), may_alias));
+typedef long long rve__quad_mask __attribute__((vector_size(32)));       /* a comparison's lanes */
+typedef int rve__int4 __attribute__((vector_size(16), aligned(4), may_alias)); /* four pair states */
+#if defined(__clang__)
+#define RVE__SHUFFLE(a, b, i0, i1, i2, i3) __builtin_shufflevector(a, b, i0, i1, i2, i3)
+#else
+#define RVE__SHUFFLE(a, b, i0, i1, i2, i3) __builtin_shuffle(a, b, (rve__quad_mask){ i0, i1, i2, i3 })
+#endif
+/* rows a, b, c, d (four entries each) into columns o0..o3: o_k = (a_k, b_k, c_k, d_k) */
+#define RVE__TRANSPOSE(a, b, c, d, o0, o1, o2, o3)                                                    \
+    do {                                                                                               \
+        const rve__quad t0_ = RVE__SHUFFLE(a, b, 0, 4, 2, 6), t1_ = RVE__SHUFFLE(a, b, 1, 5, 3, 7);   \
+        const rve__quad t2_ = RVE__SHUFFLE(c, d, 0, 4, 2, 6), t3_ = RVE__SHUFFLE(c, d, 1, 5, 3, 7);   \
+        o0 = RVE__SHUFFLE(t0_, t2_, 0, 1, 4, 5);                                                       \
+        o1 = RVE__SHUFFLE(t1_, t3_, 0, 1, 4, 5);                                                       \
+        o2 = RVE__SHUFFLE(t0_, t2_, 2, 3, 6, 7);                                                       \
+        o3 = RVE__SHUFFLE(t1_, t3_, 2, 3, 6, 7);                                                       \
+    } while (0)
+#define RVE__QUADS 1
+#else
+#define RVE__QUADS 0
+#endif
 #define RVE__TANGENT_CHUNK 128 /* pairs per pass of the tangent (31 kB of terms and inputs) */
 
 #define RVE__PI 3.14159265358979323846
@@ -662,12 +694,16 @@ static void rve__mul2(const double a[4], const double b[4], double c[4])
 
 /* ---- allocation -------------------------------------------------------------------- */
 #define RVE__DISC_ARRAYS 12
+#define RVE__WORK_ARRAYS 12 /* the step's scratch after the disc arrays (and 8 doubles to align
+                               it): not copied, not saved */
 
 static void rve__set_disc_pointers(rve_cell *c, double *block, int n)
 {
     double **arr[RVE__DISC_ARRAYS] = { &c->x, &c->y, &c->th, &c->vx, &c->vy, &c->om,
                                        &c->fx, &c->fy, &c->tq, &c->r, &c->minv, &c->iinv };
     for (int k = 0; k < RVE__DISC_ARRAYS; k++) *arr[k] = block + (size_t)k * (size_t)n;
+    uintptr_t w = (uintptr_t)(block + (size_t)RVE__DISC_ARRAYS * (size_t)n);
+    c->work = (double *)((w + 63) & ~(uintptr_t)63);
     c->block = block;
 }
 
@@ -754,7 +790,7 @@ static rve_status rve__alloc(rve_cell *t, int n, int pair_cap, rve_error *err)
     if (n <= 0 || n > 100000000 || pair_cap <= 0 || pair_cap > 1000000000)
         return rve__fail(err, RVE_ERR_BAD_ARG, "cell size n = %d discs, %d pairs: out of range", n, pair_cap);
     int bin_cap = 4 * n + 64;
-    double *block = (double *)RVE_MALLOC(sizeof(double) * RVE__DISC_ARRAYS * nd);
+    double *block = (double *)RVE_MALLOC(sizeof(double) * ((RVE__DISC_ARRAYS + RVE__WORK_ARRAYS) * nd + 8));
     int *bins = (int *)RVE_MALLOC(sizeof(int) * ((size_t)bin_cap + 2 * nd));
     bool p1 = rve__pairs_alloc(&t->pair, pair_cap), p2 = rve__pairs_alloc(&t->pair_tmp, pair_cap);
     if (!block || !p1 || !p2 || !bins) {
@@ -764,7 +800,7 @@ static rve_status rve__alloc(rve_cell *t, int n, int pair_cap, rve_error *err)
         rve__pairs_free(&t->pair_tmp);
         return rve__fail(err, RVE_ERR_NO_MEMORY, "cell of %d discs and %d pairs: allocation failed", n, pair_cap);
     }
-    memset(block, 0, sizeof(double) * RVE__DISC_ARRAYS * nd);
+    memset(block, 0, sizeof(double) * ((RVE__DISC_ARRAYS + RVE__WORK_ARRAYS) * nd + 8));
     rve__set_disc_pointers(t, block, n);
     t->bin_head = bins;
     t->bin_next = bins + bin_cap;
@@ -1071,8 +1107,8 @@ typedef struct rve__pair_chunk {
     double lx[RVE__PAIR_CHUNK], ly[RVE__PAIR_CHUNK], d2[RVE__PAIR_CHUNK], d[RVE__PAIR_CHUNK];
     double ri[RVE__PAIR_CHUNK], rj[RVE__PAIR_CHUNK], vx[RVE__PAIR_CHUNK], vy[RVE__PAIR_CHUNK];
     double wi[RVE__PAIR_CHUNK], wj[RVE__PAIR_CHUNK], st[RVE__PAIR_CHUNK];
-    /* force on j, the lever-arm torques, the four stress terms, the overlap beyond its
-       limit (-inf when none), the new state */
+    /* force on j, the lever-arm torques (disc i's, and disc j's with its sign), the four
+       stress terms, the overlap beyond its limit (-inf when none), the new state */
     double fx[RVE__PAIR_CHUNK], fy[RVE__PAIR_CHUNK], ti[RVE__PAIR_CHUNK], tj[RVE__PAIR_CHUNK];
     double s0[RVE__PAIR_CHUNK], s1[RVE__PAIR_CHUNK], s2[RVE__PAIR_CHUNK], s3[RVE__PAIR_CHUNK];
     double ov[RVE__PAIR_CHUNK], state[RVE__PAIR_CHUNK];
@@ -1111,6 +1147,62 @@ RVE__KERNEL void rve__pairs_gather(const rve_cell *c, int k0, int len, double wa
         b->st[u] = pst[u];
     }
 }
+
+#if RVE__QUADS
+/* rve__pairs_gather from the discs' records (x, y, vx, vy, om, r at 8 i, one cache line a
+   disc): per pair two loads a disc, the differences as quads, then four pairs at a time
+   transposed into the chunk's rows. The same operations as rve__pairs_gather. */
+RVE__KERNEL void rve__pairs_gather_quads(const rve_cell *c, const double *RVE__RESTRICT rec, int k0, int len, double wa,
+                                         const rve__quad *RVE__RESTRICT offq, rve__pair_chunk *RVE__RESTRICT b)
+{
+    const int *RVE__RESTRICT pi = c->pair.i + k0, *RVE__RESTRICT pj = c->pair.j + k0;
+    const int *RVE__RESTRICT pkx = c->pair.kx + k0, *RVE__RESTRICT pky = c->pair.ky + k0;
+    const int *RVE__RESTRICT pst = c->pair.state + k0;
+    const double dt = c->s.dt;
+    /* pair u: (lx, ly, vx, vy) and (om_i, r_i, om_j, r_j) */
+#define RVE__PAIR_QUADS(u, g, h)                                                                      \
+    do {                                                                                              \
+        const double *ri_ = rec + 8 * (size_t)pi[u], *rj_ = rec + 8 * (size_t)pj[u];                  \
+        g = (*(const rve__quad *)rj_ - *(const rve__quad *)ri_) + offq[3 * pkx[u] + pky[u] + 4];       \
+        h = RVE__SHUFFLE(*(const rve__quad *)(ri_ + 4), *(const rve__quad *)(rj_ + 4), 0, 1, 4, 5);    \
+    } while (0)
+    int u = 0;
+    for (; u + 4 <= len; u += 4) {
+        rve__quad g0, g1, g2, g3, h0, h1, h2, h3, lx, ly, vx, vy, omi, ri, omj, rj;
+        RVE__PAIR_QUADS(u, g0, h0);
+        RVE__PAIR_QUADS(u + 1, g1, h1);
+        RVE__PAIR_QUADS(u + 2, g2, h2);
+        RVE__PAIR_QUADS(u + 3, g3, h3);
+        RVE__TRANSPOSE(g0, g1, g2, g3, lx, ly, vx, vy);
+        RVE__TRANSPOSE(h0, h1, h2, h3, omi, ri, omj, rj);
+        *(rve__quad *)(b->lx + u) = lx;
+        *(rve__quad *)(b->ly + u) = ly;
+        *(rve__quad *)(b->d2 + u) = lx * lx + ly * ly;
+        *(rve__quad *)(b->ri + u) = ri;
+        *(rve__quad *)(b->rj + u) = rj;
+        *(rve__quad *)(b->vx + u) = vx;
+        *(rve__quad *)(b->vy + u) = vy;
+        *(rve__quad *)(b->wi + u) = wa + dt * omi;
+        *(rve__quad *)(b->wj + u) = wa + dt * omj;
+        for (int k = 0; k < 4; k++) b->st[u + k] = pst[u + k];
+    }
+    for (; u < len; u++) {
+        rve__quad g, h;
+        RVE__PAIR_QUADS(u, g, h);
+        b->lx[u] = g[0];
+        b->ly[u] = g[1];
+        b->d2[u] = g[0] * g[0] + g[1] * g[1];
+        b->ri[u] = h[1];
+        b->rj[u] = h[3];
+        b->vx[u] = g[2];
+        b->vy[u] = g[3];
+        b->wi[u] = wa + dt * h[0];
+        b->wj[u] = wa + dt * h[2];
+        b->st[u] = pst[u];
+    }
+#undef RVE__PAIR_QUADS
+}
+#endif
 
 /* The contact law of len pairs with the same operations in every lane: its branches
    become selects, every condition is evaluated (& and |, not && and ||), and the selects
@@ -1157,13 +1249,34 @@ RVE__KERNEL void rve__pairs_law(rve__pair_chunk *RVE__RESTRICT b, int len, const
         b->fx[u] = fjx;
         b->fy[u] = fjy;
         b->ti[u] = aim * fsm;
-        b->tj[u] = ajm * fsm;
+        b->tj[u] = -(ajm * fsm); /* negated: disc j's torque adds it */
         b->s0[u] = fjx * lxm;
         b->s1[u] = fjx * lym;
         b->s2[u] = fjy * lxm;
         b->s3[u] = fjy * lym;
         b->ov[u] = ovm - olim * R; /* no division in the hot loop */
     }
+}
+
+/* Offsets of j's periodic image for (kx, ky) in {-1, 0, 1}^2, x at 3 kx + ky + 4 and y 9
+   further; -0 for the pair without image, since x + (-0) is x to the bit. */
+RVE__KERNEL void rve__image_offsets(const rve_cell *c, double off[18])
+{
+    for (int a = -1; a <= 1; a++)
+        for (int b = -1; b <= 1; b++) {
+            off[3 * a + b + 4] = a || b ? c->s.h[0] * a + c->s.h[1] * b : -0.0;
+            off[9 + 3 * a + b + 4] = a || b ? c->s.h[2] * a + c->s.h[3] * b : -0.0;
+        }
+}
+
+/* The step's stress from the contact sums, its largest overlap and its bonds broken. */
+RVE__KERNEL void rve__forces_finish(rve_cell *c, double s0, double s1, double s2, double s3, double ovmax, int broken)
+{
+    const double V = fabs(rve__det2(c->s.h)) * c->s.params.thickness;
+    c->s.sigma_raw[0] = s0 / V; c->s.sigma_raw[1] = s1 / V;
+    c->s.sigma_raw[2] = s2 / V; c->s.sigma_raw[3] = s3 / V;
+    c->s.max_overlap = ovmax;
+    c->s.n_broken += broken;
 }
 
 /* Contact forces at the current positions. A is the affine increment of this step
@@ -1180,14 +1293,8 @@ RVE__KERNEL void rve__forces_body(rve_cell *c, const double A[4], double wa, int
     const rve__law law = { A[0], A[1], A[2], A[3], c->s.dt, c->s.tanphi, c->s.params.overlap_limit };
     double *RVE__RESTRICT fx = c->fx, *RVE__RESTRICT fy = c->fy, *RVE__RESTRICT tq = c->tq;
     rve_pair_list *q = &c->pair;
-    /* offset of j's periodic image for (kx, ky) in {-1, 0, 1}^2, x at 3 kx + ky + 4 and
-       y 9 further; -0 for the pair without image, since x + (-0) is x to the bit */
     double off[18];
-    for (int a = -1; a <= 1; a++)
-        for (int b = -1; b <= 1; b++) {
-            off[3 * a + b + 4] = a || b ? c->s.h[0] * a + c->s.h[1] * b : -0.0;
-            off[9 + 3 * a + b + 4] = a || b ? c->s.h[2] * a + c->s.h[3] * b : -0.0;
-        }
+    rve__image_offsets(c, off);
     double s0 = 0, s1 = 0, s2 = 0, s3 = 0, ovmax = -INFINITY;
     int broken = 0;
     memset(fx, 0, sizeof(double) * (size_t)n);
@@ -1212,7 +1319,7 @@ RVE__KERNEL void rve__forces_body(rve_cell *c, const double A[4], double wa, int
                 icur = i;
             }
             fxi -= b.fx[u]; fyi -= b.fy[u]; tqi -= b.ti[u];
-            fx[j] += b.fx[u]; fy[j] += b.fy[u]; tq[j] -= b.tj[u];
+            fx[j] += b.fx[u]; fy[j] += b.fy[u]; tq[j] += b.tj[u];
             s0 -= b.s0[u]; s1 -= b.s1[u]; s2 -= b.s2[u]; s3 -= b.s3[u];
             ovmax = b.ov[u] > ovmax ? b.ov[u] : ovmax;
             broken += (pst[u] == 2) & (st != 2); /* a bond leaves state 2 only by breaking */
@@ -1220,12 +1327,99 @@ RVE__KERNEL void rve__forces_body(rve_cell *c, const double A[4], double wa, int
         }
     }
     if (np > 0) { fx[icur] += fxi; fy[icur] += fyi; tq[icur] += tqi; }
-    const double V = fabs(rve__det2(c->s.h)) * c->s.params.thickness;
-    c->s.sigma_raw[0] = s0 / V; c->s.sigma_raw[1] = s1 / V;
-    c->s.sigma_raw[2] = s2 / V; c->s.sigma_raw[3] = s3 / V;
-    c->s.max_overlap = ovmax;
-    c->s.n_broken += broken;
+    rve__forces_finish(c, s0, s1, s2, s3, ovmax, broken);
 }
+
+#if RVE__QUADS
+/* rve__forces_body with quads, for AVX2, whose four-lane gathers are slow: the discs
+   gathered from their records in the work array (x, y, vx, vy, om, r at 8 i, one cache
+   line a disc, written at the start of the step), and a pair's force and torques added
+   as one quad (fx, fy, torque, -) into disc j's entry of the work array and into disc i's
+   sum, its stress terms as one quad, the quads built four pairs at a time by transposes.
+   Lane by lane the same operations in the same order: the same bits. */
+RVE__KERNEL void rve__forces_quads_body(rve_cell *c, const double A[4], double wa, int isa)
+{
+    const int n = c->s.n, np = c->s.n_pairs;
+    const rve__law law = { A[0], A[1], A[2], A[3], c->s.dt, c->s.tanphi, c->s.params.overlap_limit };
+    rve_pair_list *q = &c->pair;
+    double off[18];
+    rve__image_offsets(c, off);
+    /* the offsets as quads (x, y, -0, -0): the speeds' lanes add -0, which changes no bit */
+    rve__quad offq[9];
+    for (int e = 0; e < 9; e++) offq[e] = (rve__quad){ off[e], off[9 + e], -0.0, -0.0 };
+    double *RVE__RESTRICT rec = c->work;
+    for (int i = 0; i < n; i++) {
+        double *o = rec + 8 * (size_t)i;
+        o[0] = c->x[i]; o[1] = c->y[i]; o[2] = c->vx[i]; o[3] = c->vy[i]; o[4] = c->om[i]; o[5] = c->r[i];
+    }
+    double *RVE__RESTRICT w = c->work + 8 * (size_t)n; /* disc i's resultants at 4 i; the fourth lane is scratch */
+    memset(w, 0, sizeof(double) * 4 * (size_t)n);
+    const rve__quad zero = { 0, 0, 0, 0 };
+    rve__quad sum_i = zero, stress = zero, ovmax4 = { -INFINITY, -INFINITY, -INFINITY, -INFINITY };
+    double ovmax = -INFINITY;
+    int broken = 0;
+    int icur = np > 0 ? q->i[0] : 0;
+    rve__pair_chunk b;
+    /* one pair: f = (fx, fy, ti, -tj) of the force on j, s = its four stress terms */
+#define RVE__ADD_PAIR(u, f, s)                                                                   \
+    do {                                                                                         \
+        const int i_ = pi[u], j_ = pj[u];                                                        \
+        if (i_ != icur) {                                                                        \
+            *(rve__quad *)(w + 4 * (size_t)icur) += sum_i;                                       \
+            sum_i = zero;                                                                        \
+            icur = i_;                                                                           \
+        }                                                                                        \
+        sum_i -= (f);                                                                            \
+        *(rve__quad *)(w + 4 * (size_t)j_) += RVE__SHUFFLE((f), zero, 0, 1, 3, 4);               \
+        stress -= (s);                                                                           \
+    } while (0)
+    for (int k0 = 0; k0 < np; k0 += RVE__PAIR_CHUNK) {
+        const int len = np - k0 < RVE__PAIR_CHUNK ? np - k0 : RVE__PAIR_CHUNK;
+        rve__pairs_gather_quads(c, rec, k0, len, wa, offq, &b);
+        rve__sqrt_isa(isa, b.d, b.d2, len);
+        rve__pairs_law(&b, len, &law, q->kn + k0, q->kt + k0, q->fmax + k0, q->fs + k0, q->fn + k0);
+        const int *pi = q->i + k0, *pj = q->j + k0;
+        int *pst = q->state + k0;
+        int u = 0;
+        for (; u + 4 <= len; u += 4) {
+            rve__quad f0, f1, f2, f3, s0, s1, s2, s3;
+            RVE__TRANSPOSE(*(const rve__quad *)(b.fx + u), *(const rve__quad *)(b.fy + u),
+                           *(const rve__quad *)(b.ti + u), *(const rve__quad *)(b.tj + u), f0, f1, f2, f3);
+            RVE__TRANSPOSE(*(const rve__quad *)(b.s0 + u), *(const rve__quad *)(b.s1 + u),
+                           *(const rve__quad *)(b.s2 + u), *(const rve__quad *)(b.s3 + u), s0, s1, s2, s3);
+            RVE__ADD_PAIR(u, f0, s0);
+            RVE__ADD_PAIR(u + 1, f1, s1);
+            RVE__ADD_PAIR(u + 2, f2, s2);
+            RVE__ADD_PAIR(u + 3, f3, s3);
+            /* the largest overlap (a max, exact in any order) and the states, four at a time */
+            const rve__quad ov = *(const rve__quad *)(b.ov + u);
+            const rve__quad_mask above = ov > ovmax4;
+            ovmax4 = (rve__quad)(((rve__quad_mask)ov & above) | ((rve__quad_mask)ovmax4 & ~above));
+            const rve__int4 st = __builtin_convertvector(*(const rve__quad *)(b.state + u), rve__int4);
+            const rve__int4 was = *(const rve__int4 *)(pst + u), lost = (was == 2) & (st != 2);
+            broken -= lost[0] + lost[1] + lost[2] + lost[3]; /* a bond leaves state 2 only by breaking */
+            *(rve__int4 *)(pst + u) = st;
+        }
+        for (; u < len; u++) {
+            const rve__quad f = { b.fx[u], b.fy[u], b.ti[u], b.tj[u] }, s = { b.s0[u], b.s1[u], b.s2[u], b.s3[u] };
+            const int st = (int)b.state[u];
+            RVE__ADD_PAIR(u, f, s);
+            ovmax = b.ov[u] > ovmax ? b.ov[u] : ovmax;
+            broken += (pst[u] == 2) & (st != 2);
+            pst[u] = st;
+        }
+    }
+#undef RVE__ADD_PAIR
+    if (np > 0) *(rve__quad *)(w + 4 * (size_t)icur) += sum_i;
+    for (int i = 0; i < n; i++) {
+        c->fx[i] = w[4 * i];
+        c->fy[i] = w[4 * i + 1];
+        c->tq[i] = w[4 * i + 2];
+    }
+    for (int k = 0; k < 4; k++) ovmax = ovmax4[k] > ovmax ? ovmax4[k] : ovmax;
+    rve__forces_finish(c, stress[0], stress[1], stress[2], stress[3], ovmax, broken);
+}
+#endif
 
 /* Leapfrog update of the fluctuation velocities with local (non-viscous) damping:
    each force component is reduced by damping * |f| when it drives the motion and
@@ -1415,7 +1609,7 @@ static bool rve__velocities_base(rve_cell *c) { return rve__velocities_body(c); 
 static void rve__tangent_base(const rve_cell *c, double DG[16]) { rve__tangent_body(c, DG, RVE__ISA_BASE); }
 #if RVE__DISPATCH
 RVE__AVX2 static void rve__positions_avx2(rve_cell *c, const double A[4], double wa) { rve__positions_body(c, A, wa); }
-RVE__AVX2 static void rve__forces_avx2(rve_cell *c, const double A[4], double wa) { rve__forces_body(c, A, wa, RVE__ISA_AVX2); }
+RVE__AVX2 static void rve__forces_avx2(rve_cell *c, const double A[4], double wa) { rve__forces_quads_body(c, A, wa, RVE__ISA_AVX2); }
 RVE__AVX2 static bool rve__velocities_avx2(rve_cell *c) { return rve__velocities_body(c); }
 RVE__AVX2 static void rve__tangent_avx2(const rve_cell *c, double DG[16]) { rve__tangent_body(c, DG, RVE__ISA_AVX2); }
 RVE__AVX512 static void rve__positions_avx512(rve_cell *c, const double A[4], double wa) { rve__positions_body(c, A, wa); }
