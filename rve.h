@@ -1590,7 +1590,31 @@ RVE__KERNEL void rve__tangent_body(const rve_cell *c, double DG[16], int isa)
         rve__tangent_terms(&b, len, 0, 1, V);
         rve__tangent_terms(&b, len, 1, 0, V);
         rve__tangent_terms(&b, len, 1, 1, V);
-        for (int u = 0; u < len; u++) {
+        int u = 0;
+#if RVE__QUADS
+        /* AVX2: a group's four terms of four pairs as quads, transposed into one quad a pair;
+           each group's sum still takes the pairs in order */
+        if (isa == RVE__ISA_AVX2)
+            for (; u + 4 <= len; u += 4) {
+#define RVE__ACC4(g)                                                                                       \
+    do {                                                                                                   \
+        rve__quad q0, q1, q2, q3;                                                                          \
+        RVE__TRANSPOSE(*(const rve__quad *)(b.term[4 * (g)] + u), *(const rve__quad *)(b.term[4 * (g) + 1] + u), \
+                       *(const rve__quad *)(b.term[4 * (g) + 2] + u), *(const rve__quad *)(b.term[4 * (g) + 3] + u), \
+                       q0, q1, q2, q3);                                                                    \
+        acc[g] -= q0;                                                                                      \
+        acc[g] -= q1;                                                                                      \
+        acc[g] -= q2;                                                                                      \
+        acc[g] -= q3;                                                                                      \
+    } while (0)
+                RVE__ACC4(0);
+                RVE__ACC4(1);
+                RVE__ACC4(2);
+                RVE__ACC4(3);
+#undef RVE__ACC4
+            }
+#endif
+        for (; u < len; u++) {
             RVE__ACC(0, u);
             RVE__ACC(1, u);
             RVE__ACC(2, u);
