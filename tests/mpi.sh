@@ -84,9 +84,10 @@ done
 # ---- a run killed under -np 3, resumed ----
 K="--mesh 2x4 $C --dt 20 --strain 0.005 --snapshots 0.003 --history -1,5 --checkpoint-every 4"
 killed() {
-    # the run in a process group of its own, killed whole (SIGKILL) at its 9th step
+    # the run in a process group of its own, killed whole (SIGKILL) at its 9th step; niced, so
+    # that this loop, which watches for that step, is not starved by the three ranks
     local d=$1
-    setsid "${MPIRUN[@]}" -np 3 "$B/mpi/biaxial" ${K/--quiet/} --out "$d" > /dev/null 2> "$T/kill.log" &
+    setsid nice "${MPIRUN[@]}" -np 3 "$B/mpi/biaxial" ${K/--quiet/} --out "$d" > /dev/null 2> "$T/kill.log" &
     local pid=$! n=0
     until grep -q "^step 9/" "$T/kill.log" 2> /dev/null; do
         kill -0 "$pid" 2> /dev/null || break
