@@ -618,7 +618,7 @@ typedef int rve__int4 __attribute__((vector_size(16), aligned(4), may_alias)); /
 #else
 #define RVE__QUADS 0
 #endif
-#define RVE__TANGENT_CHUNK 128 /* pairs per pass of the tangent (31 kB of terms and inputs) */
+#define RVE__TANGENT_CHUNK 64 /* pairs per pass of the tangent (16 kB of terms and inputs; 128 measured 4 % slower) */
 
 #define RVE__PI 3.14159265358979323846
 #define RVE__MAGIC 0x3145565244454d46ull /* "FMDERVE1" little-endian */
