@@ -694,8 +694,11 @@ static void rve__mul2(const double a[4], const double b[4], double c[4])
 
 /* ---- allocation -------------------------------------------------------------------- */
 #define RVE__DISC_ARRAYS 12
-#define RVE__WORK_ARRAYS 12 /* the step's scratch after the disc arrays (and 8 doubles to align
-                               it): not copied, not saved */
+#define RVE__WORK_ARRAYS 12 /* the step's scratch after the disc arrays: not copied, not saved */
+
+/* Doubles of a cell's disc block: the disc arrays, the work array and 8 to put the work
+   array on a 64-byte line. */
+static size_t rve__block_doubles(size_t n) { return (RVE__DISC_ARRAYS + RVE__WORK_ARRAYS) * n + 8; }
 
 static void rve__set_disc_pointers(rve_cell *c, double *block, int n)
 {
@@ -790,7 +793,7 @@ static rve_status rve__alloc(rve_cell *t, int n, int pair_cap, rve_error *err)
     if (n <= 0 || n > 100000000 || pair_cap <= 0 || pair_cap > 1000000000)
         return rve__fail(err, RVE_ERR_BAD_ARG, "cell size n = %d discs, %d pairs: out of range", n, pair_cap);
     int bin_cap = 4 * n + 64;
-    double *block = (double *)RVE_MALLOC(sizeof(double) * ((RVE__DISC_ARRAYS + RVE__WORK_ARRAYS) * nd + 8));
+    double *block = (double *)RVE_MALLOC(sizeof(double) * rve__block_doubles(nd));
     int *bins = (int *)RVE_MALLOC(sizeof(int) * ((size_t)bin_cap + 2 * nd));
     bool p1 = rve__pairs_alloc(&t->pair, pair_cap), p2 = rve__pairs_alloc(&t->pair_tmp, pair_cap);
     if (!block || !p1 || !p2 || !bins) {
@@ -800,7 +803,7 @@ static rve_status rve__alloc(rve_cell *t, int n, int pair_cap, rve_error *err)
         rve__pairs_free(&t->pair_tmp);
         return rve__fail(err, RVE_ERR_NO_MEMORY, "cell of %d discs and %d pairs: allocation failed", n, pair_cap);
     }
-    memset(block, 0, sizeof(double) * ((RVE__DISC_ARRAYS + RVE__WORK_ARRAYS) * nd + 8));
+    memset(block, 0, sizeof(double) * rve__block_doubles(nd));
     rve__set_disc_pointers(t, block, n);
     t->bin_head = bins;
     t->bin_next = bins + bin_cap;

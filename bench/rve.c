@@ -89,7 +89,7 @@ int main(int argc, char **argv)
     rve_cell_info(&base, &in);
     printf("cell: %d discs, %d contacts, porosity %.4f, seed %llu; preparation %.2f s\n",
            in.n_discs, in.n_contacts, in.porosity, (unsigned long long)p.seed, t_prep);
-    size_t mem = sizeof(rve_cell) + sizeof(double) * ((RVE__DISC_ARRAYS + RVE__WORK_ARRAYS) * (size_t)base.s.n + 8) + 2 * rve__pairs_bytes(base.pair.cap) +
+    size_t mem = sizeof(rve_cell) + sizeof(double) * rve__block_doubles((size_t)base.s.n) + 2 * rve__pairs_bytes(base.pair.cap) +
                  sizeof(int) * ((size_t)base.bin_cap + 2 * (size_t)base.s.n);
     size_t image = 0;
     rve_cell_save(&base, NULL, 0, &image, NULL);
