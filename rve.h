@@ -327,6 +327,10 @@ typedef struct rve_cell {
     rve_pair_list pair;       /* s.n_pairs used, pair.cap allocated, sorted by (i, j) */
     double *work;             /* step scratch, 12 n on a 64-byte line: disc i's x, y, vx, vy,
                                  om, r at 8 i, then its contact resultants at 8 n + 4 i */
+    int records_fresh;        /* the records in work were written by the step's positions
+                                 loop just before its forces (AVX2); reset by every forces */
+    int resultants_in_work;   /* the last forces (AVX2) left the resultants in work only: the
+                                 velocities that follow (or rve__refresh) copy them out */
     rve_pair_list pair_tmp;   /* rebuild scratch, pair.cap */
     int *bin_head, *bin_next, *bin_of; /* cell-list scratch */
     int bin_cap;
@@ -1351,10 +1355,12 @@ RVE__KERNEL void rve__forces_quads_body(rve_cell *c, const double A[4], double w
     rve__quad offq[9];
     for (int e = 0; e < 9; e++) offq[e] = (rve__quad){ off[e], off[9 + e], -0.0, -0.0 };
     double *RVE__RESTRICT rec = c->work;
-    for (int i = 0; i < n; i++) {
-        double *o = rec + 8 * (size_t)i;
-        o[0] = c->x[i]; o[1] = c->y[i]; o[2] = c->vx[i]; o[3] = c->vy[i]; o[4] = c->om[i]; o[5] = c->r[i];
-    }
+    if (!c->records_fresh)
+        for (int i = 0; i < n; i++) {
+            double *o = rec + 8 * (size_t)i;
+            o[0] = c->x[i]; o[1] = c->y[i]; o[2] = c->vx[i]; o[3] = c->vy[i]; o[4] = c->om[i]; o[5] = c->r[i];
+        }
+    c->records_fresh = 0;
     double *RVE__RESTRICT w = c->work + 8 * (size_t)n; /* disc i's resultants at 4 i; the fourth lane is scratch */
     memset(w, 0, sizeof(double) * 4 * (size_t)n);
     const rve__quad zero = { 0, 0, 0, 0 };
@@ -1414,11 +1420,7 @@ RVE__KERNEL void rve__forces_quads_body(rve_cell *c, const double A[4], double w
     }
 #undef RVE__ADD_PAIR
     if (np > 0) *(rve__quad *)(w + 4 * (size_t)icur) += sum_i;
-    for (int i = 0; i < n; i++) {
-        c->fx[i] = w[4 * i];
-        c->fy[i] = w[4 * i + 1];
-        c->tq[i] = w[4 * i + 2];
-    }
+    c->resultants_in_work = 1; /* fx, fy, tq are written by the velocities (or rve__refresh) */
     for (int k = 0; k < 4; k++) ovmax = ovmax4[k] > ovmax ? ovmax4[k] : ovmax;
     rve__forces_finish(c, stress[0], stress[1], stress[2], stress[3], ovmax, broken);
 }
@@ -1468,6 +1470,86 @@ RVE__KERNEL bool rve__velocities_body(rve_cell *c)
     return vmax2 <= DBL_MAX;
 }
 
+#if RVE__QUADS
+/* The resultants the AVX2 forces left in the work array into fx, fy, tq. */
+static void rve__resultants_out(rve_cell *c)
+{
+    const int n = c->s.n;
+    const double *w = c->work + 8 * (size_t)n;
+    for (int i = 0; i < n; i++) {
+        c->fx[i] = w[4 * i];
+        c->fy[i] = w[4 * i + 1];
+        c->tq[i] = w[4 * i + 2];
+    }
+    c->resultants_in_work = 0;
+}
+
+/* The velocities of the AVX2 step, four discs at a time: the forces' resultants are read
+   from the work array (and written to fx, fy, tq on the way), then the same operations in
+   the same order as rve__velocities_body; the selections as masks. */
+RVE__KERNEL bool rve__velocities_quads_body(rve_cell *c)
+{
+    if (!c->resultants_in_work) return rve__velocities_body(c);
+    const int n = c->s.n;
+    const double dt = c->s.dt, al = c->s.params.damping, hdt = 0.5 * dt;
+    const double f_pos = 1.0 - al, f_neg = 1.0 + al;
+    double *RVE__RESTRICT vx = c->vx, *RVE__RESTRICT vy = c->vy, *RVE__RESTRICT om = c->om;
+    double *RVE__RESTRICT fx = c->fx, *RVE__RESTRICT fy = c->fy, *RVE__RESTRICT tq = c->tq;
+    const double *RVE__RESTRICT minv = c->minv, *RVE__RESTRICT iinv = c->iinv;
+    const double *RVE__RESTRICT w = c->work + 8 * (size_t)n;
+    const rve__quad one = { 1, 1, 1, 1 }, inf = { INFINITY, INFINITY, INFINITY, INFINITY };
+    const rve__quad pos = { f_pos, f_pos, f_pos, f_pos }, neg = { f_neg, f_neg, f_neg, f_neg };
+    const rve__quad big = { DBL_MAX, DBL_MAX, DBL_MAX, DBL_MAX };
+    rve__quad m4 = { 0, 0, 0, 0 };
+#define RVE__PICK(mask, a, b) ((rve__quad)(((rve__quad_mask)(a) & (mask)) | ((rve__quad_mask)(b) & ~(mask))))
+    int i = 0;
+    for (; i + 4 <= n; i += 4) {
+        rve__quad gx, gy, gw, unused;
+        RVE__TRANSPOSE(*(const rve__quad *)(w + 4 * i), *(const rve__quad *)(w + 4 * i + 4),
+                       *(const rve__quad *)(w + 4 * i + 8), *(const rve__quad *)(w + 4 * i + 12), gx, gy, gw, unused);
+        (void)unused;
+        *(rve__quad *)(fx + i) = gx;
+        *(rve__quad *)(fy + i) = gy;
+        *(rve__quad *)(tq + i) = gw;
+        const rve__quad v0 = *(const rve__quad *)(vx + i), v1 = *(const rve__quad *)(vy + i), v2 = *(const rve__quad *)(om + i);
+        rve__quad ax = gx * *(const rve__quad *)(minv + i), ay = gy * *(const rve__quad *)(minv + i);
+        rve__quad aw = gw * *(const rve__quad *)(iinv + i);
+        const rve__quad sx = ax * (v0 + hdt * ax), sy = ay * (v1 + hdt * ay), sw = aw * (v2 + hdt * aw);
+        ax *= RVE__PICK(sx > 0, pos, RVE__PICK(sx < 0, neg, one));
+        ay *= RVE__PICK(sy > 0, pos, RVE__PICK(sy < 0, neg, one));
+        aw *= RVE__PICK(sw > 0, pos, RVE__PICK(sw < 0, neg, one));
+        const rve__quad ux = v0 + dt * ax, uy = v1 + dt * ay, uw = v2 + dt * aw;
+        *(rve__quad *)(vx + i) = ux;
+        *(rve__quad *)(vy + i) = uy;
+        *(rve__quad *)(om + i) = uw;
+        const rve__quad q2 = ux * ux + uy * uy, v2s = RVE__PICK(q2 + uw * uw <= big, q2, inf);
+        m4 = RVE__PICK(v2s > m4, v2s, m4);
+    }
+#undef RVE__PICK
+    double m = 0;
+    for (int k = 0; k < 4; k++) m = m4[k] > m ? m4[k] : m;
+    for (; i < n; i++) {
+        fx[i] = w[4 * i];
+        fy[i] = w[4 * i + 1];
+        tq[i] = w[4 * i + 2];
+        double ax = fx[i] * minv[i], ay = fy[i] * minv[i], aw = tq[i] * iinv[i];
+        double sx = ax * (vx[i] + hdt * ax), sy = ay * (vy[i] + hdt * ay), sw = aw * (om[i] + hdt * aw);
+        double gx = sx < 0 ? f_neg : 1.0, gy = sy < 0 ? f_neg : 1.0, gw = sw < 0 ? f_neg : 1.0;
+        ax *= sx > 0 ? f_pos : gx;
+        ay *= sy > 0 ? f_pos : gy;
+        aw *= sw > 0 ? f_pos : gw;
+        double ux = vx[i] + dt * ax, uy = vy[i] + dt * ay, uw = om[i] + dt * aw;
+        vx[i] = ux; vy[i] = uy; om[i] = uw;
+        double v2 = ux * ux + uy * uy;
+        v2 = v2 + uw * uw <= DBL_MAX ? v2 : INFINITY;
+        m = v2 > m ? v2 : m;
+    }
+    c->resultants_in_work = 0;
+    c->s.vmax = sqrt(m);
+    return m <= DBL_MAX;
+}
+#endif
+
 /* Positions: the affine map of the step plus the fluctuation travel; rotations. */
 RVE__KERNEL void rve__positions_body(rve_cell *c, const double A[4], double wa)
 {
@@ -1483,6 +1565,54 @@ RVE__KERNEL void rve__positions_body(rve_cell *c, const double A[4], double wa)
         th[i] += wa + dt * om[i];
     }
 }
+
+#if RVE__QUADS
+/* The positions loop of the AVX2 step, which also writes each disc's record (x, y, vx, vy,
+   om, r at 8 i of work) for the forces that follow: the same operations in the same order
+   as rve__positions_body, four discs at a time, so the forces need not read six arrays
+   again. */
+RVE__KERNEL void rve__positions_records_body(rve_cell *c, const double A[4], double wa)
+{
+    const int n = c->s.n;
+    const double dt = c->s.dt, A0 = A[0], A1 = A[1], A2 = A[2], A3 = A[3];
+    double *RVE__RESTRICT x = c->x, *RVE__RESTRICT y = c->y, *RVE__RESTRICT th = c->th;
+    const double *RVE__RESTRICT vx = c->vx, *RVE__RESTRICT vy = c->vy, *RVE__RESTRICT om = c->om;
+    const double *RVE__RESTRICT r = c->r;
+    double *RVE__RESTRICT rec = c->work;
+    const rve__quad zero = { 0, 0, 0, 0 };
+    int i = 0;
+    for (; i + 4 <= n; i += 4) {
+        const rve__quad xi = *(const rve__quad *)(x + i), yi = *(const rve__quad *)(y + i);
+        const rve__quad ui = *(const rve__quad *)(vx + i), vi = *(const rve__quad *)(vy + i);
+        const rve__quad wi = *(const rve__quad *)(om + i), ri = *(const rve__quad *)(r + i);
+        const rve__quad xn = xi + A0 * xi + A1 * yi + dt * ui, yn = yi + A2 * xi + A3 * yi + dt * vi;
+        *(rve__quad *)(x + i) = xn;
+        *(rve__quad *)(y + i) = yn;
+        *(rve__quad *)(th + i) += wa + dt * wi;
+        rve__quad p0, p1, p2, p3, q0, q1, q2, q3;
+        RVE__TRANSPOSE(xn, yn, ui, vi, p0, p1, p2, p3);
+        RVE__TRANSPOSE(wi, ri, zero, zero, q0, q1, q2, q3);
+        double *o = rec + 8 * (size_t)i;
+        *(rve__quad *)o = p0;
+        *(rve__quad *)(o + 4) = q0;
+        *(rve__quad *)(o + 8) = p1;
+        *(rve__quad *)(o + 12) = q1;
+        *(rve__quad *)(o + 16) = p2;
+        *(rve__quad *)(o + 20) = q2;
+        *(rve__quad *)(o + 24) = p3;
+        *(rve__quad *)(o + 28) = q3;
+    }
+    for (; i < n; i++) {
+        const double xi = x[i], yi = y[i];
+        x[i] = xi + A0 * xi + A1 * yi + dt * vx[i];
+        y[i] = yi + A2 * xi + A3 * yi + dt * vy[i];
+        th[i] += wa + dt * om[i];
+        double *o = rec + 8 * (size_t)i;
+        o[0] = x[i]; o[1] = y[i]; o[2] = vx[i]; o[3] = vy[i]; o[4] = om[i]; o[5] = r[i];
+    }
+    c->records_fresh = 1;
+}
+#endif
 
 /* ---- the contact tangent --------------------------------------------------------------- */
 /* A chunk of pairs on its way through the tangent: branch vector, its squared length
@@ -1635,9 +1765,9 @@ static void rve__forces_base(rve_cell *c, const double A[4], double wa) { rve__f
 static bool rve__velocities_base(rve_cell *c) { return rve__velocities_body(c); }
 static void rve__tangent_base(const rve_cell *c, double DG[16]) { rve__tangent_body(c, DG, RVE__ISA_BASE); }
 #if RVE__DISPATCH
-RVE__AVX2 static void rve__positions_avx2(rve_cell *c, const double A[4], double wa) { rve__positions_body(c, A, wa); }
+RVE__AVX2 static void rve__positions_avx2(rve_cell *c, const double A[4], double wa) { rve__positions_records_body(c, A, wa); }
 RVE__AVX2 static void rve__forces_avx2(rve_cell *c, const double A[4], double wa) { rve__forces_quads_body(c, A, wa, RVE__ISA_AVX2); }
-RVE__AVX2 static bool rve__velocities_avx2(rve_cell *c) { return rve__velocities_body(c); }
+RVE__AVX2 static bool rve__velocities_avx2(rve_cell *c) { return rve__velocities_quads_body(c); }
 RVE__AVX2 static void rve__tangent_avx2(const rve_cell *c, double DG[16]) { rve__tangent_body(c, DG, RVE__ISA_AVX2); }
 RVE__AVX512 static void rve__positions_avx512(rve_cell *c, const double A[4], double wa) { rve__positions_body(c, A, wa); }
 RVE__AVX512 static void rve__forces_avx512(rve_cell *c, const double A[4], double wa) { rve__forces_body(c, A, wa, RVE__ISA_AVX512); }
@@ -1785,6 +1915,7 @@ static rve_status rve__run(rve_cell *c, const rve__drive *dv, int n_steps, rve_e
         memcpy(c->s.H, Hn, sizeof Hn);
         c->s.disp_bound += dt * c->s.vmax;
         if (rve__need_rebuild(c)) {
+            c->records_fresh = 0; /* a rebuild may move and renumber discs */
             rve_status st = rve__rebuild(c, err);
             if (st) return st;
         }
@@ -1835,6 +1966,9 @@ static void rve__refresh(rve_cell *c)
 {
     const double A0[4] = { 0, 0, 0, 0 };
     rve__kernels_for(c).forces(c, A0, 0.0);
+#if RVE__QUADS
+    if (c->resultants_in_work) rve__resultants_out(c);
+#endif
 }
 
 /* Fill a freshly allocated cell t (arrays for n discs) from discs and listed contacts. */

@@ -1372,19 +1372,32 @@ static int test_rve_force_kernel(void)
             if (path == 2 && !(__builtin_cpu_supports("avx512f") && __builtin_cpu_supports("avx512dq") &&
                                __builtin_cpu_supports("avx512vl") && rve__avx512_unfused()))
                 continue;
-            if (path == 1) { rve__forces_avx2(&vec, A, wa); tangent = rve__tangent_avx2; }
-            else if (path == 2) { rve__forces_avx512(&vec, A, wa); tangent = rve__tangent_avx512; }
+            /* each path's velocities follow its forces (AVX2's read the resultants from the work array) */
+            bool vok;
+            if (path == 1) { rve__forces_avx2(&vec, A, wa); vok = rve__velocities_avx2(&vec); tangent = rve__tangent_avx2; }
+            else if (path == 2) { rve__forces_avx512(&vec, A, wa); vok = rve__velocities_avx512(&vec); tangent = rve__tangent_avx512; }
             else
 #else
+            bool vok;
             if (path > 0) continue;
 #endif
+            {
                 rve__forces_base(&vec, A, wa);
+                vok = rve__velocities_base(&vec);
+            }
             paths |= 1 << path;
             rve_cell want = { 0 };
             CHECK(rve_cell_copy(&want, &ref, NULL) == RVE_OK);
             rvet_forces_reference(&want, A, wa);
             int same = rvet_same_forces(&want, &vec);
             if (!same) NOTE("round %d, path %d: vector contact loop differs from the reference", round, path);
+            const bool want_ok = rve__velocities_base(&want);
+            const size_t nd = sizeof(double) * (size_t)want.s.n;
+            if (vok != want_ok || memcmp(&want.s.vmax, &vec.s.vmax, sizeof(double)) || memcmp(want.vx, vec.vx, nd) ||
+                memcmp(want.vy, vec.vy, nd) || memcmp(want.om, vec.om, nd)) {
+                NOTE("round %d, path %d: vector velocities differ from the baseline's", round, path);
+                same = 0;
+            }
             double DGv[16], DGw[16];
             tangent(&vec, DGv);
             rvet_tangent_reference(&want, DGw);
