@@ -1790,7 +1790,20 @@ typedef struct rve__kernels {
     void (*forces)(rve_cell *, const double *, double);
     bool (*velocities)(rve_cell *);
     void (*tangent)(const rve_cell *, double *);
+    int (*band_cholesky)(double *, const double *, int, int, bool, int *);
+    void (*band_solve)(const double *, int, int, double *);
 } rve__kernels;
+
+/* The relaxed tangent's banded Cholesky factorisation and solve, per instruction set
+   (below, with the relaxed tangent). */
+static int rve__band_cholesky_base(double *band, const double *diag, int nd, int hb, bool geometric, int *n_fixed);
+static void rve__band_solve_base(const double *band, int nd, int hb, double *x);
+#if RVE__DISPATCH
+RVE__AVX2 static int rve__band_cholesky_avx2(double *band, const double *diag, int nd, int hb, bool geometric, int *n_fixed);
+RVE__AVX2 static void rve__band_solve_avx2(const double *band, int nd, int hb, double *x);
+RVE__AVX512 static int rve__band_cholesky_avx512(double *band, const double *diag, int nd, int hb, bool geometric, int *n_fixed);
+RVE__AVX512 static void rve__band_solve_avx512(const double *band, int nd, int hb, double *x);
+#endif
 
 /* The widest instruction set the processor runs, within c->simd: RVE_SIMD_BASELINE,
    _AVX2 or _AVX512. */
@@ -1809,15 +1822,18 @@ static int rve__simd_level(const rve_cell *c)
 
 static rve__kernels rve__kernels_for(const rve_cell *c)
 {
-    rve__kernels k = { rve__positions_base, rve__forces_base, rve__velocities_base, rve__tangent_base };
+    rve__kernels k = { rve__positions_base, rve__forces_base, rve__velocities_base, rve__tangent_base,
+                       rve__band_cholesky_base, rve__band_solve_base };
 #if RVE__DISPATCH
     const int level = rve__simd_level(c);
     if (level == RVE_SIMD_AVX512) {
-        rve__kernels w = { rve__positions_avx512, rve__forces_avx512, rve__velocities_avx512, rve__tangent_avx512 };
+        rve__kernels w = { rve__positions_avx512, rve__forces_avx512, rve__velocities_avx512, rve__tangent_avx512,
+                           rve__band_cholesky_avx512, rve__band_solve_avx512 };
         return w;
     }
     if (level == RVE_SIMD_AVX2) {
-        rve__kernels w = { rve__positions_avx2, rve__forces_avx2, rve__velocities_avx2, rve__tangent_avx2 };
+        rve__kernels w = { rve__positions_avx2, rve__forces_avx2, rve__velocities_avx2, rve__tangent_avx2,
+                           rve__band_cholesky_avx2, rve__band_solve_avx2 };
         return w;
     }
 #else
@@ -2910,8 +2926,10 @@ static void rve__relax_assemble(const rve__relax_work *w, int nrc, int nd, int h
    mechanism that the removal of rattlers did not find (discs held by nearly aligned
    contacts, clusters that turn together): its unknown is held at zero (L_jj = 0 marks it,
    its column is cleared) and counted in *n_fixed. Returns the index of a pivot below
-   -1e-9 of its diagonal entry (with geometric) or not finite, else -1. */
-static int rve__band_cholesky(double *band, const double *diag, int nd, int hb, bool geometric, int *n_fixed)
+   -1e-9 of its diagonal entry (with geometric) or not finite, else -1. The column updates
+   are vector loops (each entry its own multiply and subtract, the same bits on every
+   instruction set). */
+RVE__KERNEL int rve__band_cholesky_body(double *band, const double *diag, int nd, int hb, bool geometric, int *n_fixed)
 {
     const size_t ld = (size_t)hb + 1;
     *n_fixed = 0;
@@ -2932,7 +2950,9 @@ static int rve__band_cholesky(double *band, const double *diag, int nd, int hb, 
             const double lq = cj[q];
             if (lq == 0) continue;
             double *RVE__RESTRICT cq = band + ld * (size_t)(j + q) - q;
-            for (int i = q; i <= m; i++) cq[i] -= cj[i] * lq;
+            const double *RVE__RESTRICT cjr = cj; /* column j, which column j + q does not overlap */
+            RVE__SIMD()
+            for (int i = q; i <= m; i++) cq[i] -= cjr[i] * lq;
         }
     }
     return -1;
@@ -2940,7 +2960,7 @@ static int rve__band_cholesky(double *band, const double *diag, int nd, int hb, 
 
 /* Solve L L^T X = B in place (B in x) for the four right-hand sides of x (row-major
    nd x 4); a held unknown (L_jj = 0) gets 0. */
-static void rve__band_solve(const double *band, int nd, int hb, double *x)
+RVE__KERNEL void rve__band_solve_body(const double *band, int nd, int hb, double *x)
 {
     const size_t ld = (size_t)hb + 1;
     for (int j = 0; j < nd; j++) {
@@ -2949,9 +2969,14 @@ static void rve__band_solve(const double *band, int nd, int hb, double *x)
         if (cj[0] == 0) { xj[0] = xj[1] = xj[2] = xj[3] = 0; continue; }
         for (int e = 0; e < 4; e++) xj[e] /= cj[0];
         const int m = hb < nd - 1 - j ? hb : nd - 1 - j;
+        const double u0 = xj[0], u1 = xj[1], u2 = xj[2], u3 = xj[3]; /* held apart from the rows below */
         for (int i = 1; i <= m; i++) {
-            double *xi = xj + 4 * (size_t)i;
-            for (int e = 0; e < 4; e++) xi[e] -= cj[i] * xj[e];
+            double *RVE__RESTRICT xi = xj + 4 * (size_t)i;
+            const double l = cj[i];
+            xi[0] -= l * u0;
+            xi[1] -= l * u1;
+            xi[2] -= l * u2;
+            xi[3] -= l * u3;
         }
     }
     for (int j = nd - 1; j >= 0; j--) {
@@ -2966,6 +2991,27 @@ static void rve__band_solve(const double *band, int nd, int hb, double *x)
         for (int e = 0; e < 4; e++) xj[e] = s[e] / cj[0];
     }
 }
+
+static int rve__band_cholesky_base(double *band, const double *diag, int nd, int hb, bool geometric, int *n_fixed)
+{
+    return rve__band_cholesky_body(band, diag, nd, hb, geometric, n_fixed);
+}
+static void rve__band_solve_base(const double *band, int nd, int hb, double *x) { rve__band_solve_body(band, nd, hb, x); }
+#if RVE__DISPATCH
+RVE__AVX2 static int rve__band_cholesky_avx2(double *band, const double *diag, int nd, int hb, bool geometric, int *n_fixed)
+{
+    return rve__band_cholesky_body(band, diag, nd, hb, geometric, n_fixed);
+}
+RVE__AVX2 static void rve__band_solve_avx2(const double *band, int nd, int hb, double *x) { rve__band_solve_body(band, nd, hb, x); }
+RVE__AVX512 static int rve__band_cholesky_avx512(double *band, const double *diag, int nd, int hb, bool geometric, int *n_fixed)
+{
+    return rve__band_cholesky_body(band, diag, nd, hb, geometric, n_fixed);
+}
+RVE__AVX512 static void rve__band_solve_avx512(const double *band, int nd, int hb, double *x)
+{
+    rve__band_solve_body(band, nd, hb, x);
+}
+#endif
 
 /* Breadth-first search of the kept discs' contact graph from disc s, marking the discs
    it reaches with tag (a disc counts as reached when its mark equals tag); neighbours in
@@ -3244,7 +3290,7 @@ RVE_API rve_status rve_cell_tangent_relaxed_modes(const rve_cell *cell, double D
         geometric = pass == 0;
         rve__relax_assemble(&w, nrc, nd, hb, geometric, band);
         for (int j = 0; j < nd; j++) w.diag[j] = band[((size_t)hb + 1) * (size_t)j];
-        bad = rve__band_cholesky(band, w.diag, nd, hb, geometric, &n_fixed);
+        bad = rve__kernels_for(cell).band_cholesky(band, w.diag, nd, hb, geometric, &n_fixed);
         if (bad < 0) break;
     }
     if (bad >= 0) {
@@ -3259,7 +3305,7 @@ RVE_API rve_status rve_cell_tangent_relaxed_modes(const rve_cell *cell, double D
     }
     double DG[16];
     rve__kernels_for(cell).tangent(cell, DG);
-    if (nd > 0) rve__band_solve(band, nd, hb, w.rhs);
+    if (nd > 0) rve__kernels_for(cell).band_solve(band, nd, hb, w.rhs);
     rve__relax_stress(cell, &w, nrc, nd > 0 ? w.rhs : NULL, DG);
     rve__tangent_finish(cell, DG, D);
     if (modes) {

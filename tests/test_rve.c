@@ -1616,8 +1616,8 @@ static int test_rve_tangent_relaxed(void)
         rve__relax_assemble(&rw, nrc, nd, hb, true, band);
         for (int j = 0; j < nd; j++) rw.diag[j] = band[((size_t)hb + 1) * (size_t)j];
         int n_fixed = -1;
-        CHECK(rve__band_cholesky(band, rw.diag, nd, hb, true, &n_fixed) < 0 && n_fixed == 0);
-        rve__band_solve(band, nd, hb, rw.rhs);
+        CHECK(rve__band_cholesky_base(band, rw.diag, nd, hb, true, &n_fixed) < 0 && n_fixed == 0);
+        rve__band_solve_base(band, nd, hb, rw.rhs);
         const double eps = 1e-7;
         for (int ed = 0; ed < 4; ed++) {
             double res[2];
@@ -1761,6 +1761,16 @@ static int test_rve_predicted_fluctuation(void)
     m = malloc(sizeof(double) * 12 * (size_t)n);
     CHECK(m != NULL);
     CHECK(rve_cell_tangent_relaxed_modes(&c, Dm, NULL, m, &e) == RVE_OK);
+    {
+        /* the band's factorisation and solve with the baseline instructions: the same bytes */
+        double Db[16], *mb = malloc(sizeof(double) * 12 * (size_t)n);
+        CHECK(mb != NULL);
+        CHECK(rve_cell_copy(&a, &c, NULL) == RVE_OK);
+        a.simd = RVE_SIMD_BASELINE;
+        CHECK(rve_cell_tangent_relaxed_modes(&a, Db, NULL, mb, &e) == RVE_OK);
+        CHECK(memcmp(Db, Dm, sizeof Db) == 0 && memcmp(mb, m, sizeof(double) * 12 * (size_t)n) == 0);
+        free(mb);
+    }
     /* the settled cell's own fluctuation under G = dH (F = I at the reference state):
        x_after - (I + G) x_before, the mean (a rigid drift) taken off */
     const double dH[4] = { -2e-5, 5e-6, 5e-6, 1e-5 };
