@@ -1432,10 +1432,27 @@ RVE__KERNEL void rve__forces_quads_body(rve_cell *c, const double A[4], double w
    constants picked by comparison (1 - al * (+-1 or 0) gives the same bits), so that the
    discs of a chunk go through one vector loop; the largest speed is taken after it
    (a max is exact in any order). Returns false when a speed is not finite. */
+RVE__KERNEL double rve__disc_velocity(double fx, double fy, double tq, double minv, double iinv, double dt, double f_pos,
+                                      double f_neg, double *RVE__RESTRICT vx, double *RVE__RESTRICT vy,
+                                      double *RVE__RESTRICT om)
+{
+    const double hdt = 0.5 * dt;
+    double ax = fx * minv, ay = fy * minv, aw = tq * iinv;
+    double sx = ax * (*vx + hdt * ax), sy = ay * (*vy + hdt * ay), sw = aw * (*om + hdt * aw);
+    double gx = sx < 0 ? f_neg : 1.0, gy = sy < 0 ? f_neg : 1.0, gw = sw < 0 ? f_neg : 1.0;
+    ax *= sx > 0 ? f_pos : gx;
+    ay *= sy > 0 ? f_pos : gy;
+    aw *= sw > 0 ? f_pos : gw;
+    double ux = *vx + dt * ax, uy = *vy + dt * ay, uw = *om + dt * aw;
+    *vx = ux; *vy = uy; *om = uw;
+    double v2 = ux * ux + uy * uy;
+    return v2 + uw * uw <= DBL_MAX ? v2 : INFINITY; /* v^2, or +inf when v^2 + omega^2 is not finite */
+}
+
 RVE__KERNEL bool rve__velocities_body(rve_cell *c)
 {
     const int n = c->s.n;
-    const double dt = c->s.dt, al = c->s.params.damping, hdt = 0.5 * dt;
+    const double dt = c->s.dt, al = c->s.params.damping;
     const double f_pos = 1.0 - al, f_neg = 1.0 + al;
     double *RVE__RESTRICT vx = c->vx, *RVE__RESTRICT vy = c->vy, *RVE__RESTRICT om = c->om;
     const double *RVE__RESTRICT fx = c->fx, *RVE__RESTRICT fy = c->fy, *RVE__RESTRICT tq = c->tq;
@@ -1447,16 +1464,7 @@ RVE__KERNEL bool rve__velocities_body(rve_cell *c)
         RVE__SIMD()
         for (int u = 0; u < len; u++) {
             const int i = i0 + u;
-            double ax = fx[i] * minv[i], ay = fy[i] * minv[i], aw = tq[i] * iinv[i];
-            double sx = ax * (vx[i] + hdt * ax), sy = ay * (vy[i] + hdt * ay), sw = aw * (om[i] + hdt * aw);
-            double gx = sx < 0 ? f_neg : 1.0, gy = sy < 0 ? f_neg : 1.0, gw = sw < 0 ? f_neg : 1.0;
-            ax *= sx > 0 ? f_pos : gx;
-            ay *= sy > 0 ? f_pos : gy;
-            aw *= sw > 0 ? f_pos : gw;
-            double ux = vx[i] + dt * ax, uy = vy[i] + dt * ay, uw = om[i] + dt * aw;
-            vx[i] = ux; vy[i] = uy; om[i] = uw;
-            double v2 = ux * ux + uy * uy;
-            v2s[u] = v2 + uw * uw <= DBL_MAX ? v2 : INFINITY;
+            v2s[u] = rve__disc_velocity(fx[i], fy[i], tq[i], minv[i], iinv[i], dt, f_pos, f_neg, vx + i, vy + i, om + i);
         }
         int u = 0;
         for (; u + 1 < len; u += 2) {
@@ -1532,16 +1540,7 @@ RVE__KERNEL bool rve__velocities_quads_body(rve_cell *c)
         fx[i] = w[4 * i];
         fy[i] = w[4 * i + 1];
         tq[i] = w[4 * i + 2];
-        double ax = fx[i] * minv[i], ay = fy[i] * minv[i], aw = tq[i] * iinv[i];
-        double sx = ax * (vx[i] + hdt * ax), sy = ay * (vy[i] + hdt * ay), sw = aw * (om[i] + hdt * aw);
-        double gx = sx < 0 ? f_neg : 1.0, gy = sy < 0 ? f_neg : 1.0, gw = sw < 0 ? f_neg : 1.0;
-        ax *= sx > 0 ? f_pos : gx;
-        ay *= sy > 0 ? f_pos : gy;
-        aw *= sw > 0 ? f_pos : gw;
-        double ux = vx[i] + dt * ax, uy = vy[i] + dt * ay, uw = om[i] + dt * aw;
-        vx[i] = ux; vy[i] = uy; om[i] = uw;
-        double v2 = ux * ux + uy * uy;
-        v2 = v2 + uw * uw <= DBL_MAX ? v2 : INFINITY;
+        const double v2 = rve__disc_velocity(fx[i], fy[i], tq[i], minv[i], iinv[i], dt, f_pos, f_neg, vx + i, vy + i, om + i);
         m = v2 > m ? v2 : m;
     }
     c->resultants_in_work = 0;
