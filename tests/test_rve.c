@@ -1422,8 +1422,17 @@ static int test_rve_force_kernel(void)
     CHECK(rve_cell_copy(&vec, &c, NULL) == RVE_OK);
     vec.simd = RVE_SIMD_BASELINE;
     const double dH[4] = { 1e-4, 5e-5, -5e-5, -3e-4 };
+    /* a rigid drift of every disc (neutral in a periodic cell) by two radii over the run:
+       rebuilds that wrap discs back into the cell between a step's positions and its forces */
+    for (int i = 0; i < ref.s.n; i++) {
+        ref.vx[i] = vec.vx[i] = 2 * ref.r[0] / (3000 * ref.s.dt);
+        ref.vy[i] = vec.vy[i] = 0.7 * ref.r[0] / (3000 * ref.s.dt);
+    }
+    const int rebuilds = ref.s.n_rebuilds;
     CHECK(rve_cell_deform(&ref, dH, 3000, NULL) == RVE_OK);
     CHECK(rve_cell_deform(&vec, dH, 3000, NULL) == RVE_OK);
+    NOTE("whole run: %d neighbour-list rebuilds", ref.s.n_rebuilds - rebuilds);
+    CHECK(ref.s.n_rebuilds > rebuilds);
     CHECK(rvet_same(&ref, &vec));
     rve_cell_free(&c);
     rve_cell_free(&ref);
