@@ -1426,12 +1426,8 @@ RVE__KERNEL void rve__forces_quads_body(rve_cell *c, const double A[4], double w
 }
 #endif
 
-/* Leapfrog update of the fluctuation velocities with local (non-viscous) damping:
-   each force component is reduced by damping * |f| when it drives the motion and
-   increased when it opposes it. The factor 1 - damping sign(s) is one of three
-   constants picked by comparison (1 - al * (+-1 or 0) gives the same bits), so that the
-   discs of a chunk go through one vector loop; the largest speed is taken after it
-   (a max is exact in any order). Returns false when a speed is not finite. */
+/* One disc's leapfrog update with local damping (see below); returns its v^2, or +inf when
+   v^2 + omega^2 is not finite. */
 RVE__KERNEL double rve__disc_velocity(double fx, double fy, double tq, double minv, double iinv, double dt, double f_pos,
                                       double f_neg, double *RVE__RESTRICT vx, double *RVE__RESTRICT vy,
                                       double *RVE__RESTRICT om)
@@ -1446,9 +1442,15 @@ RVE__KERNEL double rve__disc_velocity(double fx, double fy, double tq, double mi
     double ux = *vx + dt * ax, uy = *vy + dt * ay, uw = *om + dt * aw;
     *vx = ux; *vy = uy; *om = uw;
     double v2 = ux * ux + uy * uy;
-    return v2 + uw * uw <= DBL_MAX ? v2 : INFINITY; /* v^2, or +inf when v^2 + omega^2 is not finite */
+    return v2 + uw * uw <= DBL_MAX ? v2 : INFINITY;
 }
 
+/* Leapfrog update of the fluctuation velocities with local (non-viscous) damping:
+   each force component is reduced by damping * |f| when it drives the motion and
+   increased when it opposes it. The factor 1 - damping sign(s) is one of three
+   constants picked by comparison (1 - al * (+-1 or 0) gives the same bits), so that the
+   discs of a chunk go through one vector loop; the largest speed is taken after it
+   (a max is exact in any order). Returns false when a speed is not finite. */
 RVE__KERNEL bool rve__velocities_body(rve_cell *c)
 {
     const int n = c->s.n;
