@@ -69,7 +69,7 @@
      the widest the processor has (AVX-512 only when this file is compiled without
      contraction, which is checked at run time); rve_cell.simd caps the choice. AVX2,
      whose four-lane gathers are slow, reads each disc's x, y, vx, vy, om, r from one
-     cache line of the cell's work array (written at the start of the step) and adds a
+     cache line of the cell's work array (written by the step's positions loop) and adds a
      pair's force, torques and stress terms as quads: the same operations in the same
      order, so the same bits.
      Blow-up: a non-finite stress or velocity, an overlap above overlap_limit (r1 + r2),
@@ -618,6 +618,8 @@ typedef int rve__int4 __attribute__((vector_size(16), aligned(4), may_alias)); /
         o2 = RVE__SHUFFLE(t0_, t2_, 2, 3, 6, 7);                                                       \
         o3 = RVE__SHUFFLE(t1_, t3_, 2, 3, 6, 7);                                                       \
     } while (0)
+/* lanes of a where mask is set, of b elsewhere (bitwise: a select without arithmetic) */
+#define RVE__PICK(mask, a, b) ((rve__quad)(((rve__quad_mask)(a) & (mask)) | ((rve__quad_mask)(b) & ~(mask))))
 #define RVE__QUADS 1
 #else
 #define RVE__QUADS 0
@@ -1338,11 +1340,20 @@ RVE__KERNEL void rve__forces_body(rve_cell *c, const double A[4], double wa, int
 }
 
 #if RVE__QUADS
+/* Disc i's record in the work array: x, y, vx, vy, om, r at 8 i. */
+RVE__KERNEL void rve__write_record(rve_cell *c, int i)
+{
+    double *o = c->work + 8 * (size_t)i;
+    o[0] = c->x[i]; o[1] = c->y[i]; o[2] = c->vx[i]; o[3] = c->vy[i]; o[4] = c->om[i]; o[5] = c->r[i];
+}
+
 /* rve__forces_body with quads, for AVX2, whose four-lane gathers are slow: the discs
    gathered from their records in the work array (x, y, vx, vy, om, r at 8 i, one cache
-   line a disc, written at the start of the step), and a pair's force and torques added
-   as one quad (fx, fy, torque, -) into disc j's entry of the work array and into disc i's
-   sum, its stress terms as one quad, the quads built four pairs at a time by transposes.
+   line a disc, written by the positions loop just before, or here after a rebuild or
+   when called alone), and a pair's force and torques added as one quad (fx, fy, torque,
+   -) into disc j's entry of the work array and into disc i's sum (the velocities that
+   follow copy them out), its stress terms as one quad, the quads built four pairs at a
+   time by transposes.
    Lane by lane the same operations in the same order: the same bits. */
 RVE__KERNEL void rve__forces_quads_body(rve_cell *c, const double A[4], double wa, int isa)
 {
@@ -1356,10 +1367,7 @@ RVE__KERNEL void rve__forces_quads_body(rve_cell *c, const double A[4], double w
     for (int e = 0; e < 9; e++) offq[e] = (rve__quad){ off[e], off[9 + e], -0.0, -0.0 };
     double *RVE__RESTRICT rec = c->work;
     if (!c->records_fresh)
-        for (int i = 0; i < n; i++) {
-            double *o = rec + 8 * (size_t)i;
-            o[0] = c->x[i]; o[1] = c->y[i]; o[2] = c->vx[i]; o[3] = c->vy[i]; o[4] = c->om[i]; o[5] = c->r[i];
-        }
+        for (int i = 0; i < n; i++) rve__write_record(c, i);
     c->records_fresh = 0;
     double *RVE__RESTRICT w = c->work + 8 * (size_t)n; /* disc i's resultants at 4 i; the fourth lane is scratch */
     memset(w, 0, sizeof(double) * 4 * (size_t)n);
@@ -1402,8 +1410,7 @@ RVE__KERNEL void rve__forces_quads_body(rve_cell *c, const double A[4], double w
             RVE__ADD_PAIR(u + 3, f3, s3);
             /* the largest overlap (a max, exact in any order) and the states, four at a time */
             const rve__quad ov = *(const rve__quad *)(b.ov + u);
-            const rve__quad_mask above = ov > ovmax4;
-            ovmax4 = (rve__quad)(((rve__quad_mask)ov & above) | ((rve__quad_mask)ovmax4 & ~above));
+            ovmax4 = RVE__PICK(ov > ovmax4, ov, ovmax4);
             const rve__int4 st = __builtin_convertvector(*(const rve__quad *)(b.state + u), rve__int4);
             const rve__int4 was = *(const rve__int4 *)(pst + u), lost = (was == 2) & (st != 2);
             broken -= lost[0] + lost[1] + lost[2] + lost[3]; /* a bond leaves state 2 only by breaking */
@@ -1511,7 +1518,6 @@ RVE__KERNEL bool rve__velocities_quads_body(rve_cell *c)
     const rve__quad pos = { f_pos, f_pos, f_pos, f_pos }, neg = { f_neg, f_neg, f_neg, f_neg };
     const rve__quad big = { DBL_MAX, DBL_MAX, DBL_MAX, DBL_MAX };
     rve__quad m4 = { 0, 0, 0, 0 };
-#define RVE__PICK(mask, a, b) ((rve__quad)(((rve__quad_mask)(a) & (mask)) | ((rve__quad_mask)(b) & ~(mask))))
     int i = 0;
     for (; i + 4 <= n; i += 4) {
         rve__quad gx, gy, gw, unused;
@@ -1535,7 +1541,6 @@ RVE__KERNEL bool rve__velocities_quads_body(rve_cell *c)
         const rve__quad q2 = ux * ux + uy * uy, v2s = RVE__PICK(q2 + uw * uw <= big, q2, inf);
         m4 = RVE__PICK(v2s > m4, v2s, m4);
     }
-#undef RVE__PICK
     double m = 0;
     for (int k = 0; k < 4; k++) m = m4[k] > m ? m4[k] : m;
     for (; i < n; i++) {
@@ -1608,8 +1613,7 @@ RVE__KERNEL void rve__positions_records_body(rve_cell *c, const double A[4], dou
         x[i] = xi + A0 * xi + A1 * yi + dt * vx[i];
         y[i] = yi + A2 * xi + A3 * yi + dt * vy[i];
         th[i] += wa + dt * om[i];
-        double *o = rec + 8 * (size_t)i;
-        o[0] = x[i]; o[1] = y[i]; o[2] = vx[i]; o[3] = vy[i]; o[4] = om[i]; o[5] = r[i];
+        rve__write_record(c, i);
     }
     c->records_fresh = 1;
 }

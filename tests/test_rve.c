@@ -1366,19 +1366,17 @@ static int test_rve_force_kernel(void)
         for (int path = 0; path < 3; path++) {
             CHECK(rve_cell_copy(&vec, &ref, NULL) == RVE_OK);
             void (*tangent)(const rve_cell *, double *) = rve__tangent_base;
+            bool vok; /* each path's velocities follow its forces (AVX2's read the resultants from the work array) */
 #if RVE__DISPATCH
             if (path == 1 && !__builtin_cpu_supports("avx2")) continue;
             /* AVX-512 only where the step would use it: compiled without contraction */
             if (path == 2 && !(__builtin_cpu_supports("avx512f") && __builtin_cpu_supports("avx512dq") &&
                                __builtin_cpu_supports("avx512vl") && rve__avx512_unfused()))
                 continue;
-            /* each path's velocities follow its forces (AVX2's read the resultants from the work array) */
-            bool vok;
             if (path == 1) { rve__forces_avx2(&vec, A, wa); vok = rve__velocities_avx2(&vec); tangent = rve__tangent_avx2; }
             else if (path == 2) { rve__forces_avx512(&vec, A, wa); vok = rve__velocities_avx512(&vec); tangent = rve__tangent_avx512; }
             else
 #else
-            bool vok;
             if (path > 0) continue;
 #endif
             {
