@@ -1671,14 +1671,8 @@ RVE__KERNEL void rve__tangent_body(const rve_cell *c, double DG[16], int isa)
     const double *h = c->s.h, V = fabs(rve__det2(h)) * c->s.params.thickness;
     const rve_pair_list *q = &c->pair;
     const int np = c->s.n_pairs;
-    /* offset of j's image, x at 3 kx + ky + 4, y 9 further, as h (kx, ky) also for (0, 0) */
-    double off[18];
-    for (int a = -1; a <= 1; a++)
-        for (int b = -1; b <= 1; b++) {
-            off[3 * a + b + 4] = h[0] * a + h[1] * b;
-            off[9 + 3 * a + b + 4] = h[2] * a + h[3] * b;
-        }
-    const double *RVE__RESTRICT ox = off;
+    /* j's image is offset by h (kx, ky), computed per pair: cheaper than a table's gather */
+    const double h0 = h[0], h1 = h[1], h2 = h[2], h3 = h[3];
     /* the 16 sums, entries 4g..4g+3 in acc[g]: four vectors of four in registers where
        the compiler has vector types (lane by lane, the same subtractions; sixteen scalars
        would be packed into vectors by the compiler anyway, but kept in memory) */
@@ -1700,9 +1694,10 @@ RVE__KERNEL void rve__tangent_body(const rve_cell *c, double DG[16], int isa)
         const double *RVE__RESTRICT pfn = q->fn + k0, *RVE__RESTRICT pfs = q->fs + k0;
         RVE__SIMD()
         for (int u = 0; u < len; u++) {
-            const int i = pi[u], j = pj[u], e = 3 * pkx[u] + pky[u] + 4;
+            const int i = pi[u], j = pj[u], kx = pkx[u], ky = pky[u];
             const double st = pst[u];
-            const double l0 = x[j] + ox[e] - x[i], l1 = y[j] + ox[9 + e] - y[i], d2 = l0 * l0 + l1 * l1;
+            const double ofx = h0 * kx + h1 * ky, ofy = h2 * kx + h3 * ky;
+            const double l0 = x[j] + ofx - x[i], l1 = y[j] + ofy - y[i], d2 = l0 * l0 + l1 * l1;
             const bool contact = (st != 0) & (d2 > 0); /* d > 0 */
             b.l0[u] = contact ? l0 : 0.0;
             b.l1[u] = contact ? l1 : 0.0;
