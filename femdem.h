@@ -473,6 +473,9 @@ typedef struct femdem_record {
     int unsettled;
     int path_substeps;        /* the step's sub-steps on the path (0: none needed) */
     double path_back;         /* how far the platen went back on it, as axial strain */
+    double path_travel;       /* how far the platen moved on it, back and forth, as axial
+                                 strain (a step's own increment when it never turned) */
+    int path_turns;           /* how often the platen turned on it */
     double dip_active;        /* deg, orientation of the band active in this step (top 10 %
                                  of the eps_q increment), from horizontal, signed */
     double dip_total;         /* deg, the same for the accumulated eps_q */
@@ -2094,6 +2097,8 @@ static void femdem__record(femdem_sim *sim, int step)
     r->unsettled = m->last.unsettled;
     r->path_substeps = step > 0 ? m->last.path_substeps : 0;
     r->path_back = step > 0 ? m->last.path_retreat / H : 0;
+    r->path_travel = step > 0 ? m->last.path_travel / H : 0;
+    r->path_turns = step > 0 ? m->last.path_turns : 0;
     r->wall_s = sim->wall_used + (femdem__now() - sim->wall_start);
 }
 
@@ -2308,7 +2313,8 @@ static void femdem__progress(femdem_sim *sim)
         snprintf(note, sizeof note, " NOT CONVERGED (force res %.1e, %d points settling)", r->res_force, r->unsettled);
     else if (!r->converged) snprintf(note, sizeof note, " NOT CONVERGED (force res %.1e)", r->res_force);
     else if (r->path_substeps)
-        snprintf(note, sizeof note, " (path: %d sub-steps, back %.3f %%)", r->path_substeps, 100 * r->path_back);
+        snprintf(note, sizeof note, " (path: %d sub-steps, back %.3f %%, travel %.3f %%, %d turns)", r->path_substeps,
+                 100 * r->path_back, 100 * r->path_travel, r->path_turns);
     else if (r->cuts) snprintf(note, sizeof note, " (%d cuts)", r->cuts);
     femdem__say(sim, "step %d/%d  eps1 %.3f %%  sigma1' %.2f MPa  p %.3f MPa  N_g %.2e  %s  iters %d%s  ETA %.0f s",
                 sim->step, sim->n_steps, 100 * r->eps1, r->sigma1_eff / 1e6, r->p_mean / 1e6, r->N_g, stage,
@@ -2359,7 +2365,7 @@ FEMDEM_API femdem_status femdem_sim_run(femdem_sim *sim, femdem_error *err)
 /* ---- save and resume ---- */
 
 #define FEMDEM__MAGIC 0x4b434446u /* "FDCK" */
-#define FEMDEM__CKPT_VERSION 7u
+#define FEMDEM__CKPT_VERSION 8u
 #define FEMDEM__FNV_START 1469598103934665603ull
 
 static uint64_t femdem__fnv(uint64_t h, const void *data, size_t n)
@@ -2973,14 +2979,15 @@ FEMDEM_API femdem_status femdem_sim_write_global(const femdem_sim *sim, femdem_e
     f = fopen(tmp, "w");
     if (!f) return femdem__fail(err, FEMDEM_ERR_IO, "cannot write '%s'", tmp);
     fprintf(f, "step,eps1,res_force,res_flow,cuts,dem_s,assembly_s,solve_s,band_dip_active,band_dip_total,"
-               "dem_steps,settle_steps,dem_answers,reused,relaxed_tangents,unsettled,path_substeps,path_back\n");
+               "dem_steps,settle_steps,dem_answers,reused,relaxed_tangents,unsettled,path_substeps,path_back,path_travel,"
+               "path_turns\n");
     for (int k = 1; k <= sim->step; k++) {
         const femdem_record *r = &sim->records[k], *q = &sim->records[k - 1];
-        fprintf(f, "%d,%.8g,%.3g,%.3g,%d,%.4f,%.4f,%.4f,%.1f,%.1f,%lld,%lld,%lld,%lld,%lld,%d,%d,%.4g\n", r->step, r->eps1,
+        fprintf(f, "%d,%.8g,%.3g,%.3g,%d,%.4f,%.4f,%.4f,%.1f,%.1f,%lld,%lld,%lld,%lld,%lld,%d,%d,%.4g,%.4g,%d\n", r->step, r->eps1,
                 r->res_force, r->res_flow, r->cuts, r->time_dem, r->time_assembly, r->time_solve, r->dip_active,
                 r->dip_total, r->dem_steps - q->dem_steps, r->settle_steps - q->settle_steps,
                 r->dem_answers - q->dem_answers, r->reused - q->reused, r->relaxed_tangents - q->relaxed_tangents,
-                r->unsettled, r->path_substeps, r->path_back);
+                r->unsettled, r->path_substeps, r->path_back, r->path_travel, r->path_turns);
     }
     if (fclose(f) || rename(tmp, path)) return femdem__fail(err, FEMDEM_ERR_IO, "error writing '%s'", path);
     return FEMDEM_OK;

@@ -86,7 +86,10 @@
      other ties' forces are held at the step's end values along the path. A path that has
      not landed after params.path_max_substeps sub-steps is left where it is and the
      step ends as without path following (cuts, accept_unconverged). step_info reports
-     path_substeps and path_retreat, the furthest the tie went back.
+     path_substeps, path_retreat (the furthest the tie went back), path_travel (how far
+     the tie moved along the path, back and forth, landing included) and path_turns (how
+     often it turned): a step whose path travels many of its own increments is a
+     saw-tooth of snaps, each of which costs iterations.
 
    ERRORS
      Every call that can fail returns a upfem_status (UPFEM_OK = 0) and fills the optional
@@ -283,6 +286,9 @@ typedef struct upfem_step_info {
     int unsettled;          /* points not at rest at the last iteration (material.unsettled) */
     int path_substeps;      /* path sub-steps committed (PATH FOLLOWING) */
     double path_retreat;    /* furthest the path tie went back behind its furthest value (m) */
+    double path_travel;     /* the tie's travel along the path, back and forth, its landing
+                               included (m; 0 without the path) */
+    int path_turns;         /* times the tie turned on the path (0 without the path) */
     double time_material, time_assembly, time_solve; /* wall seconds */
 } upfem_step_info;
 
@@ -2586,6 +2592,16 @@ static upfem_status upfem__arc_substep(upfem_model *m, int tie_id, double *arc, 
 /* Follow the path from the committed state until the prescribed tie par.path_tie lands on
    its target, committing each sub-step. UPFEM_ERR_NOT_CONVERGED: given up, the model at
    the last committed sub-step and the tie prescribed again. */
+/* The path's tie moved by delta: its travel, and a turn where it moved against its last
+   heading (+1 or -1; 0 before it first moved). */
+static void upfem__path_travel(upfem_step_info *info, int *heading, double delta)
+{
+    const int to = delta > 0 ? 1 : delta < 0 ? -1 : 0;
+    info->path_travel += fabs(delta);
+    if (to && *heading && to != *heading) info->path_turns++;
+    if (to) *heading = to;
+}
+
 static upfem_status upfem__path(upfem_model *m, double dt, double *dt_used, upfem_step_info *info, upfem_error *err)
 {
     const upfem_params *par = &m->par;
@@ -2605,7 +2621,7 @@ static upfem_status upfem__path(upfem_model *m, double dt, double *dt_used, upfe
     if (st) return st;
     double arc = -par->path_arc, furthest = d, advance = 0, span = fabs(target - d), t_left = dt;
     *dt_used = 0;
-    int fails = 0, n = 0, landed_from = -1;
+    int fails = 0, n = 0, landed_from = -1, heading = 0;
     upfem_error sub;
     while (n < par->path_max_substeps) {
         if (n > 0 && landed_from < n && advance > 0 && dir * (target - d) <= 1.5 * advance) {
@@ -2620,6 +2636,7 @@ static upfem_status upfem__path(upfem_model *m, double dt, double *dt_used, upfe
             st = upfem__substep(m, 1.0, t_left, 0, upfem__path_try_iterations(par), 0, info, &sub);
             if (!st) st = upfem__commit(m, 1.0, &sub);
             if (!st) {
+                upfem__path_travel(info, &heading, upfem__dof_value(m->u, tie->members[0]) - d);
                 m->time += t_left;
                 *dt_used += t_left;
                 info->substeps++;
@@ -2659,6 +2676,7 @@ static upfem_status upfem__path(upfem_model *m, double dt, double *dt_used, upfe
             t_left -= dt_sub;
             *dt_used += dt_sub;
             double d_new = upfem__dof_value(m->u, tie->members[0]);
+            upfem__path_travel(info, &heading, d_new - d);
             advance = dir * (d_new - d);
             d = d_new;
             if (dir * (d - furthest) > 0) furthest = d;

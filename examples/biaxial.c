@@ -116,7 +116,7 @@ int main(int argc, char **argv)
     double peak = pk->sigma1_eff, at = pk->eps1;
     const femdem_record *last = &sim.records[sim.step];
     int n_unconverged = 0, n_path = 0, n_sub = 0, its = 0;
-    double back = 0;
+    double back = 0, travel = 0, path_strain = 0;
     for (int k = 1; k <= sim.step; k++) {
         const femdem_record *r = &sim.records[k];
         n_unconverged += !r->converged;
@@ -124,6 +124,8 @@ int main(int argc, char **argv)
         n_sub += r->path_substeps;
         its += r->newton_iters;
         if (r->path_back > back) back = r->path_back;
+        travel += r->path_travel;
+        if (r->path_substeps) path_strain += r->eps1 - sim.records[k - 1].eps1;
     }
     char tol[96];
     if (sc->condition == FEMDEM_DRY) snprintf(tol, sizeof tol, "force %g", sc->tol_force);
@@ -132,6 +134,9 @@ int main(int argc, char **argv)
            n_unconverged ? "; the others are marked converged = 0 in global.csv" : "");
     printf("biaxial: %.2f Newton iterations per step; %d steps followed the path through a snap-back (%d sub-steps, the "
            "platen back by up to %.3f %%)\n", sim.step > 0 ? (double)its / sim.step : 0.0, n_path, n_sub, 100 * back);
+    if (n_path > 0)
+        printf("biaxial: on the path the platen travelled %.1f times those steps' own increments, back and forth\n",
+               path_strain > 0 ? travel / path_strain : 0.0);
     printf("biaxial: peak sigma1' = %.2f MPa at eps1 = %.3f %%; final sigma1' = %.2f MPa, mean p = %.3f MPa\n", peak / 1e6,
            100 * at, last->sigma1_eff / 1e6, last->p_mean / 1e6);
     char since[64] = "";

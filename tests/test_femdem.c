@@ -1021,12 +1021,23 @@ static int test_femdem_post_peak_converges(void)
     CHECK(femdem_sim_init(&sim, &sc, &err) == FEMDEM_OK);
     if (femdem_sim_run(&sim, &err)) { printf("    %s\n", err.message); return 1; }
     int converged = 0, its = 0, on_path = 0, peak = femdem_sim_peak_step(&sim);
-    double back = 0;
+    double back = 0, travel = 0, incr = sim.records[1].eps1 - sim.records[0].eps1;
+    int turns = 0;
     for (int k = 1; k <= sim.n_steps; k++) {
-        converged += sim.records[k].converged;
-        its += sim.records[k].newton_iters;
-        on_path += sim.records[k].path_substeps > 0;
-        back = fmax(back, sim.records[k].path_back);
+        const femdem_record *r = &sim.records[k];
+        converged += r->converged;
+        its += r->newton_iters;
+        on_path += r->path_substeps > 0;
+        back = fmax(back, r->path_back);
+        travel += r->path_travel;
+        turns += r->path_turns;
+        /* on the path the platen travels the step's increment and twice its way back at
+           least, turning to come on again; off it nothing */
+        if (r->path_substeps) {
+            CHECK(r->path_travel >= (incr + 2 * r->path_back) * (1 - 1e-9));
+            CHECK(r->path_back == 0 || r->path_turns >= 1);
+        } else
+            CHECK(r->path_travel == 0 && r->path_turns == 0);
     }
     const femdem_record *rp = &sim.records[peak], *rl = &sim.records[sim.n_steps];
     NOTE("%d of %d load steps converged, %.2f iterations each; peak %.4g MPa at %.3f %%, %.4g MPa at %.2f %%; "
@@ -1034,7 +1045,9 @@ static int test_femdem_post_peak_converges(void)
          converged, sim.n_steps, (double)its / sim.n_steps, rp->sigma1_eff / 1e6, 100 * rp->eps1, rl->sigma1_eff / 1e6,
          100 * rl->eps1, sim.cells.n_answers, sim.cells.total_dem_steps, sim.cells.n_settle_steps, sim.cells.n_reused,
          sim.cells.n_relaxed);
-    NOTE("%d load steps followed the path through a snap-back, the platen back by up to %.4f %%", on_path, 100 * back);
+    NOTE("%d load steps followed the path through a snap-back, the platen back by up to %.4f %%; on the path it "
+         "travelled %.4f %% in all (%.1f increments) and turned %d times",
+         on_path, 100 * back, 100 * travel, travel / incr, turns);
     CHECK(converged == sim.n_steps);
     CHECK(peak > 1 && peak < sim.n_steps);
     CHECK(rl->sigma1_eff < 0.95 * rp->sigma1_eff);

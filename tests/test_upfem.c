@@ -698,11 +698,23 @@ static int path_snap_back(const softening_case *sc, int *iterations, int *cuts)
         CHECK(info[j].converged);
         path_steps += info[j].path_substeps > 0;
         retreat = fmax(retreat, info[j].path_retreat);
+        /* back r behind its furthest and on to the target: at least the step's 1e-4 and 2 r,
+           and a turn to come on again; a path that never turned travelled the step's 1e-4
+           (one that overshoots the target turns back to it without going back behind its
+           furthest); nothing without the path */
+        if (info[j].path_substeps) {
+            CHECK(info[j].path_travel >= (1e-4 + 2 * info[j].path_retreat) * (1 - 1e-9));
+            CHECK(info[j].path_retreat == 0 || info[j].path_turns >= 1);
+            CHECK(info[j].path_turns > 0 || fabs(info[j].path_travel - 1e-4) <= 1e-12);
+        } else
+            CHECK(info[j].path_travel == 0 && info[j].path_turns == 0);
         its += info[j].iterations;
         n_cuts += info[j].cuts;
         if (info[j].path_substeps)
-            NOTE("step %d: %d path sub-steps, %d cuts, %d iterations, back %.4g mm; lands at s = %.6g MPa, kappa %.6g", j,
-                 info[j].path_substeps, info[j].cuts, info[j].iterations, 1e3 * info[j].path_retreat, s[j] / 1e6, k[j]);
+            NOTE("step %d: %d path sub-steps, %d cuts, %d iterations, back %.4g mm, travel %.4g mm, %d turns; lands at s = "
+                 "%.6g MPa, kappa %.6g",
+                 j, info[j].path_substeps, info[j].cuts, info[j].iterations, 1e3 * info[j].path_retreat,
+                 1e3 * info[j].path_travel, info[j].path_turns, s[j] / 1e6, k[j]);
     }
     /* the furthest back the path can go: from the peak to where the residual branch starts */
     double k1 = kappa0 + (E * kappa0 - s_res) / Hs, back = L * kappa0 - ((L - h) * s_res / E + h * k1);
