@@ -473,12 +473,14 @@ typedef struct femdem_record {
     int unsettled;
     int path_substeps;        /* the step's sub-steps on the path (0: none needed) */
     double path_back;         /* how far the platen went back on it, as axial strain */
-    double path_travel;       /* how far the platen moved on it, back and forth, as axial
-                                 strain (a step's own increment when it never turned) */
-    int path_turns;           /* how often the platen turned on it */
     double dip_active;        /* deg, orientation of the band active in this step (top 10 %
                                  of the eps_q increment), from horizontal, signed */
     double dip_total;         /* deg, the same for the accumulated eps_q */
+    /* last, so that a record of checkpoint version 7 is this one's beginning (they are 0
+       in the steps of such a checkpoint) */
+    double path_travel;       /* how far the platen moved on the path, back and forth, as
+                                 axial strain (a step's own increment when it never turned) */
+    int path_turns;           /* how often the platen turned on the path */
 } femdem_record;
 
 /* A running scene. It points into itself: initialise it in place, never copy it. */
@@ -538,8 +540,9 @@ FEMDEM_API femdem_status femdem_scene_check(const femdem_scene *sc, femdem_error
    for bit. A bad scene leaves *sim untouched; a later failure leaves it zeroed. */
 FEMDEM_API femdem_status femdem_sim_init(femdem_sim *sim, const femdem_scene *sc, femdem_error *err);
 /* The same from an image of femdem_sim_save: the scene must be the one that wrote it
-   (its numbers are checked; file names, outputs and the log may differ). A damaged or
-   foreign image is FEMDEM_ERR_BAD_FILE. */
+   (its numbers are checked; file names, outputs and the log may differ). Images of this
+   version (8) and of version 7 are read (a version-7 record has no path_travel and
+   path_turns: 0). A damaged or foreign image, or another version, is FEMDEM_ERR_BAD_FILE. */
 FEMDEM_API femdem_status femdem_sim_resume(femdem_sim *sim, const femdem_scene *sc, const void *image, size_t size,
                                            femdem_error *err);
 /* One load step (dt, strain_rate * dt of axial strain) and its record. Writes nothing. */
@@ -2366,6 +2369,7 @@ FEMDEM_API femdem_status femdem_sim_run(femdem_sim *sim, femdem_error *err)
 
 #define FEMDEM__MAGIC 0x4b434446u /* "FDCK" */
 #define FEMDEM__CKPT_VERSION 8u
+#define FEMDEM__CKPT_VERSION_OLD 7u /* still read: its records end before path_travel */
 #define FEMDEM__FNV_START 1469598103934665603ull
 
 static uint64_t femdem__fnv(uint64_t h, const void *data, size_t n)
@@ -2689,9 +2693,9 @@ static femdem_status femdem__resume_cells(femdem_sim *s, femdem__stream *r, cons
     uint64_t key;
     if (!femdem__get(r, hdr, sizeof hdr) || hdr[0] != FEMDEM__MAGIC)
         return femdem__fail(err, FEMDEM_ERR_BAD_FILE, "'%s' is not a femdem checkpoint", name);
-    if (hdr[1] != FEMDEM__CKPT_VERSION)
-        return femdem__fail(err, FEMDEM_ERR_BAD_FILE, "'%s': checkpoint version %u, this code reads %u", name, hdr[1],
-                            FEMDEM__CKPT_VERSION);
+    if (hdr[1] != FEMDEM__CKPT_VERSION && hdr[1] != FEMDEM__CKPT_VERSION_OLD)
+        return femdem__fail(err, FEMDEM_ERR_BAD_FILE, "'%s': checkpoint version %u, this code reads %u and %u", name,
+                            hdr[1], FEMDEM__CKPT_VERSION_OLD, FEMDEM__CKPT_VERSION);
     if (!femdem__get(r, &key, sizeof key) || key != femdem__scene_key(&s->scene) || hdr[2] != (uint32_t)np ||
         hdr[3] != (uint32_t)s->n_steps)
         return femdem__fail(err, FEMDEM_ERR_BAD_FILE, "'%s' was written by another scene", name);
@@ -2702,7 +2706,14 @@ static femdem_status femdem__resume_cells(femdem_sim *s, femdem__stream *r, cons
     long long counters[FEMDEM__N_COUNTERS];
     femdem__block b[FEMDEM__N_BLOCKS];
     femdem__blocks(s, ints, &wall, counters, b);
-    for (int k = 0; k < FEMDEM__N_BLOCKS; k++) femdem__get(r, b[k].p, b[k].n);
+    for (int k = 0; k < FEMDEM__N_BLOCKS; k++) {
+        if (b[k].p == (void *)s->records && hdr[1] == FEMDEM__CKPT_VERSION_OLD) {
+            /* version 7: each record without the fields from path_travel on */
+            memset(s->records, 0, b[k].n);
+            for (int j = 0; j <= s->n_steps; j++) femdem__get(r, &s->records[j], offsetof(femdem_record, path_travel));
+        } else
+            femdem__get(r, b[k].p, b[k].n);
+    }
     if (r->bad) return femdem__fail(err, FEMDEM_ERR_BAD_FILE, "'%s' is truncated", name);
     if ((fs = femdem__check_resumed(s, ints, name, err))) return fs;
     fc->n_shortcut = counters[0];

@@ -444,6 +444,46 @@ static int test_femdem_resume(void)
     img[need / 2] ^= 0x20;
     CHECK(femdem_sim_resume(&m, &sc, img, need, &err) == FEMDEM_ERR_BAD_FILE);
     NOTE("damaged image: %s", err.message);
+    img[need / 2] ^= 0x20;
+    {
+        /* the image as version 7 wrote it (each record ending before path_travel, its own
+           checksum) resumes to the same state with those fields 0; a version this code does
+           not know is refused by name */
+        int ints[4];
+        double wall;
+        long long counters[FEMDEM__N_COUNTERS];
+        femdem__block blk[FEMDEM__N_BLOCKS];
+        femdem__blocks(&a, ints, &wall, counters, blk);
+        size_t off = 4 * sizeof(uint32_t) + sizeof(uint64_t); /* header and scene key */
+        for (int k = 0; blk[k].p != (void *)a.records; k++) off += blk[k].n;
+        const size_t rec7 = offsetof(femdem_record, path_travel), nrec = (size_t)a.n_steps + 1;
+        const size_t after = off + nrec * sizeof(femdem_record), n7 = need - nrec * (sizeof(femdem_record) - rec7);
+        unsigned char *old = (unsigned char *)malloc(n7);
+        CHECK(old != NULL);
+        memcpy(old, img, off);
+        for (size_t j = 0; j < nrec; j++) memcpy(old + off + j * rec7, img + off + j * sizeof(femdem_record), rec7);
+        memcpy(old + off + nrec * rec7, img + after, need - after - sizeof(uint64_t));
+        for (uint32_t version = 7; version >= 6; version--) {
+            memcpy(old + sizeof(uint32_t), &version, sizeof version);
+            uint64_t h = femdem__fnv(FEMDEM__FNV_START, old, n7 - sizeof h);
+            memcpy(old + n7 - sizeof h, &h, sizeof h);
+            femdem_status rs = femdem_sim_resume(&m, &sc, old, n7, &err);
+            if (version == 6) {
+                NOTE("version 6: %s", err.message);
+                CHECK(rs == FEMDEM_ERR_BAD_FILE && strstr(err.message, "version 6") != NULL);
+                break;
+            }
+            CHECK(rs == FEMDEM_OK);
+            CHECK(m.step == a.step && m.cells.n_answers == a.cells.n_answers);
+            CHECK(memcmp(m.model.u, a.model.u, sizeof(double) * 2 * (size_t)a.mesh.n_nodes) == 0);
+            for (size_t j = 0; j < nrec; j++) {
+                CHECK(memcmp(&m.records[j], &a.records[j], rec7) == 0);
+                CHECK(m.records[j].path_travel == 0 && m.records[j].path_turns == 0);
+            }
+            femdem_sim_free(&m);
+        }
+        free(old);
+    }
     free(img);
     /* a damaged or foreign checkpoint is refused */
     FILE *f = fopen(ck, "r+b");
