@@ -2994,8 +2994,8 @@ FEMDEM_API femdem_status femdem_sim_write_global(const femdem_sim *sim, femdem_e
                "path_turns\n");
     for (int k = 1; k <= sim->step; k++) {
         const femdem_record *r = &sim->records[k], *q = &sim->records[k - 1];
-        fprintf(f, "%d,%.8g,%.3g,%.3g,%d,%.4f,%.4f,%.4f,%.1f,%.1f,%lld,%lld,%lld,%lld,%lld,%d,%d,%.4g,%.4g,%d\n", r->step, r->eps1,
-                r->res_force, r->res_flow, r->cuts, r->time_dem, r->time_assembly, r->time_solve, r->dip_active,
+        fprintf(f, "%d,%.8g,%.3g,%.3g,%d,%.4f,%.4f,%.4f,%.1f,%.1f,%lld,%lld,%lld,%lld,%lld,%d,%d,%.4g,%.4g,%d\n", r->step,
+                r->eps1, r->res_force, r->res_flow, r->cuts, r->time_dem, r->time_assembly, r->time_solve, r->dip_active,
                 r->dip_total, r->dem_steps - q->dem_steps, r->settle_steps - q->settle_steps,
                 r->dem_answers - q->dem_answers, r->reused - q->reused, r->relaxed_tangents - q->relaxed_tangents,
                 r->unsettled, r->path_substeps, r->path_back, r->path_travel, r->path_turns);

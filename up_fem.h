@@ -2589,9 +2589,6 @@ static upfem_status upfem__arc_substep(upfem_model *m, int tie_id, double *arc, 
     }
 }
 
-/* Follow the path from the committed state until the prescribed tie par.path_tie lands on
-   its target, committing each sub-step. UPFEM_ERR_NOT_CONVERGED: given up, the model at
-   the last committed sub-step and the tie prescribed again. */
 /* The path's tie moved by delta: its travel, and a turn where it moved against its last
    heading (+1 or -1; 0 before it first moved). */
 static void upfem__path_travel(upfem_step_info *info, int *heading, double delta)
@@ -2602,6 +2599,9 @@ static void upfem__path_travel(upfem_step_info *info, int *heading, double delta
     if (to) *heading = to;
 }
 
+/* Follow the path from the committed state until the prescribed tie par.path_tie lands on
+   its target, committing each sub-step. UPFEM_ERR_NOT_CONVERGED: given up, the model at
+   the last committed sub-step and the tie prescribed again. */
 static upfem_status upfem__path(upfem_model *m, double dt, double *dt_used, upfem_step_info *info, upfem_error *err)
 {
     const upfem_params *par = &m->par;
