@@ -67,9 +67,9 @@
      order, scalar), so the vector width changes no bit. On x86-64 with gcc or clang the
      step and the tangent are compiled for the baseline (SSE2), AVX2 and AVX-512 and use
      the widest the processor has (AVX-512 only when this file is compiled without
-     contraction, which is checked at run time); rve_cell.simd caps the choice. AVX2,
-     whose four-lane gathers are slow, reads each disc's x, y, vx, vy, om, r from one
-     cache line of the cell's work array (written by the step's positions loop) and adds a
+     contraction, which is checked at run time); rve_cell.simd caps the choice. AVX2 and
+     AVX-512, whose gathers are slow, read each disc's x, y, vx, vy, om, r from one cache
+     line of the cell's work array (written by the step's positions loop) and add a
      pair's force, torques and stress terms as quads: the same operations in the same
      order, so the same bits.
      Blow-up: a non-finite stress or velocity, an overlap above overlap_limit (r1 + r2),
@@ -328,8 +328,8 @@ typedef struct rve_cell {
     double *work;             /* step scratch, 12 n on a 64-byte line: disc i's x, y, vx, vy,
                                  om, r at 8 i, then its contact resultants at 8 n + 4 i */
     int records_fresh;        /* the records in work were written by the step's positions
-                                 loop just before its forces (AVX2); reset by every forces */
-    int resultants_in_work;   /* the last forces (AVX2) left the resultants in work only: the
+                                 loop just before its forces (AVX2, AVX-512); reset by every forces */
+    int resultants_in_work;   /* the last forces (AVX2, AVX-512) left the resultants in work only: the
                                  velocities that follow (or rve__refresh) copy them out */
     rve_pair_list pair_tmp;   /* rebuild scratch, pair.cap */
     int *bin_head, *bin_next, *bin_of; /* cell-list scratch */
@@ -337,7 +337,7 @@ typedef struct rve_cell {
     double *block;            /* owner of the disc arrays */
     int simd;                 /* widest vector instructions the step and the tangent may use:
                                  RVE_SIMD_ANY (0: the widest the processor has), _BASELINE or
-                                 _AVX2; all give the same bits (tests and benches compare them);
+                                 _AVX2 (or _AVX512, the same as _ANY); all give the same bits (tests and benches compare them);
                                  kept by copy and restore, not part of images */
     rve_log_fn log;
     void *log_user;
@@ -1347,7 +1347,7 @@ RVE__KERNEL void rve__write_record(rve_cell *c, int i)
     o[0] = c->x[i]; o[1] = c->y[i]; o[2] = c->vx[i]; o[3] = c->vy[i]; o[4] = c->om[i]; o[5] = c->r[i];
 }
 
-/* rve__forces_body with quads, for AVX2, whose four-lane gathers are slow: the discs
+/* rve__forces_body with quads, for AVX2 and AVX-512, whose gathers are slow: the discs
    gathered from their records in the work array (x, y, vx, vy, om, r at 8 i, one cache
    line a disc, written by the positions loop just before, or here after a rebuild or
    when called alone), and a pair's force and torques added as one quad (fx, fy, torque,
@@ -1488,7 +1488,7 @@ RVE__KERNEL bool rve__velocities_body(rve_cell *c)
 }
 
 #if RVE__QUADS
-/* The resultants the AVX2 forces left in the work array into fx, fy, tq. */
+/* The resultants the quad forces left in the work array into fx, fy, tq. */
 static void rve__resultants_out(rve_cell *c)
 {
     const int n = c->s.n;
@@ -1501,7 +1501,7 @@ static void rve__resultants_out(rve_cell *c)
     c->resultants_in_work = 0;
 }
 
-/* The velocities of the AVX2 step, four discs at a time: the forces' resultants are read
+/* The velocities of the AVX2 and AVX-512 step, four discs at a time: the forces' resultants are read
    from the work array (and written to fx, fy, tq on the way), then the same operations in
    the same order as rve__velocities_body; the selections as masks. */
 RVE__KERNEL bool rve__velocities_quads_body(rve_cell *c)
@@ -1573,7 +1573,7 @@ RVE__KERNEL void rve__positions_body(rve_cell *c, const double A[4], double wa)
 }
 
 #if RVE__QUADS
-/* The positions loop of the AVX2 step, which also writes each disc's record (x, y, vx, vy,
+/* The positions loop of the AVX2 and AVX-512 step, which also writes each disc's record (x, y, vx, vy,
    om, r at 8 i of work) for the forces that follow: the same operations in the same order
    as rve__positions_body, four discs at a time, so the forces need not read six arrays
    again. */
@@ -1725,9 +1725,9 @@ RVE__KERNEL void rve__tangent_body(const rve_cell *c, double DG[16], int isa)
         rve__tangent_terms(&b, len, 1, 1, V);
         int u = 0;
 #if RVE__QUADS
-        /* AVX2: a group's four terms of four pairs as quads, transposed into one quad a pair;
-           each group's sum still takes the pairs in order */
-        if (isa == RVE__ISA_AVX2)
+        /* AVX2, AVX-512: a group's four terms of four pairs as quads, transposed into one quad
+           a pair; each group's sum still takes the pairs in order */
+        if (isa != RVE__ISA_BASE)
             for (; u + 4 <= len; u += 4) {
 #define RVE__ACC4(g)                                                                                       \
     do {                                                                                                   \
@@ -1769,9 +1769,11 @@ RVE__AVX2 static void rve__positions_avx2(rve_cell *c, const double A[4], double
 RVE__AVX2 static void rve__forces_avx2(rve_cell *c, const double A[4], double wa) { rve__forces_quads_body(c, A, wa, RVE__ISA_AVX2); }
 RVE__AVX2 static bool rve__velocities_avx2(rve_cell *c) { return rve__velocities_quads_body(c); }
 RVE__AVX2 static void rve__tangent_avx2(const rve_cell *c, double DG[16]) { rve__tangent_body(c, DG, RVE__ISA_AVX2); }
-RVE__AVX512 static void rve__positions_avx512(rve_cell *c, const double A[4], double wa) { rve__positions_body(c, A, wa); }
-RVE__AVX512 static void rve__forces_avx512(rve_cell *c, const double A[4], double wa) { rve__forces_body(c, A, wa, RVE__ISA_AVX512); }
-RVE__AVX512 static bool rve__velocities_avx512(rve_cell *c) { return rve__velocities_body(c); }
+/* AVX-512 runs the AVX2 step's record and quad loops (its own 8-lane loops of the baseline
+   form took about 1.45x as long), the contact law's vector loops eight pairs wide */
+RVE__AVX512 static void rve__positions_avx512(rve_cell *c, const double A[4], double wa) { rve__positions_records_body(c, A, wa); }
+RVE__AVX512 static void rve__forces_avx512(rve_cell *c, const double A[4], double wa) { rve__forces_quads_body(c, A, wa, RVE__ISA_AVX512); }
+RVE__AVX512 static bool rve__velocities_avx512(rve_cell *c) { return rve__velocities_quads_body(c); }
 RVE__AVX512 static void rve__tangent_avx512(const rve_cell *c, double DG[16]) { rve__tangent_body(c, DG, RVE__ISA_AVX512); }
 
 /* True when a * b + c is rounded twice in AVX-512 code of this file (no contraction into

@@ -1366,7 +1366,7 @@ static int test_rve_force_kernel(void)
         for (int path = 0; path < 3; path++) {
             CHECK(rve_cell_copy(&vec, &ref, NULL) == RVE_OK);
             void (*tangent)(const rve_cell *, double *) = rve__tangent_base;
-            bool vok; /* each path's velocities follow its forces (AVX2's read the resultants from the work array) */
+            bool vok; /* each path's velocities follow its forces (AVX2's and AVX-512's read the resultants from the work array) */
 #if RVE__DISPATCH
             if (path == 1 && !__builtin_cpu_supports("avx2")) continue;
             /* AVX-512 only where the step would use it: compiled without contraction */
