@@ -1898,13 +1898,14 @@ static void femdem__phase_log(void *user, const char *message)
 }
 
 /* The model's messages (user = the sim): its Newton iterations as progress of a long step
-   (when due), its step cuts and its path's sub-steps; its end-of-step line is left to the
-   scene's own. */
+   (when due), its step cuts, its path's sub-steps and a refused trial; its end-of-step line
+   is left to the scene's own. */
 static void femdem__model_log(void *user, const char *message)
 {
     femdem_sim *sim = (femdem_sim *)user;
     if (!sim->scene.log) return;
-    if (strstr(message, ": cut to ") || strstr(message, "path")) femdem__say(sim, "femdem: %s", message);
+    if (strstr(message, ": cut to ") || strstr(message, "path") || strstr(message, "best iterate is kept"))
+        femdem__say(sim, "femdem: %s", message);
     else if (!strncmp(message, "  iteration", 11) && femdem__progress_due(sim))
         femdem__say(sim, "femdem: step %d/%d still running:%s", sim->step + 1, sim->n_steps, message + 1);
 }

@@ -256,9 +256,10 @@ typedef struct upfem_params {
                                linearly, it learns the missing slopes from the residuals) */
     bool accept_unconverged;/* a sub-step still unconverged after max_cuts halvings is
                                committed at its best iterate (smallest residual) and
-                               counted in step_info.unconverged, instead of an error; for
-                               materials whose response is not smooth (a DEM cell whose
-                               bonds break). Default false */
+                               counted in step_info.unconverged, instead of an error, and
+                               so is one whose trial the material refuses (UPFEM_ERR_MATERIAL)
+                               after a first answer; for materials whose response is not
+                               smooth (a DEM cell whose bonds break). Default false */
     int path_after;         /* Newton iterations before a displacement-controlled step turns
                                to path following (see PATH FOLLOWING); 0 = never (default) */
     int path_tie;           /* the tie whose force the path finds; default 0 */
@@ -2318,6 +2319,25 @@ static upfem_status upfem__evaluate(upfem_model *m, double dt_sub, int it, int *
 /* Newton iterations from the committed state to the fraction f1 of the step. The first
    solve is a predictor with the committed tangent and the prescribed increments; every
    later iteration evaluates the material at the trial state. */
+/* The final try's best iterate as the sub-step's answer, evaluated again so that the
+   material holds it; counted as unconverged. */
+static upfem_status upfem__accept_best(upfem_model *m, double dt_sub, upfem_step_info *info, upfem_error *err)
+{
+    size_t nn = (size_t)m->n_nodes;
+    memcpy(m->u_trial, m->u_best, sizeof(double) * 2 * nn);
+    memcpy(m->p_trial, m->p_best, sizeof(double) * nn);
+    upfem__grad_du(m);
+    if (m->mat.residual) m->mat.residual(m->mat.user, -1.0);
+    upfem_status st = m->mat.trial(m->mat.user, m->n_points, m->grad_du, dt_sub, m->stress_trial, m->tangent_trial,
+                                   m->porosity_trial, err);
+    if (!st) st = upfem__check_material_output(m, m->stress_trial, m->tangent_trial, m->porosity_trial, err);
+    if (st) return st;
+    upfem__assemble(m, dt_sub, m->stress_trial, m->tangent_trial, NULL, 0);
+    upfem__residual_norms(m, &info->res_force, &info->res_flow);
+    info->unconverged++;
+    return UPFEM_OK;
+}
+
 static upfem_status upfem__substep(upfem_model *m, double f1, double dt_sub, int final_try, int it_limit, int probe,
                                    upfem_step_info *info, upfem_error *err)
 {
@@ -2336,6 +2356,13 @@ static upfem_status upfem__substep(upfem_model *m, double f1, double dt_sub, int
     for (int it = 1;; it++) {
         int done = 0;
         st = upfem__evaluate(m, dt_sub, it, &done, info, err);
+        if (st == UPFEM_ERR_MATERIAL && final_try && par->accept_unconverged && isfinite(best)) {
+            /* a wild correction the material refused (a cell driven past what it can take):
+               the try ends at its best iterate, as when it runs out of iterations */
+            upfem__log(m, "step %d: iteration %d: %s; the best iterate is kept", m->step_count + 1, it,
+                       err ? err->message : "material failed");
+            return upfem__accept_best(m, dt_sub, info, err);
+        }
         if (st) return st;
         if (it == 1 && probe) upfem__path_probe(m);
         if (done) return UPFEM_OK;
@@ -2347,21 +2374,7 @@ static upfem_status upfem__substep(upfem_model *m, double f1, double dt_sub, int
             memcpy(m->p_best, m->p_trial, sizeof(double) * nn);
         }
         if (it >= it_limit) {
-            if (final_try && par->accept_unconverged && isfinite(best)) {
-                /* back to the best iterate, evaluated again so the material holds it */
-                memcpy(m->u_trial, m->u_best, sizeof(double) * 2 * nn);
-                memcpy(m->p_trial, m->p_best, sizeof(double) * nn);
-                upfem__grad_du(m);
-                if (m->mat.residual) m->mat.residual(m->mat.user, -1.0);
-                st = m->mat.trial(m->mat.user, m->n_points, m->grad_du, dt_sub, m->stress_trial, m->tangent_trial,
-                                  m->porosity_trial, err);
-                if (!st) st = upfem__check_material_output(m, m->stress_trial, m->tangent_trial, m->porosity_trial, err);
-                if (st) return st;
-                upfem__assemble(m, dt_sub, m->stress_trial, m->tangent_trial, NULL, 0);
-                upfem__residual_norms(m, &info->res_force, &info->res_flow);
-                info->unconverged++;
-                return UPFEM_OK;
-            }
+            if (final_try && par->accept_unconverged && isfinite(best)) return upfem__accept_best(m, dt_sub, info, err);
             return upfem__fail(err, UPFEM_ERR_NOT_CONVERGED,
                                "%d iterations: force residual %.3g (tol %.3g), flow residual %.3g (tol %.3g)%s",
                                it, rf, par->tol_force, rp, par->tol_flow, upfem__settling_note(info->unsettled, note));

@@ -100,10 +100,16 @@ int main(int argc, char **argv)
                sim.model.point_xy[2 * sim.weak[1]], sim.model.point_xy[2 * sim.weak[1] + 1]);
     if (a.resume) printf("biaxial: resuming at step %d of %d\n", sim.step, sim.n_steps);
     fflush(stdout);
+    const int first_step = sim.step;
     femdem_status st = femdem_sim_run(&sim, &err);
     if (st) {
         fprintf(stderr, "biaxial: %s\n", err.message);
-        if (!a.resume && scene_rank == 0) {
+        /* a run that committed steps keeps them (its files hold them, up to the failing one);
+           one that failed in its first step takes back what it wrote */
+        if (sim.step > first_step && scene_rank == 0)
+            fprintf(stderr, "biaxial: the run failed in step %d: its files in '%s' hold steps 0 to %d\n", sim.step + 1,
+                    sc->out_dir, sim.step);
+        else if (!a.resume && scene_rank == 0) {
             scene_remove_outputs(sc, sc->out_dir);
             ex_rmdir_made(sc->out_dir, made);
             fprintf(stderr, "biaxial: the run failed: its files in '%s' are removed\n", sc->out_dir);

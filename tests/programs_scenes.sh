@@ -158,6 +158,18 @@ F="--mesh 1x1 --cell $T/c30/cell.rve --strain 1e-4 --no-plots --quiet --accept-u
 # shellcheck disable=SC2086
 expect "biaxial that fails in its first step" 1 --has "files in .* are removed" -- "$B/biaxial" $F --out "$T/failed/run"
 holds "biaxial failed: no folder, no command.txt" "partial output" absent "$T/failed"
+# a run that fails after committing steps keeps them: its global.csv ends at the last one
+expect "biaxial that fails after committed steps" 1 --has "failed in step [0-9]+: its files in .* hold steps 0 to [1-9]" \
+    -- "$B/biaxial" --mesh 1x1 --cell "$T/c30/cell.rve" --strain 0.003 --no-plots --quiet --accept-unconverged 0 \
+    --max-iters 1 --out "$T/failed_late"
+cp "$T/log" "$T/failed_late.log" 2> /dev/null
+kept_steps() {
+    local n last
+    n=$(grep -oE "hold steps 0 to [0-9]+" "$T/failed_late.log" | grep -oE "[0-9]+$")
+    last=$(tail -n 1 "$T/failed_late/global.csv" | cut -d, -f1)
+    [ -n "$n" ] && [ "$last" = "$n" ] && [ -s "$T/failed_late/checkpoint.bin" ] && [ -s "$T/failed_late/command.txt" ]
+}
+holds "biaxial failed late: global.csv up to the last committed step, the checkpoint" "files missing" kept_steps
 mkdir -p "$T/mine"
 echo keep > "$T/mine/notes.txt"
 # shellcheck disable=SC2086

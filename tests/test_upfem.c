@@ -1089,23 +1089,32 @@ static upfem_status jumpy_commit(void *user, int n, upfem_error *err)
     return upfem_elastic_material(&j->el).commit(&j->el, n, err);
 }
 
+/* The dry unit square of square_under_force at 1.25 MPa with material mat (user j, whose
+   elastic part is made here), 8 iterations a try. */
+static int jumpy_square(upfem_model *m, upfem_mesh *mesh, upfem_params *par, int max_cuts, int accept, jumpy *j,
+                        upfem_material mat)
+{
+    CHECK(upfem_mesh_rectangle(mesh, 1.0, 1.0, 1, 1, NULL) == UPFEM_OK);
+    upfem_params_default(par);
+    par->dry = 1;
+    par->max_cuts = max_cuts;
+    par->max_iterations = 8;
+    par->accept_unconverged = accept;
+    CHECK(upfem_elastic_init(&j->el, 4, 1e9, 0.0, 0.3, NULL, NULL) == UPFEM_OK);
+    CHECK(upfem_model_init(m, mesh, par, mat, NULL) == UPFEM_OK);
+    CHECK(square_under_force(m, mesh, -1.25e6) == 0);
+    return 0;
+}
+
 static int test_upfem_accept_unconverged(void)
 {
     for (int accept = 0; accept <= 1; accept++) {
         upfem_mesh mesh = { 0 };
-        CHECK(upfem_mesh_rectangle(&mesh, 1.0, 1.0, 1, 1, NULL) == UPFEM_OK);
         upfem_params par;
-        upfem_params_default(&par);
-        par.dry = 1;
-        par.max_cuts = 2;
-        par.max_iterations = 8;
-        par.accept_unconverged = accept;
         jumpy j = { { 0 }, 1e-3 };
-        CHECK(upfem_elastic_init(&j.el, 4, 1e9, 0.0, 0.3, NULL, NULL) == UPFEM_OK);
-        upfem_material mat = { jumpy_trial, jumpy_commit, &j, NULL, NULL, NULL };
         upfem_model m = { 0 };
-        CHECK(upfem_model_init(&m, &mesh, &par, mat, NULL) == UPFEM_OK);
-        CHECK(square_under_force(&m, &mesh, -1.25e6) == 0);
+        upfem_material mat = { jumpy_trial, jumpy_commit, &j, NULL, NULL, NULL };
+        CHECK(jumpy_square(&m, &mesh, &par, 2, accept, &j, mat) == 0);
         upfem_error err;
         upfem_status st = upfem_model_step(&m, 1.0, &err);
         if (!accept) {
@@ -1127,6 +1136,71 @@ static int test_upfem_accept_unconverged(void)
     return 0;
 }
 
+/* The jumpy material that also refuses the fail_at-th trial of every try (a wild correction
+   it cannot take, as a DEM cell driven past its overlap limit). With acceptance the final try
+   ends at its best iterate, evaluated again, instead of failing the step. */
+typedef struct fragile {
+    jumpy j;
+    int fail_at, trials, refused;
+} fragile;
+
+static upfem_status fragile_trial(void *user, int n, const double *grad_du, double dt, double *stress, double *tangent,
+                                  double *porosity, upfem_error *err)
+{
+    fragile *f = (fragile *)user;
+    if (++f->trials == f->fail_at) {
+        f->refused++;
+        if (err) {
+            err->code = UPFEM_ERR_MATERIAL;
+            snprintf(err->message, sizeof err->message, "trial %d refused", f->trials);
+        }
+        return UPFEM_ERR_MATERIAL;
+    }
+    return jumpy_trial(&f->j, n, grad_du, dt, stress, tangent, porosity, err);
+}
+
+static upfem_status fragile_commit(void *user, int n, upfem_error *err)
+{
+    fragile *f = (fragile *)user;
+    return jumpy_commit(&f->j, n, err);
+}
+
+static void fragile_begin(void *user) { ((fragile *)user)->trials = 0; }
+
+static int test_upfem_accept_material_failure(void)
+{
+    for (int accept = 0; accept <= 1; accept++) {
+        upfem_mesh mesh = { 0 };
+        upfem_params par;
+        fragile f = { { { 0 }, 1e-3 }, 4, 0, 0 };
+        upfem_model m = { 0 };
+        upfem_material mat = { fragile_trial, fragile_commit, &f, fragile_begin, NULL, NULL };
+        CHECK(jumpy_square(&m, &mesh, &par, 1, accept, &f.j, mat) == 0);
+        f.refused = 0;
+        upfem_error err;
+        err.message[0] = 0;
+        upfem_status st = upfem_model_step(&m, 1.0, &err);
+        NOTE("%s acceptance: %s (%s), %d trials refused, converged %d, %d unconverged sub-steps, force residual %.3g",
+             accept ? "with" : "without", upfem_status_name(st), err.message, f.refused, m.last.converged,
+             m.last.unconverged, m.last.res_force);
+        CHECK(f.refused == 2); /* the first try and the cut one */
+        if (!accept) {
+            CHECK(st == UPFEM_ERR_MATERIAL);
+            CHECK(m.step_count == 0);
+        } else {
+            CHECK(st == UPFEM_OK);
+            CHECK(m.last.converged == 0 && m.last.unconverged == 1);
+            CHECK(isfinite(m.last.res_force) && m.last.res_force > par.tol_force);
+            CHECK(m.step_count == 1);
+            /* the committed strain is an iterate the material answered: finite, compressive */
+            CHECK(isfinite(f.j.el.strain[3]) && f.j.el.strain[3] < 0);
+        }
+        upfem_model_free(&m);
+        upfem_elastic_free(&f.j.el);
+        upfem_mesh_free(&mesh);
+    }
+    return 0;
+}
 
 /* A material that answers elastically but says its points are still settling for the first
    `settle_after - 1` trials after each begin: Newton must go on iterating until they settle,
@@ -1439,6 +1513,7 @@ static const test_case upfem_tests[] = {
     { "upfem_gravity_hydrostatic", test_upfem_gravity_hydrostatic },
     { "upfem_step_cutting", test_upfem_step_cutting },
     { "upfem_accept_unconverged", test_upfem_accept_unconverged },
+    { "upfem_accept_material_failure", test_upfem_accept_material_failure },
     { "upfem_path_snap_back", test_upfem_path_snap_back },
     { "upfem_path_snap_back_anderson", test_upfem_path_snap_back_anderson },
     { "upfem_path_stall", test_upfem_path_stall },
