@@ -73,7 +73,13 @@ int main(int argc, char **argv)
     double dem = 0, asmb = 0, sol = 0, wall = 0;
     long long dem_steps0 = sim.cells.total_dem_steps;
     int iters = 0, unconverged = 0;
+    /* from the third load step on every cell has been a trial and a committed cell once, so
+       their memory has been written once (first-touch page faults fall in the first two) */
+    const int warm_from = 2;
+    double dem_warm = 0;
+    long long cell_steps_warm = 0;
     for (int k = 0; k < n; k++) {
+        const long long before = sim.cells.total_dem_steps;
         timespec_get(&ts, TIME_UTC);
         double a = ts.tv_sec + 1e-9 * ts.tv_nsec;
         if (femdem_sim_step(&sim, &err)) { fprintf(stderr, "bench_femdem: %s\n", err.message); return 1; }
@@ -81,6 +87,10 @@ int main(int argc, char **argv)
         wall += ts.tv_sec + 1e-9 * ts.tv_nsec - a;
         const femdem_record *rec = &sim.records[sim.step];
         dem += rec->time_dem;
+        if (k >= warm_from) {
+            dem_warm += rec->time_dem;
+            cell_steps_warm += sim.cells.total_dem_steps - before;
+        }
         asmb += rec->time_assembly;
         sol += rec->time_solve;
         iters += rec->newton_iters;
@@ -139,6 +149,12 @@ int main(int argc, char **argv)
     printf("bench_femdem: per thread %.1f million disc-steps per second in the scene (DEM time, tangents and copies "
            "included); one cell alone %.1f million (%.0f %%), one cell per thread at once %.1f million (%.0f %%)\n",
            per_thread / 1e6, lone_rate / 1e6, 100 * per_thread / lone_rate, busy_rate / 1e6, 100 * per_thread / busy_rate);
+    if (n > warm_from && dem_warm > 0) {
+        const double warm = (double)cell_steps_warm * cell_info.n_discs / dem_warm / n_threads;
+        printf("bench_femdem: per thread from load step %d on (every cell's memory written once before): %.1f million "
+               "(%.0f %% of one cell alone, %.0f %% of one cell per thread at once)\n", warm_from + 1, warm / 1e6,
+               100 * warm / lone_rate, 100 * warm / busy_rate);
+    }
     printf("bench_femdem: peak resident memory %.0f MiB\n", ru.ru_maxrss / 1024.0);
     femdem_sim_free(&sim);
     return 0;
