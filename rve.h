@@ -328,16 +328,19 @@ typedef struct rve_cell {
     double *work;             /* step scratch, 12 n on a 64-byte line: disc i's x, y, vx, vy,
                                  om, r at 8 i, then its contact resultants at 8 n + 4 i */
     int records_fresh;        /* the records in work were written by the step's positions
-                                 loop just before its forces (AVX2, AVX-512); reset by every forces */
-    int resultants_in_work;   /* the last forces (AVX2, AVX-512) left the resultants in work only: the
-                                 velocities that follow (or rve__refresh) copy them out */
+                                 loop just before its forces (AVX2, AVX-512); reset by every
+                                 forces */
+    int resultants_in_work;   /* the last forces (AVX2, AVX-512) left the resultants in work
+                                 only: the velocities that follow (or rve__refresh) copy them
+                                 out */
     rve_pair_list pair_tmp;   /* rebuild scratch, pair.cap */
     int *bin_head, *bin_next, *bin_of; /* cell-list scratch */
     int bin_cap;
     double *block;            /* owner of the disc arrays */
     int simd;                 /* widest vector instructions the step and the tangent may use:
                                  RVE_SIMD_ANY (0: the widest the processor has), _BASELINE or
-                                 _AVX2 (or _AVX512, the same as _ANY); all give the same bits (tests and benches compare them);
+                                 _AVX2 (or _AVX512, the same as _ANY); all give the same bits
+                                 (tests and benches compare them);
                                  kept by copy and restore, not part of images */
     rve_log_fn log;
     void *log_user;
@@ -1288,7 +1291,8 @@ RVE__KERNEL void rve__forces_finish(rve_cell *c, double s0, double s1, double s2
     c->s.n_broken += broken;
 }
 
-/* Contact forces at the current positions. A is the affine increment of this step
+/* Contact forces at the current positions, the baseline's loop (AVX2 and AVX-512 run
+   rve__forces_quads_body). A is the affine increment of this step
    (x -> (I + A) x), wa its spin; the tangential displacement increment of a contact
    is t . (A l + dt (v_j - v_i)) - (a_i dth_i + a_j dth_j) with lever arms a to the
    middle of the overlap, a_i + a_j = d, so a rigid rotation shears no contact.
@@ -1296,7 +1300,7 @@ RVE__KERNEL void rve__forces_finish(rve_cell *c, double s0, double s1, double s2
    in vector loops, then a scalar loop adds the results into the discs and the stress in
    pair order, the order that makes the sums reproducible. The zeros of the pairs that
    add nothing change no sum: a sum that starts at +0 and only adds is never -0. */
-RVE__KERNEL void rve__forces_body(rve_cell *c, const double A[4], double wa, int isa)
+RVE__KERNEL void rve__forces_body(rve_cell *c, const double A[4], double wa)
 {
     const int n = c->s.n, np = c->s.n_pairs;
     const rve__law law = { A[0], A[1], A[2], A[3], c->s.dt, c->s.tanphi, c->s.params.overlap_limit };
@@ -1316,7 +1320,7 @@ RVE__KERNEL void rve__forces_body(rve_cell *c, const double A[4], double wa, int
     for (int k0 = 0; k0 < np; k0 += RVE__PAIR_CHUNK) {
         const int len = np - k0 < RVE__PAIR_CHUNK ? np - k0 : RVE__PAIR_CHUNK;
         rve__pairs_gather(c, k0, len, wa, off, &b);
-        rve__sqrt_isa(isa, b.d, b.d2, len);
+        rve__sqrt_isa(RVE__ISA_BASE, b.d, b.d2, len);
         rve__pairs_law(&b, len, &law, q->kn + k0, q->kt + k0, q->fmax + k0, q->fs + k0, q->fn + k0);
         const int *pi = q->i + k0, *pj = q->j + k0;
         int *pst = q->state + k0;
@@ -1501,9 +1505,9 @@ static void rve__resultants_out(rve_cell *c)
     c->resultants_in_work = 0;
 }
 
-/* The velocities of the AVX2 and AVX-512 step, four discs at a time: the forces' resultants are read
-   from the work array (and written to fx, fy, tq on the way), then the same operations in
-   the same order as rve__velocities_body; the selections as masks. */
+/* The velocities of the AVX2 and AVX-512 step, four discs at a time: the forces'
+   resultants are read from the work array (and written to fx, fy, tq on the way), then the
+   same operations in the same order as rve__velocities_body; the selections as masks. */
 RVE__KERNEL bool rve__velocities_quads_body(rve_cell *c)
 {
     if (!c->resultants_in_work) return rve__velocities_body(c);
@@ -1573,10 +1577,10 @@ RVE__KERNEL void rve__positions_body(rve_cell *c, const double A[4], double wa)
 }
 
 #if RVE__QUADS
-/* The positions loop of the AVX2 and AVX-512 step, which also writes each disc's record (x, y, vx, vy,
-   om, r at 8 i of work) for the forces that follow: the same operations in the same order
-   as rve__positions_body, four discs at a time, so the forces need not read six arrays
-   again. */
+/* The positions loop of the AVX2 and AVX-512 step, which also writes each disc's record
+   (x, y, vx, vy, om, r at 8 i of work) for the forces that follow: the same operations in
+   the same order as rve__positions_body, four discs at a time, so the forces need not read
+   six arrays again. */
 RVE__KERNEL void rve__positions_records_body(rve_cell *c, const double A[4], double wa)
 {
     const int n = c->s.n;
@@ -1761,7 +1765,7 @@ RVE__KERNEL void rve__tangent_body(const rve_cell *c, double DG[16], int isa)
 
 /* The step's loops for each instruction set. */
 static void rve__positions_base(rve_cell *c, const double A[4], double wa) { rve__positions_body(c, A, wa); }
-static void rve__forces_base(rve_cell *c, const double A[4], double wa) { rve__forces_body(c, A, wa, RVE__ISA_BASE); }
+static void rve__forces_base(rve_cell *c, const double A[4], double wa) { rve__forces_body(c, A, wa); }
 static bool rve__velocities_base(rve_cell *c) { return rve__velocities_body(c); }
 static void rve__tangent_base(const rve_cell *c, double DG[16]) { rve__tangent_body(c, DG, RVE__ISA_BASE); }
 #if RVE__DISPATCH

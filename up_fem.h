@@ -2316,9 +2316,6 @@ static upfem_status upfem__evaluate(upfem_model *m, double dt_sub, int it, int *
     return UPFEM_OK;
 }
 
-/* Newton iterations from the committed state to the fraction f1 of the step. The first
-   solve is a predictor with the committed tangent and the prescribed increments; every
-   later iteration evaluates the material at the trial state. */
 /* The final try's best iterate as the sub-step's answer, evaluated again so that the
    material holds it; counted as unconverged. */
 static upfem_status upfem__accept_best(upfem_model *m, double dt_sub, upfem_step_info *info, upfem_error *err)
@@ -2338,6 +2335,9 @@ static upfem_status upfem__accept_best(upfem_model *m, double dt_sub, upfem_step
     return UPFEM_OK;
 }
 
+/* Newton iterations from the committed state to the fraction f1 of the step. The first
+   solve is a predictor with the committed tangent and the prescribed increments; every
+   later iteration evaluates the material at the trial state. */
 static upfem_status upfem__substep(upfem_model *m, double f1, double dt_sub, int final_try, int it_limit, int probe,
                                    upfem_step_info *info, upfem_error *err)
 {
