@@ -413,8 +413,11 @@ typedef struct femdem_scene {
     double tol_force;         /* relative force residual (against the largest force term,
                                  i.e. the confinement scale); default 1e-3 */
     double tol_flow;          /* relative flow residual; default 1e-5 */
-    int max_iterations;       /* Newton iterations per try; default 60 (10 in the reference
-                                 rule, femdem_scene_reference_rule) */
+    int max_iterations;       /* Newton iterations per try; default 120: after the peak a
+                                 path sub-step may wander near the tolerance for 60-120
+                                 iterations before it converges, and cutting it there
+                                 makes the path give up (README, "6x10 towards 2 %").
+                                 10 in the reference rule (femdem_scene_reference_rule) */
     int max_cuts;             /* step halvings; default 0: halving does not help where
                                  single bond breaks make the response discontinuous */
     upfem_relaxation relaxation; /* Newton corrections: UPFEM_RELAX_NONE, _AITKEN or _ANDERSON
@@ -439,6 +442,14 @@ typedef struct femdem_scene {
                                  stops with an error. Default true: after the peak single
                                  bond breaks make the cells' response discontinuous, and
                                  Newton cannot always reach the tolerance */
+    double accept_within;     /* with accept_unconverged, a sub-step is committed at its best
+                                 iterate only if its residuals are within this factor of
+                                 tol_force and tol_flow; beyond, the run stops with an error
+                                 (FEMDEM_ERR_SOLVER) and the steps before stay committed: a
+                                 state that far from equilibrium is no answer, and every
+                                 later step would start from it. 0 = any residual. Default
+                                 10 (0 in the reference rule, which commits what its
+                                 iteration limit leaves) */
     /* files (femdem_sim_write_step; not with FEMDEM_NO_STDIO) */
     const char *out_dir;      /* existing folder for every file; NULL = no files (borrowed,
                                  must outlive the sim) */
@@ -1782,9 +1793,10 @@ FEMDEM_API void femdem_scene_default(femdem_scene *sc)
     femdem_rve_options_default(&sc->rve);
     sc->tol_force = 1e-3;
     sc->tol_flow = 1e-5;
-    sc->max_iterations = 60;
+    sc->max_iterations = 120;
     sc->max_cuts = 0;
     sc->accept_unconverged = true;
+    sc->accept_within = 10;
     sc->relaxation = UPFEM_RELAX_ANDERSON;
     sc->path_after = 8;
     sc->path_arc = 0.25;
@@ -1802,6 +1814,7 @@ FEMDEM_API void femdem_scene_reference_rule(femdem_scene *sc)
     sc->max_iterations = 10;
     sc->relaxation = UPFEM_RELAX_AITKEN;
     sc->path_after = 0;
+    sc->accept_within = 0;
 }
 
 FEMDEM_API femdem_status femdem_scene_check(const femdem_scene *sc, femdem_error *err)
@@ -1835,6 +1848,8 @@ FEMDEM_API femdem_status femdem_scene_check(const femdem_scene *sc, femdem_error
                 "tol_force = %g, tol_flow = %g: must be > 0", sc->tol_force, sc->tol_flow);
     FEMDEM__REQ(sc->max_iterations >= 1 && sc->max_cuts >= 0 && sc->max_cuts <= 30, "max_iterations = %d, max_cuts = %d",
                 sc->max_iterations, sc->max_cuts);
+    FEMDEM__REQ(sc->accept_within == 0 || (isfinite(sc->accept_within) && sc->accept_within >= 1),
+                "accept_within = %g: 0 (any residual) or finite and >= 1", sc->accept_within);
     FEMDEM__REQ(sc->relaxation == UPFEM_RELAX_NONE || sc->relaxation == UPFEM_RELAX_AITKEN ||
                     sc->relaxation == UPFEM_RELAX_ANDERSON,
                 "relaxation = %d: UPFEM_RELAX_NONE, UPFEM_RELAX_AITKEN or UPFEM_RELAX_ANDERSON", (int)sc->relaxation);
@@ -1904,7 +1919,8 @@ static void femdem__model_log(void *user, const char *message)
 {
     femdem_sim *sim = (femdem_sim *)user;
     if (!sim->scene.log) return;
-    if (strstr(message, ": cut to ") || strstr(message, "path") || strstr(message, "best iterate is kept"))
+    if (strstr(message, ": cut to ") || strstr(message, "path") || strstr(message, "best iterate is kept") ||
+        strstr(message, "correction halved"))
         femdem__say(sim, "femdem: %s", message);
     else if (!strncmp(message, "  iteration", 11) && femdem__progress_due(sim))
         femdem__say(sim, "femdem: step %d/%d still running:%s", sim->step + 1, sim->n_steps, message + 1);
@@ -2125,6 +2141,7 @@ static femdem_status femdem__sim_model(femdem_sim *sim, femdem_error *err)
     par.max_iterations = sc->max_iterations;
     par.max_cuts = sc->max_cuts;
     par.accept_unconverged = sc->accept_unconverged;
+    par.accept_within = sc->accept_within;
     par.relaxation = sc->relaxation;
     par.path_after = sc->path_after;
     par.path_arc = sc->path_arc;
@@ -2396,7 +2413,7 @@ static uint64_t femdem__scene_key(const femdem_scene *sc)
                    (double)sc->rve.settle_max, sc->rve.reuse_strain, (double)sc->rve.tangent_refresh,
                    (double)sc->rve.warm_start, (double)sc->path_after, sc->path_arc,
                    (double)sc->path_max_substeps, sc->rve.packing_tol, (double)sc->rve.predict, (double)sc->path_stall,
-                   sc->rve.settle_loose };
+                   sc->rve.settle_loose, sc->accept_within };
     return femdem__fnv(FEMDEM__FNV_START, v, sizeof v);
 }
 

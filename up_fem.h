@@ -51,8 +51,11 @@
      k = 0, dt = 0, a drained steady state or a held impervious body converges at
      round-off, in one iteration for a linear material. Permeability
      and storage use the porosity committed at the start of the step, which keeps the
-     Newton tangent exact. A step that does not converge is cut in halves up to
-     params.max_cuts times; each converged sub-step is committed.
+     Newton tangent exact. A trial that the material refuses (UPFEM_ERR_MATERIAL, e.g.
+     a DEM cell driven past what it can take by a wild correction or predictor) is asked
+     again with the free part of that correction halved, up to 4 times (step_info
+     .backtracks), before the refusal ends the try. A step that does not converge is cut
+     in halves up to params.max_cuts times; each converged sub-step is committed.
 
    PATH FOLLOWING
      Under displacement control a softening body can snap back: past a limit point the
@@ -260,6 +263,11 @@ typedef struct upfem_params {
                                so is one whose trial the material refuses (UPFEM_ERR_MATERIAL)
                                after a first answer; for materials whose response is not
                                smooth (a DEM cell whose bonds break). Default false */
+    double accept_within;   /* with accept_unconverged, a best iterate is committed only if
+                               its force and flow residuals are within this factor of their
+                               tolerances; beyond, the step fails (UPFEM_ERR_NOT_CONVERGED)
+                               as without acceptance: a state that far from equilibrium is
+                               no answer. 0 = any residual (default), else >= 1 */
     int path_after;         /* Newton iterations before a displacement-controlled step turns
                                to path following (see PATH FOLLOWING); 0 = never (default) */
     int path_tie;           /* the tie whose force the path finds; default 0 */
@@ -290,6 +298,7 @@ typedef struct upfem_step_info {
     double path_travel;     /* the tie's travel along the path, back and forth, its landing
                                included (m; 0 without the path) */
     int path_turns;         /* times the tie turned on the path (0 without the path) */
+    int backtracks;         /* refused trials asked again with the correction halved */
     double time_material, time_assembly, time_solve; /* wall seconds */
 } upfem_step_info;
 
@@ -933,6 +942,8 @@ UPFEM_API upfem_status upfem_params_check(const upfem_params *par, upfem_error *
     UPFEM__REQ(isfinite(par->tol_correction) && par->tol_correction >= 0, "tol_correction",
                 par->tol_correction, "must be >= 0");
     UPFEM__REQ(par->max_cuts >= 0 && par->max_cuts <= 30, "max_cuts", par->max_cuts, "must be in [0, 30]");
+    UPFEM__REQ(par->accept_within == 0 || (isfinite(par->accept_within) && par->accept_within >= 1), "accept_within",
+                par->accept_within, "must be 0 (any residual) or finite and >= 1");
     UPFEM__REQ(par->relaxation == UPFEM_RELAX_NONE || par->relaxation == UPFEM_RELAX_AITKEN ||
                    par->relaxation == UPFEM_RELAX_ANDERSON,
                "relaxation", par->relaxation, "must be UPFEM_RELAX_NONE, UPFEM_RELAX_AITKEN or UPFEM_RELAX_ANDERSON");
@@ -2331,8 +2342,41 @@ static upfem_status upfem__accept_best(upfem_model *m, double dt_sub, upfem_step
     if (st) return st;
     upfem__assemble(m, dt_sub, m->stress_trial, m->tangent_trial, NULL, 0);
     upfem__residual_norms(m, &info->res_force, &info->res_flow);
+    const upfem_params *par = &m->par;
+    if (par->accept_within > 0) {
+        bool force = !(info->res_force <= par->accept_within * par->tol_force);
+        if (force || !(info->res_flow <= par->accept_within * par->tol_flow))
+            return upfem__fail(err, UPFEM_ERR_NOT_CONVERGED,
+                               "the best iterate's %s residual %.3g is more than accept_within = %g times its tolerance %.3g",
+                               force ? "force" : "flow", force ? info->res_force : info->res_flow, par->accept_within,
+                               force ? par->tol_force : par->tol_flow);
+    }
     info->unconverged++;
     return UPFEM_OK;
+}
+
+/* A trial the material refused (UPFEM_ERR_MATERIAL: a correction it cannot take, such as
+   a DEM cell driven past its overlap limit) is asked again with the free part of the last
+   correction halved, up to this many times, before the refusal counts. */
+#define UPFEM__BACKTRACKS 4
+
+/* Halve the free part of the last correction, which m->sol still holds (a refused trial
+   returns before the assembly reuses m->sol as scratch). Anderson's history, whose last
+   step was the full one, is dropped. */
+static void upfem__halve_correction(upfem_model *m)
+{
+    /* by equation first: a tie's members share one */
+    for (int i = 0; i < m->n_eq; i++) m->sol[i] *= 0.5;
+    for (int node = 0; node < m->n_nodes; node++) {
+        for (int c = 0; c < 2; c++) {
+            int q = m->eq[3 * node + c];
+            if (q >= 0) m->u_trial[2 * node + c] -= m->sol[q];
+        }
+        int q = m->eq[3 * node + 2];
+        if (q >= 0) m->p_trial[node] -= m->sol[q];
+    }
+    m->mix_count = 0;
+    m->mix_next = -1;
 }
 
 /* Newton iterations from the committed state to the fraction f1 of the step. The first
@@ -2356,12 +2400,21 @@ static upfem_status upfem__substep(upfem_model *m, double f1, double dt_sub, int
     for (int it = 1;; it++) {
         int done = 0;
         st = upfem__evaluate(m, dt_sub, it, &done, info, err);
+        for (int halved = 0; st == UPFEM_ERR_MATERIAL && halved < UPFEM__BACKTRACKS; halved++) {
+            upfem__log(m, "step %d: iteration %d: %s; the correction halved", m->step_count + 1, it,
+                       err ? err->message : "material failed");
+            upfem__halve_correction(m);
+            info->backtracks++;
+            st = upfem__evaluate(m, dt_sub, it, &done, info, err);
+        }
         if (st == UPFEM_ERR_MATERIAL && final_try && par->accept_unconverged && isfinite(best)) {
             /* a wild correction the material refused (a cell driven past what it can take):
                the try ends at its best iterate, as when it runs out of iterations */
-            upfem__log(m, "step %d: iteration %d: %s; the best iterate is kept", m->step_count + 1, it,
-                       err ? err->message : "material failed");
-            return upfem__accept_best(m, dt_sub, info, err);
+            char why[sizeof err->message];
+            snprintf(why, sizeof why, "%s", err ? err->message : "material failed");
+            st = upfem__accept_best(m, dt_sub, info, err);
+            if (!st) upfem__log(m, "step %d: iteration %d: %s; the best iterate is kept", m->step_count + 1, it, why);
+            return st;
         }
         if (st) return st;
         if (it == 1 && probe) upfem__path_probe(m);

@@ -224,6 +224,8 @@ static inline int scene_parse(int argc, char **argv, args *a, const scene_progra
         { "--path-stall", EX_INT, &sc->path_stall, "iterations without the force residual halving before a path sub-step is cut (0 = never)", 0, 10000 },
         { "--path-max", EX_INT, &sc->path_max_substeps, "path sub-steps per load step before giving up", 1, 100000 },
         { "--accept-unconverged", EX_INT, &a->accept, "1 = keep going past an unconverged step (recorded), 0 = stop", 0, 1 },
+        { "--accept-within", EX_DOUBLE, &sc->accept_within,
+          "an unconverged step is kept only within this factor of the tolerances, else the run stops (0 = any)", 0, 1e12 },
         { "--snapshots", EX_STRING, &a->snapshots, "comma-separated axial strains of the field snapshots", 0, 0 },
         { "--history", EX_STRING, &a->history, "comma-separated Gauss points for history.csv (-1 = a weak point)", 0, 0 },
         { "--checkpoint-every", EX_INT, &sc->checkpoint_every, "steps between checkpoints, besides the one at step 0 (0 = none)", 0, 100000000 },

@@ -604,6 +604,10 @@ static int test_femdem_bad_input(void)
     CHECK(femdem_scene_check(&sc, &err) == FEMDEM_ERR_BAD_ARG && strstr(err.message, "path_stall"));
     NOTE("%s", err.message);
     femdem_scene_default(&sc);
+    sc.accept_within = 0.5;
+    CHECK(femdem_scene_check(&sc, &err) == FEMDEM_ERR_BAD_ARG && strstr(err.message, "accept_within"));
+    NOTE("%s", err.message);
+    femdem_scene_default(&sc);
     sc.cell_file = "/nonexistent/cell.rve";
     CHECK(femdem_sim_init(&sim, &sc, &err) == FEMDEM_ERR_CELL);
     NOTE("%s", err.message);
@@ -1041,21 +1045,64 @@ static int test_femdem_loose_settling(void)
     return 0;
 }
 
-/* After the peak: the 2x4 undrained scene on the test cell, 25 load steps of 2e-4 to
-   0.5 %, well past its peak. Every load step must converge (force residual below the
-   tolerance with every cell at rest; the steps where the band snaps back by following the
-   path), and the peak must lie inside the run with a softening after it. */
-static int test_femdem_post_peak_converges(void)
+/* The 2x4 undrained scene on the test cell, 25 load steps of 2e-4 to 0.5 %, well past its
+   peak, unconverged steps committed. */
+static int fdt_post_peak_scene(femdem_scene *sc)
 {
     const char *cell = fdt_cell_file();
     CHECK(cell != NULL);
+    fdt_scene(sc, cell);
+    sc->ny = 4;
+    sc->condition = FEMDEM_UNDRAINED;
+    sc->dt = 20;
+    sc->final_strain = 0.005;
+    sc->accept_unconverged = 1;
+    return 0;
+}
+
+/* accept_within: the 2x4 undrained scene with two Newton iterations a step and no path
+   commits unconverged steps; with a limit just under the first large residual it commits,
+   the run stops in that step, naming the limit, and the steps before it are the same. */
+static int test_femdem_accept_within(void)
+{
     femdem_scene sc;
-    fdt_scene(&sc, cell);
-    sc.ny = 4;
-    sc.condition = FEMDEM_UNDRAINED;
-    sc.dt = 20;
-    sc.final_strain = 0.005;
-    sc.accept_unconverged = 1;
+    CHECK(fdt_post_peak_scene(&sc) == 0);
+    sc.max_iterations = 2;
+    sc.path_after = 0;
+    sc.accept_within = 0;
+    femdem_sim a, b;
+    femdem_error err;
+    CHECK(femdem_sim_init(&a, &sc, &err) == FEMDEM_OK);
+    CHECK(femdem_sim_run(&a, &err) == FEMDEM_OK);
+    int first = 0;
+    for (int k = 1; k <= a.n_steps && !first; k++)
+        if (a.records[k].res_force > 2 * sc.tol_force) first = k;
+    CHECK(first > 1);
+    double limit = 0.99 * a.records[first].res_force / sc.tol_force;
+    for (int k = 1; k < first; k++) CHECK(a.records[k].res_force <= limit * sc.tol_force);
+    NOTE("any residual: step %d committed at force residual %.3g; limit %.4g times the tolerance", first,
+         a.records[first].res_force, limit);
+    sc.accept_within = limit;
+    CHECK(femdem_sim_init(&b, &sc, &err) == FEMDEM_OK);
+    femdem_status st = femdem_sim_run(&b, &err);
+    NOTE("with the limit: %s: %s", femdem_status_name(st), err.message);
+    CHECK(st == FEMDEM_ERR_SOLVER && strstr(err.message, "accept_within"));
+    CHECK(b.step == first - 1);
+    for (int k = 1; k < first; k++)
+        CHECK(b.records[k].sigma1_eff == a.records[k].sigma1_eff && b.records[k].p_mean == a.records[k].p_mean &&
+              b.records[k].res_force == a.records[k].res_force);
+    femdem_sim_free(&a);
+    femdem_sim_free(&b);
+    return 0;
+}
+
+/* After the peak (fdt_post_peak_scene): every load step must converge (force residual
+   below the tolerance with every cell at rest; the steps where the band snaps back by
+   following the path), and the peak must lie inside the run with a softening after it. */
+static int test_femdem_post_peak_converges(void)
+{
+    femdem_scene sc;
+    CHECK(fdt_post_peak_scene(&sc) == 0);
     femdem_sim sim;
     femdem_error err;
     CHECK(femdem_sim_init(&sim, &sc, &err) == FEMDEM_OK);
@@ -1228,6 +1275,7 @@ static const test_case femdem_tests[] = {
     { "femdem_zero_increment", test_femdem_zero_increment },
     { "femdem_quasi_static_answer", test_femdem_quasi_static_answer },
     { "femdem_loose_settling", test_femdem_loose_settling },
+    { "femdem_accept_within", test_femdem_accept_within },
     { "femdem_post_peak_converges", test_femdem_post_peak_converges },
     { "femdem_fd_tangent", test_femdem_fd_tangent },
     { "femdem_elastic_shortcut", test_femdem_elastic_shortcut },

@@ -1091,8 +1091,8 @@ static upfem_status jumpy_commit(void *user, int n, upfem_error *err)
 
 /* The dry unit square of square_under_force at 1.25 MPa with material mat (user j, whose
    elastic part is made here), 8 iterations a try. */
-static int jumpy_square(upfem_model *m, upfem_mesh *mesh, upfem_params *par, int max_cuts, int accept, jumpy *j,
-                        upfem_material mat)
+static int jumpy_square(upfem_model *m, upfem_mesh *mesh, upfem_params *par, int max_cuts, int accept,
+                        double accept_within, jumpy *j, upfem_material mat)
 {
     CHECK(upfem_mesh_rectangle(mesh, 1.0, 1.0, 1, 1, NULL) == UPFEM_OK);
     upfem_params_default(par);
@@ -1100,6 +1100,7 @@ static int jumpy_square(upfem_model *m, upfem_mesh *mesh, upfem_params *par, int
     par->max_cuts = max_cuts;
     par->max_iterations = 8;
     par->accept_unconverged = accept;
+    par->accept_within = accept_within;
     CHECK(upfem_elastic_init(&j->el, 4, 1e9, 0.0, 0.3, NULL, NULL) == UPFEM_OK);
     CHECK(upfem_model_init(m, mesh, par, mat, NULL) == UPFEM_OK);
     CHECK(square_under_force(m, mesh, -1.25e6) == 0);
@@ -1114,7 +1115,7 @@ static int test_upfem_accept_unconverged(void)
         jumpy j = { { 0 }, 1e-3 };
         upfem_model m = { 0 };
         upfem_material mat = { jumpy_trial, jumpy_commit, &j, NULL, NULL, NULL };
-        CHECK(jumpy_square(&m, &mesh, &par, 2, accept, &j, mat) == 0);
+        CHECK(jumpy_square(&m, &mesh, &par, 2, accept, 0, &j, mat) == 0);
         upfem_error err;
         upfem_status st = upfem_model_step(&m, 1.0, &err);
         if (!accept) {
@@ -1136,9 +1137,58 @@ static int test_upfem_accept_unconverged(void)
     return 0;
 }
 
-/* The jumpy material that also refuses the fail_at-th trial of every try (a wild correction
-   it cannot take, as a DEM cell driven past its overlap limit). With acceptance the final try
-   ends at its best iterate, evaluated again, instead of failing the step. */
+/* accept_within: the same jumpy step is committed when its best iterate lies within the
+   factor of the tolerance, and fails (nothing committed) when it lies beyond. */
+static int test_upfem_accept_within(void)
+{
+    double best = 0;
+    for (int pass = 0; pass < 3; pass++) {
+        upfem_mesh mesh = { 0 };
+        upfem_params par;
+        jumpy j = { { 0 }, 1e-3 };
+        upfem_model m = { 0 };
+        upfem_material mat = { jumpy_trial, jumpy_commit, &j, NULL, NULL, NULL };
+        /* pass 0: any residual, to learn the best iterate's; 1: a limit just above it; 2: just below */
+        double within = pass == 0 ? 0 : pass == 1 ? 1.01 * best / 1e-8 : 0.99 * best / 1e-8;
+        CHECK(jumpy_square(&m, &mesh, &par, 2, 1, within, &j, mat) == 0);
+        CHECK(par.tol_force == 1e-8);
+        upfem_error err;
+        upfem_status st = upfem_model_step(&m, 1.0, &err);
+        if (pass == 0) {
+            CHECK(st == UPFEM_OK && m.last.unconverged > 0);
+            best = m.last.res_force;
+            NOTE("best iterate's force residual %.3g, %.3g times the tolerance", best, best / par.tol_force);
+            CHECK(best > par.tol_force);
+        } else if (pass == 1) {
+            CHECK(st == UPFEM_OK && m.step_count == 1 && m.last.unconverged > 0);
+            CHECK(m.last.res_force == best);
+        } else {
+            NOTE("beyond accept_within: %s: %s", upfem_status_name(st), err.message);
+            CHECK(st == UPFEM_ERR_NOT_CONVERGED);
+            CHECK(m.step_count == 0);
+            CHECK(strstr(err.message, "accept_within") != NULL);
+            CHECK(m.time < 1.0); /* the sub-steps before the refused one stay, the step is not done */
+        }
+        upfem_model_free(&m);
+        upfem_elastic_free(&j.el);
+        upfem_mesh_free(&mesh);
+    }
+    double bad[] = { 0.5, -1, NAN, INFINITY };
+    for (int k = 0; k < 4; k++) {
+        upfem_params par;
+        upfem_params_default(&par);
+        par.accept_within = bad[k];
+        upfem_error err;
+        CHECK(upfem_params_check(&par, &err) == UPFEM_ERR_BAD_ARG);
+        CHECK(strstr(err.message, "accept_within") != NULL);
+    }
+    return 0;
+}
+
+/* The jumpy material that also refuses the fail_at-th trial of every try and the
+   UPFEM__BACKTRACKS after it (a wild correction it cannot take, as a DEM cell driven past
+   its overlap limit, and every halving of it). With acceptance the final try ends at its
+   best iterate, evaluated again, instead of failing the step. */
 typedef struct fragile {
     jumpy j;
     int fail_at, trials, refused;
@@ -1148,7 +1198,7 @@ static upfem_status fragile_trial(void *user, int n, const double *grad_du, doub
                                   double *porosity, upfem_error *err)
 {
     fragile *f = (fragile *)user;
-    if (++f->trials == f->fail_at) {
+    if (++f->trials >= f->fail_at && f->trials <= f->fail_at + UPFEM__BACKTRACKS) {
         f->refused++;
         if (err) {
             err->code = UPFEM_ERR_MATERIAL;
@@ -1175,7 +1225,7 @@ static int test_upfem_accept_material_failure(void)
         fragile f = { { { 0 }, 1e-3 }, 4, 0, 0 };
         upfem_model m = { 0 };
         upfem_material mat = { fragile_trial, fragile_commit, &f, fragile_begin, NULL, NULL };
-        CHECK(jumpy_square(&m, &mesh, &par, 1, accept, &f.j, mat) == 0);
+        CHECK(jumpy_square(&m, &mesh, &par, 1, accept, 0, &f.j, mat) == 0);
         f.refused = 0;
         upfem_error err;
         err.message[0] = 0;
@@ -1183,7 +1233,8 @@ static int test_upfem_accept_material_failure(void)
         NOTE("%s acceptance: %s (%s), %d trials refused, converged %d, %d unconverged sub-steps, force residual %.3g",
              accept ? "with" : "without", upfem_status_name(st), err.message, f.refused, m.last.converged,
              m.last.unconverged, m.last.res_force);
-        CHECK(f.refused == 2); /* the first try and the cut one */
+        CHECK(f.refused == 2 * (1 + UPFEM__BACKTRACKS)); /* the first try and the cut one */
+        CHECK(m.last.backtracks == 2 * UPFEM__BACKTRACKS);
         if (!accept) {
             CHECK(st == UPFEM_ERR_MATERIAL);
             CHECK(m.step_count == 0);
@@ -1197,6 +1248,77 @@ static int test_upfem_accept_material_failure(void)
         }
         upfem_model_free(&m);
         upfem_elastic_free(&f.j.el);
+        upfem_mesh_free(&mesh);
+    }
+    return 0;
+}
+
+/* An elastic material that hands over half its stiffness and refuses any trial whose strain
+   increment exceeds bound: the predictor overshoots by two, is refused, and the halved
+   correction is the answer. Without backtracking the step would fail in its first trial. */
+typedef struct bounded {
+    upfem_elastic el;
+    double bound;
+    int refused;
+} bounded;
+
+static upfem_status bounded_trial(void *user, int n, const double *grad_du, double dt, double *stress, double *tangent,
+                                  double *porosity, upfem_error *err)
+{
+    bounded *b = (bounded *)user;
+    for (int k = 0; k < 4 * n; k++)
+        if (fabs(grad_du[k]) > b->bound) {
+            b->refused++;
+            if (err) {
+                err->code = UPFEM_ERR_MATERIAL;
+                snprintf(err->message, sizeof err->message, "strain increment %.3g past %.3g", fabs(grad_du[k]), b->bound);
+            }
+            return UPFEM_ERR_MATERIAL;
+        }
+    upfem_status st = upfem_elastic_material(&b->el).trial(&b->el, n, grad_du, dt, stress, tangent, porosity, err);
+    for (int k = 0; k < 16 * n && !st; k++) tangent[k] *= 0.5;
+    return st;
+}
+
+static upfem_status bounded_commit(void *user, int n, upfem_error *err)
+{
+    bounded *b = (bounded *)user;
+    return upfem_elastic_material(&b->el).commit(&b->el, n, err);
+}
+
+static int test_upfem_backtrack_refused_trial(void)
+{
+    double u_free[18] = { 0 }, largest = 0;
+    for (int pass = 0; pass < 2; pass++) {
+        upfem_mesh mesh = { 0 };
+        upfem_params par;
+        upfem_model m = { 0 };
+        bounded b = { { 0 }, pass == 0 ? INFINITY : 1.5 * largest, 0 };
+        CHECK(upfem_mesh_rectangle(&mesh, 1.0, 1.0, 1, 1, NULL) == UPFEM_OK);
+        upfem_params_default(&par);
+        par.dry = 1;
+        par.relaxation = UPFEM_RELAX_ANDERSON;
+        CHECK(upfem_elastic_init(&b.el, 4, 1e9, 0.0, 0.3, NULL, NULL) == UPFEM_OK);
+        upfem_material mat = { bounded_trial, bounded_commit, &b, NULL, NULL, NULL };
+        CHECK(upfem_model_init(&m, &mesh, &par, mat, NULL) == UPFEM_OK);
+        CHECK(square_under_force(&m, &mesh, -1.25e6) == 0);
+        upfem_error err;
+        upfem_status st = upfem_model_step(&m, 1.0, &err);
+        NOTE("bound %.3g: %s, %d iterations, %d refused, %d backtracks, converged %d", b.bound, upfem_status_name(st),
+             m.last.iterations, b.refused, m.last.backtracks, m.last.converged);
+        CHECK(st == UPFEM_OK && m.last.converged && m.last.cuts == 0);
+        CHECK(2 * m.n_nodes <= 18);
+        if (pass == 0) {
+            CHECK(b.refused == 0 && m.last.backtracks == 0);
+            for (int k = 0; k < 2 * m.n_nodes; k++) u_free[k] = m.u[k];
+            for (int k = 0; k < 4 * m.n_points; k++) largest = fmax(largest, fabs(m.grad_u[k]));
+            CHECK(largest > 0);
+        } else {
+            CHECK(b.refused >= 1 && m.last.backtracks == b.refused);
+            for (int k = 0; k < 2 * m.n_nodes; k++) CHECK_NEAR(m.u[k], u_free[k], 1e-6 * fabs(u_free[k]) + 1e-15);
+        }
+        upfem_model_free(&m);
+        upfem_elastic_free(&b.el);
         upfem_mesh_free(&mesh);
     }
     return 0;
@@ -1513,7 +1635,9 @@ static const test_case upfem_tests[] = {
     { "upfem_gravity_hydrostatic", test_upfem_gravity_hydrostatic },
     { "upfem_step_cutting", test_upfem_step_cutting },
     { "upfem_accept_unconverged", test_upfem_accept_unconverged },
+    { "upfem_accept_within", test_upfem_accept_within },
     { "upfem_accept_material_failure", test_upfem_accept_material_failure },
+    { "upfem_backtrack_refused_trial", test_upfem_backtrack_refused_trial },
     { "upfem_path_snap_back", test_upfem_path_snap_back },
     { "upfem_path_snap_back_anderson", test_upfem_path_snap_back_anderson },
     { "upfem_path_stall", test_upfem_path_stall },
