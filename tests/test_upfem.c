@@ -446,11 +446,14 @@ static int test_upfem_gravity_hydrostatic(void)
     return 0;
 }
 
-/* A material that refuses increments above a limit, to exercise step cutting. */
+/* A material that refuses increments above a limit, to exercise step cutting and
+   backtracking; with tangent_scale > 0 it hands over its stiffness times that. */
 typedef struct picky {
     upfem_elastic el;
     double limit;
     int calls;
+    double tangent_scale;
+    int refused;
 } picky;
 
 static upfem_status picky_trial(void *user, int n, const double *grad_du, double dt, double *stress, double *tangent,
@@ -461,10 +464,13 @@ static upfem_status picky_trial(void *user, int n, const double *grad_du, double
     for (int g = 0; g < n; g++)
         for (int k = 0; k < 4; k++)
             if (fabs(grad_du[4 * g + k]) > pk->limit) {
+                pk->refused++;
                 if (err) { err->code = UPFEM_ERR_MATERIAL; snprintf(err->message, sizeof err->message, "point %d: increment too large", g); }
                 return UPFEM_ERR_MATERIAL;
             }
-    return upfem_elastic_material(&pk->el).trial(&pk->el, n, grad_du, dt, stress, tangent, porosity, err);
+    upfem_status st = upfem_elastic_material(&pk->el).trial(&pk->el, n, grad_du, dt, stress, tangent, porosity, err);
+    for (int k = 0; k < 16 * n && !st && pk->tangent_scale > 0; k++) tangent[k] *= pk->tangent_scale;
+    return st;
 }
 
 static upfem_status picky_commit(void *user, int n, upfem_error *err)
@@ -503,7 +509,7 @@ static int test_upfem_step_cutting(void)
     upfem_params_default(&par);
     par.dry = 1;
     par.max_cuts = 4;
-    picky pk = { { 0 }, 1.1e-3, 0 };
+    picky pk = { { 0 }, 1.1e-3, 0, 0, 0 };
     CHECK(upfem_elastic_init(&pk.el, 16, 1e9, 0.2, 0.3, NULL, NULL) == UPFEM_OK);
     upfem_material mat = { picky_trial, picky_commit, &pk, NULL, NULL, NULL };
     upfem_model m = { 0 };
@@ -1253,39 +1259,9 @@ static int test_upfem_accept_material_failure(void)
     return 0;
 }
 
-/* An elastic material that hands over half its stiffness and refuses any trial whose strain
-   increment exceeds bound: the predictor overshoots by two, is refused, and the halved
-   correction is the answer. Without backtracking the step would fail in its first trial. */
-typedef struct bounded {
-    upfem_elastic el;
-    double bound;
-    int refused;
-} bounded;
-
-static upfem_status bounded_trial(void *user, int n, const double *grad_du, double dt, double *stress, double *tangent,
-                                  double *porosity, upfem_error *err)
-{
-    bounded *b = (bounded *)user;
-    for (int k = 0; k < 4 * n; k++)
-        if (fabs(grad_du[k]) > b->bound) {
-            b->refused++;
-            if (err) {
-                err->code = UPFEM_ERR_MATERIAL;
-                snprintf(err->message, sizeof err->message, "strain increment %.3g past %.3g", fabs(grad_du[k]), b->bound);
-            }
-            return UPFEM_ERR_MATERIAL;
-        }
-    upfem_status st = upfem_elastic_material(&b->el).trial(&b->el, n, grad_du, dt, stress, tangent, porosity, err);
-    for (int k = 0; k < 16 * n && !st; k++) tangent[k] *= 0.5;
-    return st;
-}
-
-static upfem_status bounded_commit(void *user, int n, upfem_error *err)
-{
-    bounded *b = (bounded *)user;
-    return upfem_elastic_material(&b->el).commit(&b->el, n, err);
-}
-
+/* The picky material handing over half its stiffness, its limit 1.5 times the answer's
+   largest strain, under a force: the predictor overshoots by two, is refused, and the
+   halved correction is the answer. Without backtracking the step would need a cut. */
 static int test_upfem_backtrack_refused_trial(void)
 {
     double u_free[18] = { 0 }, largest = 0;
@@ -1293,18 +1269,18 @@ static int test_upfem_backtrack_refused_trial(void)
         upfem_mesh mesh = { 0 };
         upfem_params par;
         upfem_model m = { 0 };
-        bounded b = { { 0 }, pass == 0 ? INFINITY : 1.5 * largest, 0 };
+        picky b = { { 0 }, pass == 0 ? INFINITY : 1.5 * largest, 0, 0.5, 0 };
         CHECK(upfem_mesh_rectangle(&mesh, 1.0, 1.0, 1, 1, NULL) == UPFEM_OK);
         upfem_params_default(&par);
         par.dry = 1;
         par.relaxation = UPFEM_RELAX_ANDERSON;
         CHECK(upfem_elastic_init(&b.el, 4, 1e9, 0.0, 0.3, NULL, NULL) == UPFEM_OK);
-        upfem_material mat = { bounded_trial, bounded_commit, &b, NULL, NULL, NULL };
+        upfem_material mat = { picky_trial, picky_commit, &b, NULL, NULL, NULL };
         CHECK(upfem_model_init(&m, &mesh, &par, mat, NULL) == UPFEM_OK);
         CHECK(square_under_force(&m, &mesh, -1.25e6) == 0);
         upfem_error err;
         upfem_status st = upfem_model_step(&m, 1.0, &err);
-        NOTE("bound %.3g: %s, %d iterations, %d refused, %d backtracks, converged %d", b.bound, upfem_status_name(st),
+        NOTE("bound %.3g: %s, %d iterations, %d refused, %d backtracks, converged %d", b.limit, upfem_status_name(st),
              m.last.iterations, b.refused, m.last.backtracks, m.last.converged);
         CHECK(st == UPFEM_OK && m.last.converged && m.last.cuts == 0);
         CHECK(2 * m.n_nodes <= 18);
