@@ -2716,7 +2716,10 @@ static femdem_status femdem__resume_cells(femdem_sim *s, femdem__stream *r, cons
                             hdr[1], FEMDEM__CKPT_VERSION_OLD, FEMDEM__CKPT_VERSION);
     if (!femdem__get(r, &key, sizeof key) || key != femdem__scene_key(&s->scene) || hdr[2] != (uint32_t)np ||
         hdr[3] != (uint32_t)s->n_steps)
-        return femdem__fail(err, FEMDEM_ERR_BAD_FILE, "'%s' was written by another scene", name);
+        return femdem__fail(err, FEMDEM_ERR_BAD_FILE,
+                            "'%s' was written by another scene (its scene or solver numbers differ from these: other "
+                            "flags, or a build with other defaults or settings)",
+                            name);
     femdem_status fs = femdem__cells_alloc(fc, np, &s->scene.rve, err);
     if (fs) return fs;
     int ints[4];
