@@ -26,6 +26,7 @@ typedef struct setting {
     double tol, settle_tol, strain_per_step;
     int plain;                /* 1: Newton's corrections not relaxed (the defaults mix them) */
     int tight;                /* 1: every trial settles to settle_tol (no inexact Newton) */
+    int max_iterations;       /* Newton iterations per try (0: the default) */
 } setting;
 
 static const setting settings[] = {
@@ -35,6 +36,7 @@ static const setting settings[] = {
     { .name = "steps1.25e-6", .strain_per_step = 1.25e-6 },
     { .name = "plain", .plain = 1 },
     { .name = "tight", .tight = 1 },
+    { .name = "iters60", .max_iterations = 60 },
 };
 enum { N_SETTINGS = sizeof settings / sizeof settings[0], MAX_REAL = 16, MAX_AT = 12 };
 
@@ -63,6 +65,7 @@ static int run_one(const setting *st, double weak_factor, double final_strain, i
     if (st->strain_per_step > 0) sc.rve.strain_per_step = st->strain_per_step;
     if (st->plain) sc.relaxation = UPFEM_RELAX_NONE;
     if (st->tight) sc.rve.settle_loose = 0;
+    if (st->max_iterations > 0) sc.max_iterations = st->max_iterations;
     sc.checkpoint_every = 0;
     double w0 = ex_now();
     femdem_sim sim;
@@ -107,7 +110,7 @@ int main(int argc, char **argv)
         { "--strain", EX_DOUBLE, &strain, "final axial strain, a multiple of 2e-4 (default 0.006)", 4e-4, 0.05 },
         { "--realisations", EX_INT, &n_real, "runs per setting (default 3)", 1, MAX_REAL },
         { "--perturb", EX_DOUBLE, &perturb, "relative change of the weak factor between realisations (default 1e-5)", 0, 0.1 },
-        { "--only", EX_STRING, &only, "settings, comma-separated, or all: defaults, tol2e-4 (with settle_tol 2e-5), settle5e-5, steps1.25e-6, plain (no relaxation), tight (no inexact Newton)", 0, 0 },
+        { "--only", EX_STRING, &only, "settings, comma-separated, or all: defaults, tol2e-4 (with settle_tol 2e-5), settle5e-5, steps1.25e-6, plain (no relaxation), tight (no inexact Newton), iters60 (60 Newton iterations per try, the default before)", 0, 0 },
         { "--out", EX_STRING, &out, "folder for spread.csv", 0, 0 },
     };
     int rc = ex_parse(argc, argv, opts, (int)(sizeof opts / sizeof opts[0]),
