@@ -414,9 +414,9 @@ typedef struct femdem_scene {
                                  i.e. the confinement scale); default 1e-3 */
     double tol_flow;          /* relative flow residual; default 1e-5 */
     int max_iterations;       /* Newton iterations per try; default 120: after the peak a
-                                 path sub-step may wander near the tolerance for 60-120
-                                 iterations before it converges, and cutting it there
-                                 makes the path give up (README, "6x10 towards 2 %").
+                                 path sub-step may wander near the tolerance for more than
+                                 60 iterations before it converges, and cutting it there
+                                 makes the path give up (README, "120 iterations per try").
                                  10 in the reference rule (femdem_scene_reference_rule) */
     int max_cuts;             /* step halvings; default 0: halving does not help where
                                  single bond breaks make the response discontinuous */
