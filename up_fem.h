@@ -2361,20 +2361,15 @@ static upfem_status upfem__accept_best(upfem_model *m, double dt_sub, upfem_step
 #define UPFEM__BACKTRACKS 4
 
 /* Halve the free part of the last correction, which m->sol still holds (a refused trial
-   returns before the assembly reuses m->sol as scratch). Anderson's history, whose last
-   step was the full one, is dropped. */
+   returns before the assembly reuses m->sol as scratch): half of it is taken back through
+   upfem__update, and m->sol is left holding the half that stays. Anderson's history, whose
+   last step was the full one, is dropped. */
 static void upfem__halve_correction(upfem_model *m)
 {
-    /* by equation first: a tie's members share one */
-    for (int i = 0; i < m->n_eq; i++) m->sol[i] *= 0.5;
-    for (int node = 0; node < m->n_nodes; node++) {
-        for (int c = 0; c < 2; c++) {
-            int q = m->eq[3 * node + c];
-            if (q >= 0) m->u_trial[2 * node + c] -= m->sol[q];
-        }
-        int q = m->eq[3 * node + 2];
-        if (q >= 0) m->p_trial[node] -= m->sol[q];
-    }
+    double cu, cp; /* of the half taken back: not a correction of the iteration's */
+    for (int i = 0; i < m->n_eq; i++) m->sol[i] *= -0.5;
+    upfem__update(m, &cu, &cp);
+    for (int i = 0; i < m->n_eq; i++) m->sol[i] = -m->sol[i];
     m->mix_count = 0;
     m->mix_next = -1;
 }

@@ -1264,37 +1264,37 @@ static int test_upfem_accept_material_failure(void)
    halved correction is the answer. Without backtracking the step would need a cut. */
 static int test_upfem_backtrack_refused_trial(void)
 {
-    double u_free[18] = { 0 }, largest = 0;
+    double u_unbounded[18] = { 0 }, largest = 0;
     for (int pass = 0; pass < 2; pass++) {
         upfem_mesh mesh = { 0 };
         upfem_params par;
         upfem_model m = { 0 };
-        picky b = { { 0 }, pass == 0 ? INFINITY : 1.5 * largest, 0, 0.5, 0 };
+        picky pk = { { 0 }, pass == 0 ? INFINITY : 1.5 * largest, 0, 0.5, 0 };
         CHECK(upfem_mesh_rectangle(&mesh, 1.0, 1.0, 1, 1, NULL) == UPFEM_OK);
         upfem_params_default(&par);
         par.dry = 1;
         par.relaxation = UPFEM_RELAX_ANDERSON;
-        CHECK(upfem_elastic_init(&b.el, 4, 1e9, 0.0, 0.3, NULL, NULL) == UPFEM_OK);
-        upfem_material mat = { picky_trial, picky_commit, &b, NULL, NULL, NULL };
+        CHECK(upfem_elastic_init(&pk.el, 4, 1e9, 0.0, 0.3, NULL, NULL) == UPFEM_OK);
+        upfem_material mat = { picky_trial, picky_commit, &pk, NULL, NULL, NULL };
         CHECK(upfem_model_init(&m, &mesh, &par, mat, NULL) == UPFEM_OK);
         CHECK(square_under_force(&m, &mesh, -1.25e6) == 0);
         upfem_error err;
         upfem_status st = upfem_model_step(&m, 1.0, &err);
-        NOTE("bound %.3g: %s, %d iterations, %d refused, %d backtracks, converged %d", b.limit, upfem_status_name(st),
-             m.last.iterations, b.refused, m.last.backtracks, m.last.converged);
+        NOTE("bound %.3g: %s, %d iterations, %d refused, %d backtracks, converged %d", pk.limit, upfem_status_name(st),
+             m.last.iterations, pk.refused, m.last.backtracks, m.last.converged);
         CHECK(st == UPFEM_OK && m.last.converged && m.last.cuts == 0);
         CHECK(2 * m.n_nodes <= 18);
         if (pass == 0) {
-            CHECK(b.refused == 0 && m.last.backtracks == 0);
-            for (int k = 0; k < 2 * m.n_nodes; k++) u_free[k] = m.u[k];
+            CHECK(pk.refused == 0 && m.last.backtracks == 0);
+            for (int k = 0; k < 2 * m.n_nodes; k++) u_unbounded[k] = m.u[k];
             for (int k = 0; k < 4 * m.n_points; k++) largest = fmax(largest, fabs(m.grad_u[k]));
             CHECK(largest > 0);
         } else {
-            CHECK(b.refused >= 1 && m.last.backtracks == b.refused);
-            for (int k = 0; k < 2 * m.n_nodes; k++) CHECK_NEAR(m.u[k], u_free[k], 1e-6 * fabs(u_free[k]) + 1e-15);
+            CHECK(pk.refused >= 1 && m.last.backtracks == pk.refused);
+            for (int k = 0; k < 2 * m.n_nodes; k++) CHECK_NEAR(m.u[k], u_unbounded[k], 1e-6 * fabs(u_unbounded[k]) + 1e-15);
         }
         upfem_model_free(&m);
-        upfem_elastic_free(&b.el);
+        upfem_elastic_free(&pk.el);
         upfem_mesh_free(&mesh);
     }
     return 0;
