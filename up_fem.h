@@ -247,7 +247,10 @@ typedef struct upfem_params {
     int max_iterations;     /* Newton iterations per (sub)step, >= 1; default 25 */
     double tol_force;       /* relative force residual (see TIME INTEGRATION), > 0; default 1e-8 */
     double tol_flow;        /* relative flow residual (see TIME INTEGRATION), > 0; default 1e-8 */
-    double tol_correction;  /* relative last correction per field, 0 = not checked; default 0 */
+    double tol_correction;  /* relative last correction per field (the largest correction over
+                               the largest increment of the sub-step so far; after the
+                               predictor that is the predictor itself), 0 = not checked;
+                               default 0 */
     int max_cuts;           /* step halvings before giving up, >= 0; default 6 */
     upfem_relaxation relaxation; /* UPFEM_RELAX_NONE (default), UPFEM_RELAX_AITKEN: scale each
                                Newton correction by Aitken's dynamic factor, computed from
@@ -291,7 +294,8 @@ typedef struct upfem_step_info {
     int unconverged;        /* sub-steps committed unconverged (accept_unconverged) */
     double res_force;       /* last relative force residual */
     double res_flow;        /* last relative flow residual (0 when dry) */
-    double corr_u, corr_p;  /* last relative corrections */
+    double corr_u, corr_p;  /* last relative corrections (see tol_correction; after a halving
+                               the half that stayed) */
     int unsettled;          /* points not at rest at the last iteration (material.unsettled) */
     int path_substeps;      /* path sub-steps committed (PATH FOLLOWING) */
     double path_retreat;    /* furthest the path tie went back behind its furthest value (m) */
@@ -2364,12 +2368,13 @@ static upfem_status upfem__accept_best(upfem_model *m, double dt_sub, upfem_step
    returns before the assembly reuses m->sol as scratch): half of it is taken back through
    upfem__update, and m->sol is left holding the half that stays. Anderson's history, whose
    last step was the full one, is dropped. */
-static void upfem__halve_correction(upfem_model *m)
+static void upfem__halve_correction(upfem_model *m, upfem_step_info *info)
 {
-    double cu, cp; /* of the half taken back: not a correction of the iteration's */
+    double cu, cp; /* of the half taken back, as large as the half that stays */
     for (int i = 0; i < m->n_eq; i++) m->sol[i] *= -0.5;
     upfem__update(m, &cu, &cp);
     for (int i = 0; i < m->n_eq; i++) m->sol[i] = -m->sol[i];
+    upfem__corrections(m, cu, cp, info);
     m->mix_count = 0;
     m->mix_next = -1;
 }
@@ -2391,6 +2396,7 @@ static upfem_status upfem__substep(upfem_model *m, double f1, double dt_sub, int
     double cu, cp;
     upfem__update(m, &cu, &cp);
     upfem__apply_prescribed(m, f1);
+    upfem__corrections(m, cu, cp, info); /* the predictor is the whole correction so far */
     info->iterations++;
     for (int it = 1;; it++) {
         int done = 0;
@@ -2398,7 +2404,7 @@ static upfem_status upfem__substep(upfem_model *m, double f1, double dt_sub, int
         for (int halved = 0; st == UPFEM_ERR_MATERIAL && halved < UPFEM__BACKTRACKS; halved++) {
             upfem__log(m, "step %d: iteration %d: %s; the correction halved", m->step_count + 1, it,
                        err ? err->message : "material failed");
-            upfem__halve_correction(m);
+            upfem__halve_correction(m, info);
             info->backtracks++;
             st = upfem__evaluate(m, dt_sub, it, &done, info, err);
         }
@@ -2621,6 +2627,7 @@ static upfem_status upfem__arc_substep(upfem_model *m, int tie_id, double *arc, 
     double cu, cp;
     if (!st) st = upfem__arc_correct(m, tie, arc, remaining, m->presc, 0.0, &cu, &cp, err);
     if (st) return st;
+    upfem__corrections(m, cu, cp, info);
     info->iterations++;
     double mark = INFINITY; /* the force residual when it last halved, and the iteration */
     int mark_it = 1;

@@ -1261,33 +1261,43 @@ static int test_upfem_accept_material_failure(void)
 
 /* The picky material handing over half its stiffness, its limit 1.5 times the answer's
    largest strain, under a force: the predictor overshoots by two, is refused, and the
-   halved correction is the answer. Without backtracking the step would need a cut. */
+   halved correction is the answer. Without backtracking the step would need a cut. With
+   tol_correction (passes 2 and 3) the halved predictor is the whole correction so far, not
+   a small one: one more iteration, whose correction is, ends the step. */
 static int test_upfem_backtrack_refused_trial(void)
 {
     double u_unbounded[18] = { 0 }, largest = 0;
-    for (int pass = 0; pass < 2; pass++) {
+    int iterations[2] = { 0 };
+    for (int pass = 0; pass < 4; pass++) {
         upfem_mesh mesh = { 0 };
         upfem_params par;
         upfem_model m = { 0 };
-        picky pk = { { 0 }, pass == 0 ? INFINITY : 1.5 * largest, 0, 0.5, 0 };
+        picky pk = { { 0 }, pass % 2 == 0 ? INFINITY : 1.5 * largest, 0, 0.5, 0 };
         CHECK(upfem_mesh_rectangle(&mesh, 1.0, 1.0, 1, 1, NULL) == UPFEM_OK);
         upfem_params_default(&par);
         par.dry = 1;
         par.relaxation = UPFEM_RELAX_ANDERSON;
+        if (pass >= 2) par.tol_correction = 1e-6;
         CHECK(upfem_elastic_init(&pk.el, 4, 1e9, 0.0, 0.3, NULL, NULL) == UPFEM_OK);
         upfem_material mat = { picky_trial, picky_commit, &pk, NULL, NULL, NULL };
         CHECK(upfem_model_init(&m, &mesh, &par, mat, NULL) == UPFEM_OK);
         CHECK(square_under_force(&m, &mesh, -1.25e6) == 0);
         upfem_error err;
         upfem_status st = upfem_model_step(&m, 1.0, &err);
-        NOTE("bound %.3g: %s, %d iterations, %d refused, %d backtracks, converged %d", pk.limit, upfem_status_name(st),
-             m.last.iterations, pk.refused, m.last.backtracks, m.last.converged);
+        NOTE("bound %.3g, tol_correction %g: %s, %d iterations, %d refused, %d backtracks, converged %d, corrections u %.2g",
+             pk.limit, par.tol_correction, upfem_status_name(st), m.last.iterations, pk.refused, m.last.backtracks,
+             m.last.converged, m.last.corr_u);
         CHECK(st == UPFEM_OK && m.last.converged && m.last.cuts == 0);
         CHECK(2 * m.n_nodes <= 18);
-        if (pass == 0) {
+        if (pass < 2) iterations[pass] = m.last.iterations;
+        else {
+            CHECK(pass == 2 ? m.last.iterations > iterations[0] : m.last.iterations == iterations[1] + 1);
+            CHECK(m.last.corr_u <= par.tol_correction);
+        }
+        if (pass % 2 == 0) {
             CHECK(pk.refused == 0 && m.last.backtracks == 0);
-            for (int k = 0; k < 2 * m.n_nodes; k++) u_unbounded[k] = m.u[k];
-            for (int k = 0; k < 4 * m.n_points; k++) largest = fmax(largest, fabs(m.grad_u[k]));
+            for (int k = 0; k < 2 * m.n_nodes && pass == 0; k++) u_unbounded[k] = m.u[k];
+            for (int k = 0; k < 4 * m.n_points && pass == 0; k++) largest = fmax(largest, fabs(m.grad_u[k]));
             CHECK(largest > 0);
         } else {
             CHECK(pk.refused >= 1 && m.last.backtracks == pk.refused);
