@@ -12,8 +12,12 @@
           build/bench_trade --full          (every knob to 2 %: hours on two cores)
           build/bench_trade --full --strain 0.006 --only tol,settle   (some knobs: tol, settle, steps,
                                                   rule, noise, discs, mesh, to 0.6 %; --append adds
-                                                  them to DIR/trade.csv; --only none --append redraws
-                                                  the plot)
+                                                  them to DIR/trade.csv, taking its base run to the
+                                                  same strain instead of running it again; --only
+                                                  none --append redraws the plot)
+          build/bench_trade --full --only tol,settle,steps --references --jobs 2
+                                            (the base and each knob tightened, two runs at a time
+                                             on one thread each)
    Errors: stresses relative to the reference, strains in absolute percentage points, dip in
    degrees, between |dip| (a band and its mirror image are the same band in a symmetric
    specimen). "error" is the largest of the relative stress errors. */
@@ -54,8 +58,8 @@ static const setting full_settings[] = {
     { .knob = "steps", .label = "1.25e-6 per step", .reference = 1, .strain_per_step = 1.25e-6 },
     BASE("rule", 1),
     { .knob = "rule", .label = "reference rule", .rule = 1 },
-    { .knob = "rule", .label = "ref., tol 1e-4", .rule = 1, .tol = 1e-4 },
-    { .knob = "rule", .label = "ref., 2.5e-6/step", .rule = 1, .strain_per_step = 2.5e-6 },
+    { .knob = "rule", .label = "ref. tol 1e-4", .rule = 1, .tol = 1e-4 },
+    { .knob = "rule", .label = "ref. 2.5e-6/step", .rule = 1, .strain_per_step = 2.5e-6 },
     BASE("noise", 1),
     { .knob = "noise", .label = "weak x (1+1e-6)", .weak_factor = 0.8 * (1 + 1e-6) },
     { .knob = "discs", .label = "~200 discs", .particles = 215 },
@@ -81,6 +85,7 @@ typedef struct result {
     double peak, peak_eps, s1[2], p[2], dip;
     int failed;               /* 1: the run stopped early; the fields hold what it reached */
     double stop_eps;
+    char why[512];            /* why it stopped */
 } result;
 
 static double wall_now(void)
@@ -90,10 +95,13 @@ static double wall_now(void)
     return ts.tv_sec + 1e-9 * ts.tv_nsec;
 }
 
+/* with runs side by side (--jobs) each one's own thread, else the process's */
+static int cpu_of_thread;
+
 static double cpu_now(void)
 {
     struct timespec ts;
-    clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &ts);
+    clock_gettime(cpu_of_thread ? CLOCK_THREAD_CPUTIME_ID : CLOCK_PROCESS_CPUTIME_ID, &ts);
     return ts.tv_sec + 1e-9 * ts.tv_nsec;
 }
 
@@ -131,13 +139,13 @@ static int run_one(const setting *st, double final_strain, result *r)
     femdem_sim sim;
     femdem_error err;
     if (femdem_sim_init(&sim, &sc, &err)) {
-        fprintf(stderr, "bench_trade: %s: %s\n", st->label, err.message);
+        snprintf(r->why, sizeof r->why, "%s", err.message);
         return -1;
     }
     /* a run that stops early is a result too: its row shows where */
     r->failed = femdem_sim_run(&sim, &err) != FEMDEM_OK;
     r->stop_eps = sim.records[sim.step].eps1;
-    if (r->failed) printf("bench_trade: %s stopped at eps1 = %.3f %%: %s\n", st->label, 100 * r->stop_eps, err.message);
+    snprintf(r->why, sizeof r->why, "%s", r->failed ? err.message : "");
     r->wall = wall_now() - w0;
     r->cpu = cpu_now() - c0;
     rve_info cell;
@@ -168,21 +176,73 @@ static int run_one(const setting *st, double final_strain, result *r)
     return 0;
 }
 
+static const char csv_header[] =
+    "knob,setting,reference,discs,mesh,wall_s,cpu_s,dem_share,unconverged,mean_res,iterations,cell_steps,peak_sigma1,"
+    "peak_eps1,sigma1_half,p_half,sigma1_end,p_end,dip_end,err_peak,err_peak_eps,err_sigma1_half,err_p_half,"
+    "err_sigma1_end,err_p_end,err_dip,error,stopped_at_eps1,final_strain\n";
+
+/* With --append: the base run of an existing trade.csv to the same strain, so that it is not
+   run again. 1: found; 0: none; -1: the file is not one of ours (another header). */
+static int read_base_row(const char *path, double final_strain, result *r)
+{
+    FILE *f = fopen(path, "r");
+    if (!f) return 0;
+    char line[2048];
+    int found = 0;
+    if (!fgets(line, sizeof line, f) || strcmp(line, csv_header)) found = -1;
+    while (found == 0 && fgets(line, sizeof line, f)) {
+        double v[29];
+        char *field = line;
+        int n = 0;
+        for (; n < 29 && field; n++) {
+            char *comma = strchr(field, ',');
+            if (comma) *comma = 0;
+            if (n == 1 && strcmp(field, "base")) break;
+            v[n] = strtod(field, NULL);
+            field = comma ? comma + 1 : NULL;
+        }
+        if (n != 29 || fabs(v[28] - final_strain) > 1e-12 * final_strain) continue;
+        memset(r, 0, sizeof *r);
+        r->discs = (int)v[3];
+        r->wall = v[5];
+        r->cpu = v[6];
+        r->dem_share = v[7];
+        r->unconverged = (int)v[8];
+        r->mean_res = v[9];
+        r->iterations = v[10];
+        r->cell_steps = (long long)v[11];
+        r->peak = v[12];
+        r->peak_eps = v[13];
+        r->s1[0] = v[14];
+        r->p[0] = v[15];
+        r->s1[1] = v[16];
+        r->p[1] = v[17];
+        r->dip = v[18];
+        r->failed = !isnan(v[27]);
+        r->stop_eps = r->failed ? v[27] : final_strain;
+        found = 1;
+    }
+    fclose(f);
+    return found;
+}
+
 static double rel(double a, double b) { return fabs(a - b) / fabs(b); }
 
 int main(int argc, char **argv)
 {
-    int full = 0, append = 0;
+    int full = 0, append = 0, references = 0, jobs = 1;
     double strain = 0;
     const char *only = NULL, *out = "build/trade";
     ex_option opts[] = {
         { "--full", EX_FLAG, &full, "every knob (to 2 % unless --strain)", 0, 0 },
         { "--strain", EX_DOUBLE, &strain, "final axial strain (default 0.02 with --full, 0.0028 without)", 1e-4, 0.2 },
         { "--only", EX_STRING, &only, "knobs, comma-separated: tol, settle, steps, rule, noise, discs, mesh", 0, 0 },
+        { "--references", EX_FLAG, &references, "of each knob only the base and its reference (does the answer move when the knob tightens?)", 0, 0 },
+        { "--jobs", EX_INT, &jobs, "runs side by side, one thread each (times then compare runs under the same load)", 1, 64 },
         { "--append", EX_FLAG, &append, "add the rows to an existing DIR/trade.csv (the plot shows them all)", 0, 0 },
         { "--out", EX_STRING, &out, "folder for trade.csv and pareto.png", 0, 0 },
     };
-    int rc = ex_parse(argc, argv, opts, (int)(sizeof opts / sizeof opts[0]), "usage: bench_trade [--full] [--strain S] [--only KNOB,...] [--append] [--out DIR]");
+    int rc = ex_parse(argc, argv, opts, (int)(sizeof opts / sizeof opts[0]), "usage: bench_trade [--full] [--strain S] [--only KNOB,...] [--references] [--jobs N] [--append] [--out DIR]");
     if (rc) return rc > 0 ? 0 : 2;
     const setting *set = full ? full_settings : short_settings;
     int n = full ? (int)(sizeof full_settings / sizeof *set) : (int)(sizeof short_settings / sizeof *set);
@@ -192,32 +252,76 @@ int main(int argc, char **argv)
     snprintf(path, sizeof path, "%s/trade.csv", out);
     FILE *old = append ? fopen(path, "r") : NULL;
     if (old) fclose(old);
+    result base_row;
+    int have_base_row = old ? read_base_row(path, final_strain, &base_row) : 0;
+    if (have_base_row < 0) {
+        fprintf(stderr, "bench_trade: '%s' has another header than this program writes: not appended to\n", path);
+        return 1;
+    }
     FILE *csv = fopen(path, old ? "a" : "w");
     if (!csv) { fprintf(stderr, "bench_trade: cannot write '%s'\n", path); return 1; }
-    if (!old) fprintf(csv, "knob,setting,reference,discs,mesh,wall_s,cpu_s,dem_share,unconverged,mean_res,iterations,"
-                 "cell_steps,peak_sigma1,peak_eps1,sigma1_half,p_half,sigma1_end,p_end,dip_end,err_peak,err_peak_eps,"
-                 "err_sigma1_half,err_p_half,err_sigma1_end,err_p_end,err_dip,error,stopped_at_eps1,final_strain\n");
+    if (!old) fputs(csv_header, csv);
     printf("bench_trade: undrained 40 MPa scene to %.1f %%; errors against each knob's reference (*)\n", 100 * final_strain);
     printf("%-9s %-17s %5s %6s %8s %7s %5s %5s | %6s %5s %6s %6s %6s %6s %5s | %7s %6s %6s %6s %6s %6s %5s %7s\n",
            "knob", "setting", "discs", "mesh", "wall s", "cpu s", "unc", "its", "peak", "eps", "s1@h", "p@h", "s1@end",
            "p@end", "dip", "e_peak", "e_eps", "e_s1@h", "e_p@h", "e_s1@e", "e_p@e", "e_dip", "error");
-    /* the runs of each group, then the rows once its reference is known; the base runs once */
-    result res[64], base;
-    int have_base = 0;
+    /* the settings to run (the base once), side by side with --jobs; then the rows of each
+       group once its reference is known */
+    enum { MAX_SETTINGS = 64 };
+    result res[MAX_SETTINGS];
+    int chosen[MAX_SETTINGS] = { 0 }, todo[MAX_SETTINGS], n_todo = 0, base_at = -1;
+    for (int k = 0; k < n; k++) {
+        int is_base = !strcmp(set[k].label, "base");
+        if (only && !ex_listed(only, set[k].knob)) continue;
+        if (references && !is_base && !set[k].reference) continue;
+        chosen[k] = 1;
+        if (is_base && base_at >= 0) continue;
+        if (is_base) base_at = k;
+        if (is_base && have_base_row) {
+            res[k] = base_row;
+            printf("bench_trade: the base run to %.2f %% from '%s'\n", 100 * final_strain, path);
+            continue;
+        }
+        todo[n_todo++] = k;
+    }
+    cpu_of_thread = jobs > 1;
+#ifdef _OPENMP
+    if (jobs > 1) omp_set_max_active_levels(1); /* the cells of each run on its own thread */
+#endif
+    int failed_init = 0;
+#ifdef _OPENMP
+#pragma omp parallel for schedule(dynamic) num_threads(jobs) if (jobs > 1) reduction(+ : failed_init)
+#endif
+    for (int t = 0; t < n_todo; t++) {
+        int k = todo[t];
+        int bad = run_one(&set[k], final_strain, &res[k]) != 0;
+        failed_init += bad;
+#ifdef _OPENMP
+#pragma omp critical(bench_trade_print)
+#endif
+        {
+            if (bad) fprintf(stderr, "bench_trade: %s: %s\n", set[k].label, res[k].why);
+            else if (res[k].failed)
+                printf("bench_trade: %s %s stopped at eps1 = %.3f %%: %s\n", set[k].knob, set[k].label, 100 * res[k].stop_eps, res[k].why);
+            else
+                printf("bench_trade: %s %s done: %.1f s, %d unconverged, %.2f iterations a step, %lld cell-steps\n", set[k].knob,
+                       set[k].label, res[k].wall, res[k].unconverged, res[k].iterations, res[k].cell_steps);
+            fflush(stdout);
+        }
+    }
+    if (failed_init) return 1;
+    for (int k = 0; k < n; k++)
+        if (chosen[k] && !strcmp(set[k].label, "base")) res[k] = res[base_at];
     for (int i = 0; i < n;) {
         int j = i;
         while (j < n && !strcmp(set[j].knob, set[i].knob)) j++;
-        if (only && !ex_listed(only, set[i].knob)) { i = j; continue; }
-        int ref = i;
-        for (int k = i; k < j; k++) {
-            int is_base = !strcmp(set[k].label, "base");
-            if (is_base && have_base) res[k] = base;
-            else if (run_one(&set[k], final_strain, &res[k])) return 1;
-            if (is_base) { base = res[k]; have_base = 1; }
-            if (set[k].reference) ref = k;
-        }
+        int ref = -1;
+        for (int k = i; k < j; k++)
+            if (chosen[k] && (ref < 0 || set[k].reference)) ref = k;
+        if (ref < 0) { i = j; continue; }
         const result *R = &res[ref];
         for (int k = i; k < j; k++) {
+            if (!chosen[k]) continue;
             const result *r = &res[k];
             double e[7] = { rel(r->peak, R->peak), 100 * fabs(r->peak_eps - R->peak_eps), rel(r->s1[0], R->s1[0]),
                             rel(r->p[0], R->p[0]), rel(r->s1[1], R->s1[1]), rel(r->p[1], R->p[1]), fabs(fabs(r->dip) - fabs(R->dip)) };
