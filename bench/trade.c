@@ -27,6 +27,7 @@
 #define FEMDEM_IMPLEMENTATION
 #include "femdem.h"
 #include "examples/example_util.h"
+#include <ctype.h>
 #include <time.h>
 
 /* One run: the scene's defaults (quasi-static cells, 800 discs inserted, 6x10, tolerance
@@ -49,7 +50,9 @@ typedef struct setting {
 static const setting full_settings[] = {
     BASE("tol", 0),
     { .knob = "tol", .label = "tol 1e-2", .tol = 1e-2 },
-    { .knob = "tol", .label = "tol 1e-4", .reference = 1, .tol = 1e-4 },
+    { .knob = "tol", .label = "tol 1e-4", .tol = 1e-4 },
+    /* a force tolerance below about 5 settle_tol asks for more than cells at rest give */
+    { .knob = "tol", .label = "tol 1e-4 settle 2e-5", .reference = 1, .tol = 1e-4, .settle_tol = 2e-5 },
     BASE("settle", 0),
     { .knob = "settle", .label = "settle tol 2e-4", .settle_tol = 2e-4 },
     { .knob = "settle", .label = "settle tol 5e-5", .reference = 1, .settle_tol = 5e-5 },
@@ -115,7 +118,15 @@ static const femdem_record *at_strain(const femdem_sim *sim, double e)
     return &sim->records[best];
 }
 
-static int run_one(const setting *st, double final_strain, result *r)
+/* the scene's progress lines into the run's log file */
+static void log_to_file(void *user, const char *message)
+{
+    FILE *f = (FILE *)user;
+    fprintf(f, "%s\n", message);
+    fflush(f);
+}
+
+static int run_one(const setting *st, double final_strain, FILE *log, result *r)
 {
     femdem_scene sc;
     femdem_scene_default(&sc);
@@ -135,6 +146,11 @@ static int run_one(const setting *st, double final_strain, result *r)
     if (st->tol > 0) sc.tol_force = st->tol;
     if (st->weak_factor > 0) sc.weak_factor = st->weak_factor;
     sc.checkpoint_every = 0;
+    if (log) {
+        sc.log = log_to_file;
+        sc.log_user = log;
+        sc.progress_every = 60;
+    }
     double w0 = wall_now(), c0 = cpu_now();
     femdem_sim sim;
     femdem_error err;
@@ -262,7 +278,7 @@ int main(int argc, char **argv)
     if (!csv) { fprintf(stderr, "bench_trade: cannot write '%s'\n", path); return 1; }
     if (!old) fputs(csv_header, csv);
     printf("bench_trade: undrained 40 MPa scene to %.1f %%; errors against each knob's reference (*)\n", 100 * final_strain);
-    printf("%-9s %-17s %5s %6s %8s %7s %5s %5s | %6s %5s %6s %6s %6s %6s %5s | %7s %6s %6s %6s %6s %6s %5s %7s\n",
+    printf("%-9s %-21s %5s %6s %8s %7s %5s %5s | %6s %5s %6s %6s %6s %6s %5s | %7s %6s %6s %6s %6s %6s %5s %7s\n",
            "knob", "setting", "discs", "mesh", "wall s", "cpu s", "unc", "its", "peak", "eps", "s1@h", "p@h", "s1@end",
            "p@end", "dip", "e_peak", "e_eps", "e_s1@h", "e_p@h", "e_s1@e", "e_p@e", "e_dip", "error");
     /* the settings to run (the base once), side by side with --jobs; then the rows of each
@@ -294,7 +310,15 @@ int main(int argc, char **argv)
 #endif
     for (int t = 0; t < n_todo; t++) {
         int k = todo[t];
-        int bad = run_one(&set[k], final_strain, &res[k]) != 0;
+        /* each run's progress in DIR/KNOB_LABEL.log (a long sweep says where it is) */
+        char name[4400];
+        int w = snprintf(name, sizeof name, "%s/%s_%s", out, set[k].knob, set[k].label);
+        for (int c = (int)strlen(out) + 1; c < w && c < (int)sizeof name; c++)
+            if (!(isalnum((unsigned char)name[c]) || name[c] == '.' || name[c] == '-')) name[c] = '_';
+        snprintf(name + strlen(name), sizeof name - strlen(name), ".log");
+        FILE *log = fopen(name, "w");
+        int bad = run_one(&set[k], final_strain, log, &res[k]) != 0;
+        if (log) fclose(log);
         failed_init += bad;
 #ifdef _OPENMP
 #pragma omp critical(bench_trade_print)
@@ -304,8 +328,11 @@ int main(int argc, char **argv)
             else if (res[k].failed)
                 printf("bench_trade: %s %s stopped at eps1 = %.3f %%: %s\n", set[k].knob, set[k].label, 100 * res[k].stop_eps, res[k].why);
             else
-                printf("bench_trade: %s %s done: %.1f s, %d unconverged, %.2f iterations a step, %lld cell-steps\n", set[k].knob,
-                       set[k].label, res[k].wall, res[k].unconverged, res[k].iterations, res[k].cell_steps);
+                printf("bench_trade: %s %s done: %.1f s, %d unconverged, %.2f iterations a step, %lld cell-steps; peak "
+                       "%.2f MPa at %.3f %%, sigma1' / p %.2f / %.2f MPa at half, %.2f / %.2f at the end\n",
+                       set[k].knob, set[k].label, res[k].wall, res[k].unconverged, res[k].iterations, res[k].cell_steps,
+                       1e-6 * res[k].peak, 100 * res[k].peak_eps, 1e-6 * res[k].s1[0], 1e-6 * res[k].p[0],
+                       1e-6 * res[k].s1[1], 1e-6 * res[k].p[1]);
             fflush(stdout);
         }
     }
@@ -333,7 +360,7 @@ int main(int argc, char **argv)
             }
             char mesh[32];
             snprintf(mesh, sizeof mesh, "%dx%d", set[k].nx ? set[k].nx : 6, set[k].nx ? set[k].ny : 10);
-            printf("%-9s %-16s%s %5d %6s %8.1f %7.1f %5d %5.2f | %6.2f %5.3f %6.2f %6.2f %6.2f %6.2f %5.1f | %6.2f%% %6.3f %5.2f%% "
+            printf("%-9s %-20s%s %5d %6s %8.1f %7.1f %5d %5.2f | %6.2f %5.3f %6.2f %6.2f %6.2f %6.2f %5.1f | %6.2f%% %6.3f %5.2f%% "
                    "%5.2f%% %5.2f%% %5.2f%% %5.1f %6.2f%%\n",
                    set[k].knob, set[k].label, k == ref ? "*" : " ", r->discs, mesh, r->wall, r->cpu, r->unconverged,
                    r->iterations, r->peak * 1e-6, 100 * r->peak_eps, r->s1[0] * 1e-6, r->p[0] * 1e-6, r->s1[1] * 1e-6, r->p[1] * 1e-6,
