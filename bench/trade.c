@@ -5,7 +5,7 @@
    and p at half the final strain and at the end, band dip at the end. The "rule" group
    sets the reference implementation's rule (dynamic cells) beside the defaults.
    Prints a table; writes DIR/trade.csv and, with gnuplot, DIR/pareto.png (error against
-   wall time).
+   CPU time: with --jobs the runs share the cores, and a run's own thread time stays its cost).
    Build: cc -O2 -std=c11 -ffp-contract=off -fopenmp -I. bench/trade.c -llapacke -lm -o build/bench_trade
    Run:   build/bench_trade                 (short: three settings to 0.28 %, through the peak and the
                                             band's first snap-backs, a few minutes)
@@ -197,9 +197,10 @@ static const char csv_header[] =
     "peak_eps1,sigma1_half,p_half,sigma1_end,p_end,dip_end,err_peak,err_peak_eps,err_sigma1_half,err_p_half,"
     "err_sigma1_end,err_p_end,err_dip,error,stopped_at_eps1,final_strain\n";
 
-/* With --append: the base run of an existing trade.csv to the same strain, so that it is not
-   run again. 1: found; 0: none; -1: the file is not one of ours (another header). */
-static int read_base_row(const char *path, double final_strain, result *r)
+/* The run labelled `label` in a trade.csv of ours to the same strain (a base row of any
+   group), so that it is not run again. 1: found; 0: none; -1: the file is not one of ours
+   (another header). */
+static int read_row(const char *path, const char *label, double final_strain, result *r)
 {
     FILE *f = fopen(path, "r");
     if (!f) return 0;
@@ -213,7 +214,7 @@ static int read_base_row(const char *path, double final_strain, result *r)
         for (; n < 29 && field; n++) {
             char *comma = strchr(field, ',');
             if (comma) *comma = 0;
-            if (n == 1 && strcmp(field, "base")) break;
+            if (n == 1 && strcmp(field, label)) break;
             v[n] = strtod(field, NULL);
             field = comma ? comma + 1 : NULL;
         }
@@ -248,17 +249,19 @@ int main(int argc, char **argv)
 {
     int full = 0, append = 0, references = 0, jobs = 1;
     double strain = 0;
-    const char *only = NULL, *out = "build/trade";
+    const char *only = NULL, *out = "build/trade", *skip = NULL, *from = NULL;
     ex_option opts[] = {
         { "--full", EX_FLAG, &full, "every knob (to 2 % unless --strain)", 0, 0 },
         { "--strain", EX_DOUBLE, &strain, "final axial strain (default 0.02 with --full, 0.0028 without)", 1e-4, 0.2 },
         { "--only", EX_STRING, &only, "knobs, comma-separated: tol, settle, steps, rule, noise, discs, mesh", 0, 0 },
         { "--references", EX_FLAG, &references, "of each knob only the base and its reference (does the answer move when the knob tightens?)", 0, 0 },
         { "--jobs", EX_INT, &jobs, "runs side by side, one thread each (times then compare runs under the same load)", 1, 64 },
+        { "--skip", EX_STRING, &skip, "settings (labels, comma-separated) left out", 0, 0 },
+        { "--from", EX_STRING, &from, "a trade.csv of ours: runs found there (same label and strain) are taken from it, not run", 0, 0 },
         { "--append", EX_FLAG, &append, "add the rows to an existing DIR/trade.csv (the plot shows them all)", 0, 0 },
         { "--out", EX_STRING, &out, "folder for trade.csv and pareto.png", 0, 0 },
     };
-    int rc = ex_parse(argc, argv, opts, (int)(sizeof opts / sizeof opts[0]), "usage: bench_trade [--full] [--strain S] [--only KNOB,...] [--references] [--jobs N] [--append] [--out DIR]");
+    int rc = ex_parse(argc, argv, opts, (int)(sizeof opts / sizeof opts[0]), "usage: bench_trade [--full] [--strain S] [--only KNOB,...] [--references] [--jobs N] [--skip LABEL,...] [--from CSV] [--append] [--out DIR]");
     if (rc) return rc > 0 ? 0 : 2;
     const setting *set = full ? full_settings : short_settings;
     int n = full ? (int)(sizeof full_settings / sizeof *set) : (int)(sizeof short_settings / sizeof *set);
@@ -268,16 +271,18 @@ int main(int argc, char **argv)
     snprintf(path, sizeof path, "%s/trade.csv", out);
     FILE *old = append ? fopen(path, "r") : NULL;
     if (old) fclose(old);
-    result base_row;
-    int have_base_row = old ? read_base_row(path, final_strain, &base_row) : 0;
-    if (have_base_row < 0) {
-        fprintf(stderr, "bench_trade: '%s' has another header than this program writes: not appended to\n", path);
+    /* runs already made: the file appended to, or --from */
+    const char *made = from ? from : old ? path : NULL;
+    result probe;
+    if (made && read_row(made, "base", final_strain, &probe) < 0) {
+        fprintf(stderr, "bench_trade: '%s' has another header than this program writes%s\n", made,
+                from ? "" : ": not appended to");
         return 1;
     }
     FILE *csv = fopen(path, old ? "a" : "w");
     if (!csv) { fprintf(stderr, "bench_trade: cannot write '%s'\n", path); return 1; }
     if (!old) fputs(csv_header, csv);
-    printf("bench_trade: undrained 40 MPa scene to %.1f %%; errors against each knob's reference (*)\n", 100 * final_strain);
+    printf("bench_trade: undrained 40 MPa scene to %.3g %%; errors against each knob's reference (*)\n", 100 * final_strain);
     printf("%-9s %-21s %5s %6s %8s %7s %5s %5s | %6s %5s %6s %6s %6s %6s %5s | %7s %6s %6s %6s %6s %6s %5s %7s\n",
            "knob", "setting", "discs", "mesh", "wall s", "cpu s", "unc", "its", "peak", "eps", "s1@h", "p@h", "s1@end",
            "p@end", "dip", "e_peak", "e_eps", "e_s1@h", "e_p@h", "e_s1@e", "e_p@e", "e_dip", "error");
@@ -290,12 +295,12 @@ int main(int argc, char **argv)
         int is_base = !strcmp(set[k].label, "base");
         if (only && !ex_listed(only, set[k].knob)) continue;
         if (references && !is_base && !set[k].reference) continue;
+        if (skip && ex_listed(skip, set[k].label)) continue;
         chosen[k] = 1;
         if (is_base && base_at >= 0) continue;
         if (is_base) base_at = k;
-        if (is_base && have_base_row) {
-            res[k] = base_row;
-            printf("bench_trade: the base run to %.2f %% from '%s'\n", 100 * final_strain, path);
+        if (made && read_row(made, set[k].label, final_strain, &res[k]) == 1) {
+            printf("bench_trade: %s to %.2f %% from '%s'\n", set[k].label, 100 * final_strain, made);
             continue;
         }
         todo[n_todo++] = k;
@@ -365,7 +370,7 @@ int main(int argc, char **argv)
                    set[k].knob, set[k].label, k == ref ? "*" : " ", r->discs, mesh, r->wall, r->cpu, r->unconverged,
                    r->iterations, r->peak * 1e-6, 100 * r->peak_eps, r->s1[0] * 1e-6, r->p[0] * 1e-6, r->s1[1] * 1e-6, r->p[1] * 1e-6,
                    r->dip, 100 * e[0], e[1], 100 * e[2], 100 * e[3], 100 * e[4], 100 * e[5], e[6], 100 * worst);
-            fprintf(csv, "%s,%s,%d,%d,%s,%.2f,%.2f,%.3f,%d,%.4g,%.3f,%lld,%.6g,%.6g,%.6g,%.6g,%.6g,%.6g,%.4g,%.4g,%.4g,%.4g,"
+            fprintf(csv, "%s,%s,%d,%d,%s,%.2f,%.2f,%.3f,%d,%.4g,%.3f,%lld,%.9g,%.6g,%.9g,%.9g,%.9g,%.9g,%.4g,%.4g,%.4g,%.4g,"
                          "%.4g,%.4g,%.4g,%.4g,%.4g,%.4g,%.4g\n",
                     set[k].knob, set[k].label, k == ref, r->discs, mesh, r->wall, r->cpu, r->dem_share, r->unconverged,
                     r->mean_res, r->iterations, r->cell_steps, r->peak, r->peak_eps, r->s1[0], r->p[0], r->s1[1], r->p[1], r->dip,
@@ -384,16 +389,16 @@ int main(int argc, char **argv)
         ex_gp_file(file, sizeof file, out, "trade.csv");
         fprintf(gp,
                  "set terminal pngcairo size 900,600\nset output %s\nset datafile separator ','\n"
-                 "set logscale xy\nset xlabel 'wall time of the scene (s)'\n"
+                 "set logscale xy\nset xlabel 'CPU time of the scene (s; its own thread with --jobs)'\n"
                  "set ylabel 'largest stress error against the reference (%%; 0 drawn at 0.1)'\nset yrange [0.05:200]\n"
                  "set title 'speed against accuracy (undrained 40 MPa, %.1f %% axial strain; open: references)'\n"
                  "set key outside right\nset grid\nf(e) = e > 1e-3 ? 100 * e : 0.1\n"
                  "groups = 'tol settle steps rule noise discs mesh short'\nfile = %s\n"
-                 "plot for [i = 1:words(groups)] file using (strcol(1) eq word(groups, i) && $3 == 0 ? $6 : 1/0):(f($27)) "
+                 "plot for [i = 1:words(groups)] file using (strcol(1) eq word(groups, i) && $3 == 0 ? $7 : 1/0):(f($27)) "
                  "with points pt 7 ps 1.5 lc i title word(groups, i), "
-                 "for [i = 1:words(groups)] file using (strcol(1) eq word(groups, i) && $3 == 1 ? $6 : 1/0):(f($27)) "
+                 "for [i = 1:words(groups)] file using (strcol(1) eq word(groups, i) && $3 == 1 ? $7 : 1/0):(f($27)) "
                  "with points pt 6 ps 2 lc i notitle, "
-                 "file using 6:(f($27)):2 with labels offset 0,1 font ',8' noenhanced notitle\n",
+                 "file using 7:(f($27)):2 with labels offset 0,1 font ',8' noenhanced notitle\n",
                  png, 100 * final_strain, file);
         drawn = ex_gp_end("bench_trade", gp, path, "pareto.png", 1) == 0;
     }
