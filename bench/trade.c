@@ -4,7 +4,8 @@
    most accurate setting of the same knob: peak sigma1_eff and its axial strain, sigma1_eff
    and p at half the final strain and at the end, band dip at the end. The "rule" group
    sets the reference implementation's rule (dynamic cells) beside the defaults.
-   Prints a table; writes DIR/trade.csv and, with gnuplot, DIR/pareto.png (error against
+   Prints a table; writes DIR/runs.csv (each run's row as it ends, errors not yet known: a
+   sweep stopped half-way resumes with --from DIR/runs.csv), DIR/trade.csv and, with gnuplot, DIR/pareto.png (error against
    CPU time: with --jobs the runs share the cores, and a run's own thread time stays its cost).
    Build: cc -O2 -std=c11 -ffp-contract=off -fopenmp -I. bench/trade.c -llapacke -lm -o build/bench_trade
    Run:   build/bench_trade                 (short: three settings to 0.28 %, through the peak and the
@@ -243,6 +244,19 @@ static int read_row(const char *path, const char *label, double final_strain, re
     return found;
 }
 
+/* One row of trade.csv (e: the seven errors and the largest, NaN where not known yet). */
+static void write_row(FILE *csv, const setting *st, int is_ref, const result *r, const double e[8], double final_strain)
+{
+    char mesh[32];
+    snprintf(mesh, sizeof mesh, "%dx%d", st->nx ? st->nx : 6, st->nx ? st->ny : 10);
+    fprintf(csv, "%s,%s,%d,%d,%s,%.2f,%.2f,%.3f,%d,%.4g,%.3f,%lld,%.9g,%.6g,%.9g,%.9g,%.9g,%.9g,%.4g,%.4g,%.4g,%.4g,"
+                 "%.4g,%.4g,%.4g,%.4g,%.4g,%.4g,%.4g\n",
+            st->knob, st->label, is_ref, r->discs, mesh, r->wall, r->cpu, r->dem_share, r->unconverged, r->mean_res,
+            r->iterations, r->cell_steps, r->peak, r->peak_eps, r->s1[0], r->p[0], r->s1[1], r->p[1], r->dip, e[0], e[1],
+            e[2], e[3], e[4], e[5], e[6], e[7], r->failed ? r->stop_eps : NAN, final_strain);
+    fflush(csv);
+}
+
 static double rel(double a, double b) { return fabs(a - b) / fabs(b); }
 
 int main(int argc, char **argv)
@@ -305,6 +319,11 @@ int main(int argc, char **argv)
         }
         todo[n_todo++] = k;
     }
+    /* every run's row as it ends, so that a sweep stopped half-way keeps what it made (--from) */
+    char runs_path[4200];
+    snprintf(runs_path, sizeof runs_path, "%s/runs.csv", out);
+    FILE *runs = n_todo > 0 ? fopen(runs_path, "a") : NULL;
+    if (runs && ftell(runs) == 0) fputs(csv_header, runs);
     cpu_of_thread = jobs > 1;
 #ifdef _OPENMP
     if (jobs > 1) omp_set_max_active_levels(1); /* the cells of each run on its own thread */
@@ -329,6 +348,10 @@ int main(int argc, char **argv)
 #pragma omp critical(bench_trade_print)
 #endif
         {
+            if (!bad && runs) {
+                const double unknown[8] = { NAN, NAN, NAN, NAN, NAN, NAN, NAN, NAN };
+                write_row(runs, &set[k], 0, &res[k], unknown, final_strain);
+            }
             if (bad) fprintf(stderr, "bench_trade: %s: %s\n", set[k].label, res[k].why);
             else if (res[k].failed)
                 printf("bench_trade: %s %s stopped at eps1 = %.3f %%: %s\n", set[k].knob, set[k].label, 100 * res[k].stop_eps, res[k].why);
@@ -341,6 +364,7 @@ int main(int argc, char **argv)
             fflush(stdout);
         }
     }
+    if (runs) fclose(runs);
     if (failed_init) return 1;
     for (int k = 0; k < n; k++)
         if (chosen[k] && !strcmp(set[k].label, "base")) res[k] = res[base_at];
@@ -370,12 +394,8 @@ int main(int argc, char **argv)
                    set[k].knob, set[k].label, k == ref ? "*" : " ", r->discs, mesh, r->wall, r->cpu, r->unconverged,
                    r->iterations, r->peak * 1e-6, 100 * r->peak_eps, r->s1[0] * 1e-6, r->p[0] * 1e-6, r->s1[1] * 1e-6, r->p[1] * 1e-6,
                    r->dip, 100 * e[0], e[1], 100 * e[2], 100 * e[3], 100 * e[4], 100 * e[5], e[6], 100 * worst);
-            fprintf(csv, "%s,%s,%d,%d,%s,%.2f,%.2f,%.3f,%d,%.4g,%.3f,%lld,%.9g,%.6g,%.9g,%.9g,%.9g,%.9g,%.4g,%.4g,%.4g,%.4g,"
-                         "%.4g,%.4g,%.4g,%.4g,%.4g,%.4g,%.4g\n",
-                    set[k].knob, set[k].label, k == ref, r->discs, mesh, r->wall, r->cpu, r->dem_share, r->unconverged,
-                    r->mean_res, r->iterations, r->cell_steps, r->peak, r->peak_eps, r->s1[0], r->p[0], r->s1[1], r->p[1], r->dip,
-                    e[0], e[1], e[2], e[3], e[4], e[5], e[6], worst, r->failed ? r->stop_eps : NAN, final_strain);
-            fflush(csv);
+            double ew[8] = { e[0], e[1], e[2], e[3], e[4], e[5], e[6], worst };
+            write_row(csv, &set[k], k == ref, r, ew, final_strain);
         }
         fflush(stdout);
         i = j;

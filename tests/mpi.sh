@@ -92,18 +92,25 @@ killed() {
     until grep -q "^step 9/" "$T/kill.log" 2> /dev/null; do
         kill -0 "$pid" 2> /dev/null || break
         n=$((n + 1))
-        [ $n -lt 20000 ] || break
+        [ $n -lt 60000 ] || break
         sleep 0.01
     done
     kill -9 -- -"$pid" 2> /dev/null
     wait "$pid" 2> /dev/null
-    [ $? -eq 137 ]
+    local rc=$?
+    # niced, the run can be starved on a loaded machine: say so rather than resume nothing
+    if ! grep -q "^step 9/" "$T/kill.log" 2> /dev/null; then
+        why_killed="it had not reached step 9 after $((n / 100)) s (it ended early, or the machine was loaded): $(tail -n 3 "$T/kill.log" 2> /dev/null | tr "\n" " ")"
+        return 1
+    fi
+    why_killed="the run ended before it was killed"
+    [ $rc -eq 137 ]
 }
 nice "$B/biaxial" $K --out "$T/K.plain" > /dev/null 2>&1
 for how in "np3" "np2" "plain"; do
     d="$T/K.$how"
     if ! killed "$d"; then
-        bad "killed under -np 3 at step 9 ($how resume)" "the run ended before it was killed"
+        bad "killed under -np 3 at step 9 ($how resume)" "$why_killed"
         continue
     fi
     last=$(tail -n 1 "$d/global.csv" | cut -d, -f1)
