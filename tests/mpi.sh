@@ -85,22 +85,29 @@ done
 K="--mesh 2x4 $C --dt 20 --strain 0.005 --snapshots 0.003 --history -1,5 --checkpoint-every 4"
 killed() {
     # the run in a process group of its own, killed whole (SIGKILL) at its 9th step; niced, so
-    # that this loop, which watches for that step, is not starved by the three ranks
-    local d=$1
-    setsid nice "${MPIRUN[@]}" -np 3 "$B/mpi/biaxial" ${K/--quiet/} --out "$d" > /dev/null 2> "$T/kill.log" &
-    local pid=$! n=0
-    until grep -q "^step 9/" "$T/kill.log" 2> /dev/null; do
-        kill -0 "$pid" 2> /dev/null || break
-        n=$((n + 1))
-        [ $n -lt 60000 ] || break
-        sleep 0.01
+    # that this loop, which watches for that step, is not starved by the three ranks. A launch
+    # that ends at once with nothing from the program (mpirun's own failure to start, seen on a
+    # loaded machine) is tried again, up to three times; its output is in the message otherwise.
+    local d=$1 launch rc n
+    for launch in 1 2 3; do
+        rm -rf "$d"
+        setsid nice "${MPIRUN[@]}" -np 3 "$B/mpi/biaxial" ${K/--quiet/} --out "$d" > "$T/kill.out" 2> "$T/kill.log" &
+        local pid=$!
+        n=0
+        until grep -q "^step 9/" "$T/kill.log" 2> /dev/null; do
+            kill -0 "$pid" 2> /dev/null || break
+            n=$((n + 1))
+            [ $n -lt 60000 ] || break
+            sleep 0.01
+        done
+        kill -9 -- -"$pid" 2> /dev/null
+        wait "$pid" 2> /dev/null
+        rc=$?
+        [ -s "$T/kill.log" ] && break
+        echo "  (launch $launch under -np 3 ended at once with nothing from the program; again)"
     done
-    kill -9 -- -"$pid" 2> /dev/null
-    wait "$pid" 2> /dev/null
-    local rc=$?
-    # niced, the run can be starved on a loaded machine: say so rather than resume nothing
     if ! grep -q "^step 9/" "$T/kill.log" 2> /dev/null; then
-        why_killed="it had not reached step 9 after $((n / 100)) s (it ended early, or the machine was loaded): $(tail -n 3 "$T/kill.log" 2> /dev/null | tr "\n" " ")"
+        why_killed="it had not reached step 9 after $((n / 100)) s (exit $rc): $(tail -n 3 "$T/kill.log" "$T/kill.out" 2> /dev/null | tr '\n' ' ')"
         return 1
     fi
     why_killed="the run ended before it was killed"
