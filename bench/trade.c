@@ -13,9 +13,10 @@
           build/bench_trade --full          (every knob to 2 %: hours on two cores)
           build/bench_trade --full --strain 0.006 --only tol,settle   (some knobs: tol, settle, steps,
                                                   rule, noise, discs, mesh, to 0.6 %; --append adds
-                                                  them to DIR/trade.csv, taking its base run to the
-                                                  same strain instead of running it again; --only
-                                                  none --append redraws the plot)
+                                                  them to DIR/trade.csv, taking the runs it holds to
+                                                  the same strain instead of running them again (as
+                                                  --from CSV does); --only none --append redraws
+                                                  the plot)
           build/bench_trade --full --only tol,settle,steps --references --jobs 2
                                             (the base and each knob tightened, two runs at a time
                                              on one thread each)
@@ -244,11 +245,17 @@ static int read_row(const char *path, const char *label, double final_strain, re
     return found;
 }
 
+/* "NXxNY" of the setting's mesh (6x10 unless it sets one) */
+static void mesh_name(const setting *st, char mesh[32])
+{
+    snprintf(mesh, 32, "%dx%d", st->nx ? st->nx : 6, st->nx ? st->ny : 10);
+}
+
 /* One row of trade.csv (e: the seven errors and the largest, NaN where not known yet). */
 static void write_row(FILE *csv, const setting *st, int is_ref, const result *r, const double e[8], double final_strain)
 {
     char mesh[32];
-    snprintf(mesh, sizeof mesh, "%dx%d", st->nx ? st->nx : 6, st->nx ? st->ny : 10);
+    mesh_name(st, mesh);
     fprintf(csv, "%s,%s,%d,%d,%s,%.2f,%.2f,%.3f,%d,%.4g,%.3f,%lld,%.9g,%.6g,%.9g,%.9g,%.9g,%.9g,%.4g,%.4g,%.4g,%.4g,"
                  "%.4g,%.4g,%.4g,%.4g,%.4g,%.4g,%.4g\n",
             st->knob, st->label, is_ref, r->discs, mesh, r->wall, r->cpu, r->dem_share, r->unconverged, r->mean_res,
@@ -388,7 +395,7 @@ int main(int argc, char **argv)
                 if (!isnan(want) && (e[q] > worst || isnan(e[q]))) worst = e[q];
             }
             char mesh[32];
-            snprintf(mesh, sizeof mesh, "%dx%d", set[k].nx ? set[k].nx : 6, set[k].nx ? set[k].ny : 10);
+            mesh_name(&set[k], mesh);
             printf("%-9s %-20s%s %5d %6s %8.1f %7.1f %5d %5.2f | %6.2f %5.3f %6.2f %6.2f %6.2f %6.2f %5.1f | %6.2f%% %6.3f %5.2f%% "
                    "%5.2f%% %5.2f%% %5.2f%% %5.1f %6.2f%%\n",
                    set[k].knob, set[k].label, k == ref ? "*" : " ", r->discs, mesh, r->wall, r->cpu, r->unconverged,
