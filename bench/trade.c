@@ -20,6 +20,10 @@
           build/bench_trade --full --only tol,settle,steps --references --jobs 2
                                             (the base and each knob tightened, two runs at a time
                                              on one thread each)
+          ... --checkpoint-every 10          (runs longer than a sitting: each run's files and a
+                                             checkpoint every 10 steps in DIR/KNOB_LABEL/; the same
+                                             command again goes on from them, its wall and CPU
+                                             seconds carried on from DIR/KNOB_LABEL/times.txt)
    Errors: stresses relative to the reference, strains in absolute percentage points, dip in
    degrees, between |dip| (a band and its mirror image are the same band in a symmetric
    specimen). "error" is the largest of the relative stress errors. */
@@ -90,7 +94,7 @@ typedef struct result {
     double peak, peak_eps, s1[2], p[2], dip;
     int failed;               /* 1: the run stopped early; the fields hold what it reached */
     double stop_eps;
-    char why[512];            /* why it stopped */
+    char why[6144];           /* why it stopped */
 } result;
 
 static double wall_now(void)
@@ -128,7 +132,35 @@ static void log_to_file(void *user, const char *message)
     fflush(f);
 }
 
-static int run_one(const setting *st, double final_strain, FILE *log, result *r)
+/* wall and CPU seconds of a checkpointed run up to its checkpoint at `step`, from the
+   lines "step wall cpu" that run_one writes before each checkpoint (the last one for the
+   step counts: a run killed between its line and its checkpoint wrote that step again
+   after the resume). 0: not found. */
+static int times_at(const char *path, int step, double *wall, double *cpu)
+{
+    FILE *f = fopen(path, "r");
+    if (!f) return 0;
+    int k, found = 0;
+    double w, c;
+    while (fscanf(f, "%d %lf %lf", &k, &w, &c) == 3)
+        if (k == step) { *wall = w; *cpu = c; found = 1; }
+    fclose(f);
+    return found;
+}
+
+static int times_add(const char *path, int step, double wall, double cpu)
+{
+    FILE *f = fopen(path, "a");
+    if (!f) return -1;
+    int bad = fprintf(f, "%d %.3f %.3f\n", step, wall, cpu) < 0;
+    return fclose(f) || bad ? -1 : 0;
+}
+
+/* One run. With run_dir (checkpoint_every > 0) the scene writes its files there
+   (global.csv, steps.csv, checkpoint.bin every checkpoint_every steps) and a run whose
+   checkpoint is there goes on from it, its times from run_dir/times.txt. */
+static int run_one(const setting *st, double final_strain, const char *log_path, const char *run_dir,
+                   int checkpoint_every, result *r)
 {
     femdem_scene sc;
     femdem_scene_default(&sc);
@@ -147,7 +179,22 @@ static int run_one(const setting *st, double final_strain, FILE *log, result *r)
     }
     if (st->tol > 0) sc.tol_force = st->tol;
     if (st->weak_factor > 0) sc.weak_factor = st->weak_factor;
-    sc.checkpoint_every = 0;
+    sc.checkpoint_every = run_dir ? checkpoint_every : 0;
+    sc.out_dir = run_dir;
+    sc.n_snapshots = 0;
+    char ckpt[4600] = "", times[4600] = "";
+    double wall_before = 0, cpu_before = 0;
+    int resuming = 0;
+    if (run_dir) {
+        if (ex_mkdir_p(run_dir)) {
+            snprintf(r->why, sizeof r->why, "cannot create '%s'", run_dir);
+            return -1;
+        }
+        snprintf(ckpt, sizeof ckpt, "%s/checkpoint.bin", run_dir);
+        snprintf(times, sizeof times, "%s/times.txt", run_dir);
+        resuming = ex_exists(ckpt);
+    }
+    FILE *log = log_path ? fopen(log_path, resuming ? "a" : "w") : NULL;
     if (log) {
         sc.log = log_to_file;
         sc.log_user = log;
@@ -156,16 +203,41 @@ static int run_one(const setting *st, double final_strain, FILE *log, result *r)
     double w0 = wall_now(), c0 = cpu_now();
     femdem_sim sim;
     femdem_error err;
-    if (femdem_sim_init(&sim, &sc, &err)) {
+    femdem_status fs = resuming ? femdem_sim_resume_file(&sim, &sc, ckpt, &err) : femdem_sim_init(&sim, &sc, &err);
+    if (!fs && resuming && !times_at(times, sim.step, &wall_before, &cpu_before)) {
+        fs = FEMDEM_ERR_BAD_FILE;
+        snprintf(err.message, sizeof err.message, "'%s' has no line for its step %d", times, sim.step);
+        femdem_sim_free(&sim);
+    }
+    if (fs) {
         snprintf(r->why, sizeof r->why, "%s", err.message);
+        if (resuming) snprintf(r->why + strlen(r->why), sizeof r->why - strlen(r->why), " (remove %s to run again)", ckpt);
+        if (log) fclose(log);
         return -1;
     }
+    if (log && resuming) fprintf(log, "bench_trade: resumed at step %d from %s\n", sim.step, ckpt);
+    /* femdem_sim_run's loop, with each checkpoint's times written before it */
+    if (run_dir && !resuming && times_add(times, 0, wall_now() - w0, cpu_now() - c0)) {
+        fs = FEMDEM_ERR_IO;
+        snprintf(err.message, sizeof err.message, "cannot write '%s'", times);
+    }
+    if (!fs) fs = femdem_sim_write_step(&sim, &err);
+    while (!fs && sim.step < sim.n_steps) {
+        fs = femdem_sim_step(&sim, &err);
+        if (!fs && run_dir && (sim.step % checkpoint_every == 0 || sim.step == sim.n_steps) &&
+            times_add(times, sim.step, wall_before + wall_now() - w0, cpu_before + cpu_now() - c0)) {
+            fs = FEMDEM_ERR_IO;
+            snprintf(err.message, sizeof err.message, "cannot write '%s'", times);
+        }
+        if (!fs) fs = femdem_sim_write_step(&sim, &err);
+    }
     /* a run that stops early is a result too: its row shows where */
-    r->failed = femdem_sim_run(&sim, &err) != FEMDEM_OK;
+    r->failed = fs != FEMDEM_OK;
     r->stop_eps = sim.records[sim.step].eps1;
     snprintf(r->why, sizeof r->why, "%s", r->failed ? err.message : "");
-    r->wall = wall_now() - w0;
-    r->cpu = cpu_now() - c0;
+    r->wall = wall_before + wall_now() - w0;
+    r->cpu = cpu_before + cpu_now() - c0;
+    if (log) fclose(log);
     rve_info cell;
     rve_cell_info(sim.cells.committed[0], &cell);
     r->discs = cell.n_discs;
@@ -268,7 +340,7 @@ static double rel(double a, double b) { return fabs(a - b) / fabs(b); }
 
 int main(int argc, char **argv)
 {
-    int full = 0, append = 0, references = 0, jobs = 1;
+    int full = 0, append = 0, references = 0, jobs = 1, checkpoint_every = 0;
     double strain = 0;
     const char *only = NULL, *out = "build/trade", *skip = NULL, *from = NULL;
     ex_option opts[] = {
@@ -280,9 +352,10 @@ int main(int argc, char **argv)
         { "--skip", EX_STRING, &skip, "settings (labels, comma-separated) left out", 0, 0 },
         { "--from", EX_STRING, &from, "a trade.csv of ours: runs found there (same label and strain) are taken from it, not run", 0, 0 },
         { "--append", EX_FLAG, &append, "add the rows to an existing DIR/trade.csv (the plot shows them all)", 0, 0 },
+        { "--checkpoint-every", EX_INT, &checkpoint_every, "each run's files in DIR/KNOB_LABEL/ with a checkpoint every N steps; a run whose checkpoint is there goes on from it (0 = none)", 0, 1000000 },
         { "--out", EX_STRING, &out, "folder for trade.csv and pareto.png", 0, 0 },
     };
-    int rc = ex_parse(argc, argv, opts, (int)(sizeof opts / sizeof opts[0]), "usage: bench_trade [--full] [--strain S] [--only KNOB,...] [--references] [--jobs N] [--skip LABEL,...] [--from CSV] [--append] [--out DIR]");
+    int rc = ex_parse(argc, argv, opts, (int)(sizeof opts / sizeof opts[0]), "usage: bench_trade [--full] [--strain S] [--only KNOB,...] [--references] [--jobs N] [--skip LABEL,...] [--from CSV] [--append] [--checkpoint-every N] [--out DIR]");
     if (rc) return rc > 0 ? 0 : 2;
     const setting *set = full ? full_settings : short_settings;
     int n = full ? (int)(sizeof full_settings / sizeof *set) : (int)(sizeof short_settings / sizeof *set);
@@ -341,15 +414,15 @@ int main(int argc, char **argv)
 #endif
     for (int t = 0; t < n_todo; t++) {
         int k = todo[t];
-        /* each run's progress in DIR/KNOB_LABEL.log (a long sweep says where it is) */
+        /* each run's progress in DIR/KNOB_LABEL.log (a long sweep says where it is), its
+           files and checkpoints in DIR/KNOB_LABEL/ */
         char name[4400];
         int w = snprintf(name, sizeof name, "%s/%s_%s", out, set[k].knob, set[k].label);
         for (int c = (int)strlen(out) + 1; c < w && c < (int)sizeof name; c++)
             if (!(isalnum((unsigned char)name[c]) || name[c] == '.' || name[c] == '-')) name[c] = '_';
-        snprintf(name + strlen(name), sizeof name - strlen(name), ".log");
-        FILE *log = fopen(name, "w");
-        int bad = run_one(&set[k], final_strain, log, &res[k]) != 0;
-        if (log) fclose(log);
+        char log_path[4500];
+        snprintf(log_path, sizeof log_path, "%s.log", name);
+        int bad = run_one(&set[k], final_strain, log_path, checkpoint_every ? name : NULL, checkpoint_every, &res[k]) != 0;
         failed_init += bad;
 #ifdef _OPENMP
 #pragma omp critical(bench_trade_print)
