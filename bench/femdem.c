@@ -129,7 +129,7 @@ int main(int argc, char **argv)
     double dem = 0, asmb = 0, sol = 0, wall = 0;
     long long dem_steps0 = sim.cells.total_dem_steps;
     const femdem_cells c0 = sim.cells; /* the counters at the call's start */
-    int iters = 0, unconverged = 0;
+    int iters = 0, unconverged = 0, stopped = 0;
     /* from the third load step on every cell has been a trial and a committed cell once, so
        their memory has been written once (first-touch page faults fall in the first two) */
     const int warm_from = 2;
@@ -139,8 +139,17 @@ int main(int argc, char **argv)
         const long long before = sim.cells.total_dem_steps;
         timespec_get(&ts, TIME_UTC);
         double a = ts.tv_sec + 1e-9 * ts.tv_nsec;
-        if (femdem_sim_step(&sim, &err)) { fprintf(stderr, "bench_femdem: %s\n", err.message); return 1; }
+        femdem_status fs = femdem_sim_step(&sim, &err);
         timespec_get(&ts, TIME_UTC);
+        if (fs) {
+            /* a scene that stops is a result too: the figures of the steps before it */
+            fprintf(stderr, "bench_femdem: %s\n", err.message);
+            printf("bench_femdem: the scene stopped in load step %d after %.1f s in it (%s); the figures below are those "
+                   "of the %d steps before\n", sim.step + 1, ts.tv_sec + 1e-9 * ts.tv_nsec - a, femdem_status_name(fs), k);
+            stopped = 1;
+            n = k;
+            break;
+        }
         wall += ts.tv_sec + 1e-9 * ts.tv_nsec - a;
         /* the files (a checkpoint every checkpoint_every steps) outside the step's time */
         if (out && femdem_sim_write_step(&sim, &err)) { fprintf(stderr, "bench_femdem: %s\n", err.message); return 1; }
@@ -159,8 +168,9 @@ int main(int argc, char **argv)
     double disc_steps = (double)cell_steps * cell_info.n_discs;
     struct rusage ru;
     getrusage(RUSAGE_SELF, &ru);
-    if (n == 0) printf("bench_femdem: no load step left to run (the checkpoint is the scene's last step)\n");
-    else {
+    if (n == 0) {
+        if (!stopped) printf("bench_femdem: no load step left to run (the checkpoint is the scene's last step)\n");
+    } else {
     printf("bench_femdem: %d load steps to eps1 = %.3f %%: %.2f s per load step, %.1f Newton iterations per step, %d unconverged\n",
            n, 100 * sim.records[sim.step].eps1, wall / n, (double)iters / n, unconverged);
     printf("bench_femdem: time split: DEM %.1f %%, assembly %.1f %%, solve %.1f %%, other %.1f %%\n", 100 * dem / wall,
@@ -221,5 +231,5 @@ int main(int argc, char **argv)
     if (start > 0) whole_run(&sim, cell_info.n_discs);
     printf("bench_femdem: peak resident memory %.0f MiB%s\n", ru.ru_maxrss / 1024.0, start > 0 ? " (this call's)" : "");
     femdem_sim_free(&sim);
-    return 0;
+    return stopped;
 }
