@@ -2342,6 +2342,28 @@ static void femdem__progress(femdem_sim *sim)
                 r->newton_iters, note, eta);
 }
 
+/* Effective stresses under this fraction of sigma3: the specimen has all but liquefied. */
+#define FEMDEM__LIQUEFIED 0.05
+
+/* A step that fails after undrained compaction has raised p almost to sigma3: the message
+   says so, for the residual alone does not say why. With hardly any effective stress the
+   skeleton has hardly any stiffness, the platen's displacement no longer fixes a unique
+   equilibrium, and Newton's residual wanders. Appends to msg (of cap bytes); nothing when
+   the last committed state carries effective stress, or the scene is dry. */
+static void femdem__liquefied_note(const femdem_sim *sim, char *msg, size_t cap)
+{
+    const femdem_scene *sc = &sim->scene;
+    const femdem_record *r = &sim->records[sim->step];
+    const double s1 = r->sigma1_eff, s3 = sc->sigma3 - r->p_mean, lim = FEMDEM__LIQUEFIED * sc->sigma3;
+    if (sc->condition == FEMDEM_DRY || !(sc->sigma3 > 0) || !(fabs(s1) < lim && fabs(s3) < lim)) return;
+    size_t n = strlen(msg);
+    if (n + 1 >= cap) return;
+    snprintf(msg + n, cap - n,
+             "; the specimen has all but liquefied (step %d: sigma1' = %.3g MPa, sigma3 - p = %.3g MPa, sigma3 = %.3g MPa): "
+             "without effective stress the skeleton has no stiffness and the quasi-static answer is not unique",
+             sim->step, s1 / 1e6, s3 / 1e6, sc->sigma3 / 1e6);
+}
+
 FEMDEM_API femdem_status femdem_sim_step(femdem_sim *sim, femdem_error *err)
 {
     if (!sim || !sim->records) return femdem__fail(err, FEMDEM_ERR_BAD_ARG, "sim not initialised");
@@ -2354,8 +2376,10 @@ FEMDEM_API femdem_status femdem_sim_step(femdem_sim *sim, femdem_error *err)
         return femdem__fail(err, FEMDEM_ERR_SOLVER, "%s", ue.message);
     double dt = k == sim->n_steps ? (sc->final_strain / sc->strain_rate - (k - 1) * sc->dt) : sc->dt;
     if (upfem_model_step(&sim->model, dt, &ue)) {
-        return femdem__fail(err, ue.code == UPFEM_ERR_MATERIAL ? FEMDEM_ERR_CELL : FEMDEM_ERR_SOLVER,
-                            "load step %d (eps1 = %.4f %%): %s", k, 100 * eps, ue.message);
+        femdem_status fs = femdem__fail(err, ue.code == UPFEM_ERR_MATERIAL ? FEMDEM_ERR_CELL : FEMDEM_ERR_SOLVER,
+                                        "load step %d (eps1 = %.4f %%): %s", k, 100 * eps, ue.message);
+        if (err) femdem__liquefied_note(sim, err->message, sizeof err->message);
+        return fs;
     }
     sim->step = k;
     femdem__record(sim, k);

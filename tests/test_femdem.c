@@ -1063,6 +1063,51 @@ static int fdt_post_peak_scene(femdem_scene *sc)
 /* accept_within: the 2x4 undrained scene with two Newton iterations a step and no path
    commits unconverged steps; with a limit just under the first large residual it commits,
    the run stops in that step, naming the limit, and the steps before it are the same. */
+/* A step that fails once p has come within 5 % of sigma3 and sigma1' under 5 % of it says
+   that the specimen has all but liquefied (the states of the 6x10 undrained run that
+   stopped at 1.77 %), and one that fails with effective stress left, or a dry one, does
+   not. */
+static int test_femdem_liquefied_note(void)
+{
+    femdem_sim sim;
+    memset(&sim, 0, sizeof sim);
+    femdem_record rec[2];
+    memset(rec, 0, sizeof rec);
+    sim.records = rec;
+    sim.step = 1;
+    sim.scene.sigma3 = 40e6;
+    const struct { int condition; double s1, p; int said; } cases[] = {
+        { FEMDEM_UNDRAINED, 1.12e6, 39.86e6, 1 }, /* step 177 of that run */
+        { FEMDEM_UNDRAINED, 1.12e6, 30e6, 0 },    /* sigma3 - p = 10 MPa */
+        { FEMDEM_UNDRAINED, 8e6, 39.86e6, 0 },    /* sigma1' = 8 MPa */
+        { FEMDEM_DRAINED, 1.12e6, 39.86e6, 1 },
+        { FEMDEM_DRY, 1.12e6, 0, 0 },
+        { FEMDEM_DRY, 1.12e6, 39.86e6, 0 },       /* no fluid: no pressure to lose the skeleton to */
+    };
+    for (size_t k = 0; k < sizeof cases / sizeof cases[0]; k++) {
+        sim.scene.condition = cases[k].condition;
+        rec[1].sigma1_eff = cases[k].s1;
+        rec[1].p_mean = cases[k].p;
+        char msg[512] = "load step 2: not converged";
+        femdem__liquefied_note(&sim, msg, sizeof msg);
+        const int said = strstr(msg, "liquefied") != NULL;
+        if (k == 0) NOTE("%s", msg);
+        CHECK(said == cases[k].said);
+        CHECK(!strncmp(msg, "load step 2: not converged", 26));
+        if (said) CHECK(strstr(msg, "sigma1' = 1.12 MPa") && strstr(msg, "sigma3 - p = 0.14 MPa"));
+    }
+    /* a full message buffer stays terminated */
+    char full[32];
+    memset(full, 'x', sizeof full - 1);
+    full[sizeof full - 1] = 0;
+    sim.scene.condition = FEMDEM_UNDRAINED;
+    rec[1].sigma1_eff = 1.12e6;
+    rec[1].p_mean = 39.86e6;
+    femdem__liquefied_note(&sim, full, sizeof full);
+    CHECK(strlen(full) == sizeof full - 1);
+    return 0;
+}
+
 static int test_femdem_accept_within(void)
 {
     femdem_scene sc;
@@ -1087,6 +1132,7 @@ static int test_femdem_accept_within(void)
     femdem_status st = femdem_sim_run(&b, &err);
     NOTE("with the limit: %s: %s", femdem_status_name(st), err.message);
     CHECK(st == FEMDEM_ERR_SOLVER && strstr(err.message, "accept_within"));
+    CHECK(!strstr(err.message, "liquefied")); /* its effective stresses are tens of MPa */
     CHECK(b.step == first - 1);
     for (int k = 1; k < first; k++)
         CHECK(b.records[k].sigma1_eff == a.records[k].sigma1_eff && b.records[k].p_mean == a.records[k].p_mean &&
@@ -1276,6 +1322,7 @@ static const test_case femdem_tests[] = {
     { "femdem_quasi_static_answer", test_femdem_quasi_static_answer },
     { "femdem_loose_settling", test_femdem_loose_settling },
     { "femdem_accept_within", test_femdem_accept_within },
+    { "femdem_liquefied_note", test_femdem_liquefied_note },
     { "femdem_post_peak_converges", test_femdem_post_peak_converges },
     { "femdem_fd_tangent", test_femdem_fd_tangent },
     { "femdem_elastic_shortcut", test_femdem_elastic_shortcut },
