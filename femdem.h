@@ -585,7 +585,8 @@ FEMDEM_API femdem_status femdem_sim_save_file(const femdem_sim *sim, const char 
    (cell.rve of a prepared or re-confined packing; after a resume, history.csv cut back to
    the checkpoint's step), and called at the start itself (femdem_sim_run does) a fresh
    run's checkpoint.bin at step 0 when checkpoint_every > 0; then the snapshots whose
-   strain was reached (snap_epsX.vtk, .csv, .quads: X is the strain in percent, 4
+   strain was reached (after a resume, one at a strain passed before the checkpoint, which
+   the run that wrote it did not make, is left out) (snap_epsX.vtk, .csv, .quads: X is the strain in percent, 4
    decimals), global.csv and steps.csv (rewritten whole), this step's rows of history.csv,
    and checkpoint.bin every checkpoint_every steps and at the last. Nothing without
    out_dir. */
@@ -2996,9 +2997,13 @@ FEMDEM_API femdem_status femdem_sim_write_step(femdem_sim *sim, femdem_error *er
     } else if (k > 0) {
         while (!fs && sim->next_snapshot < sc->n_snapshots &&
                sim->records[k].eps1 >= sc->snapshot_strain[sim->next_snapshot] - 1e-12) {
+            /* one passed before this run resumed (asked for by the resume, not by the run that
+               wrote the checkpoint) cannot be made now: the fields of its strain are gone */
+            const double at = sc->snapshot_strain[sim->next_snapshot];
+            bool gone = at < sim->records[sim->start_step].eps1 - 1e-12;
             char tag[64];
-            snprintf(tag, sizeof tag, "eps%.4f", 100 * sc->snapshot_strain[sim->next_snapshot]);
-            if (root) fs = femdem_sim_write_snapshot(sim, tag, err);
+            snprintf(tag, sizeof tag, "eps%.4f", 100 * at);
+            if (root && !gone) fs = femdem_sim_write_snapshot(sim, tag, err);
             if (!fs) sim->next_snapshot++;
         }
         if (!fs && root) fs = femdem_sim_write_global(sim, err);

@@ -6,7 +6,8 @@
                                 [--out DIR [--checkpoint-every N]]
           (default: the first 5 load steps; --full: the whole scene to 2 % axial strain; --rule
           reference: the reference implementation's rule instead of quasi-static cells; --out:
-          the scene's files and checkpoints in DIR, and a run whose checkpoint is there goes on
+          the scene's files (build/biaxial's snapshots at 0.35, 1 and 2 % among them) and
+          checkpoints in DIR, and a run whose checkpoint is there goes on
           from it (a scene longer than a sitting): the figures of the steps this call ran, then
           those of the whole run from its records, which the checkpoint carries)
    It also times the committed cell of point 0 after the run (2000 DEM steps, median of three)
@@ -104,6 +105,10 @@ int main(int argc, char **argv)
         if (ex_mkdir_p(out)) { fprintf(stderr, "bench_femdem: cannot create '%s'\n", out); return 1; }
         sc.out_dir = out;
         sc.checkpoint_every = checkpoint_every;
+        /* build/biaxial's snapshots, for its maps */
+        const double at[] = { 0.0035, 0.01, 0.02 };
+        sc.n_snapshots = 3;
+        memcpy(sc.snapshot_strain, at, sizeof at);
         snprintf(ckpt, sizeof ckpt, "%s/checkpoint.bin", out);
         resuming = ex_exists(ckpt);
     } else

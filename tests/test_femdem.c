@@ -342,6 +342,68 @@ static int test_femdem_threads_identical(void)
     return 0;
 }
 
+/* Snapshots asked for by a resume at strains the checkpoint's run passed without them are
+   left out (their fields are gone); those still ahead are the uninterrupted run's bytes. */
+static int fdt_same_file(const char *a, const char *b)
+{
+    FILE *fa = fopen(a, "rb"), *fb = fopen(b, "rb");
+    int same = fa && fb;
+    while (same) {
+        int ca = fgetc(fa), cb = fgetc(fb);
+        same = ca == cb;
+        if (ca == EOF || cb == EOF) break;
+    }
+    if (fa) fclose(fa);
+    if (fb) fclose(fb);
+    return same;
+}
+
+static int test_femdem_resume_snapshots(void)
+{
+    const char *cell = fdt_cell_file();
+    CHECK(cell != NULL);
+    char dir_a[] = "/tmp/femdem_snap_a_XXXXXX", dir_b[] = "/tmp/femdem_snap_b_XXXXXX";
+    CHECK(mkdtemp(dir_a) && mkdtemp(dir_b));
+    femdem_scene sc;
+    fdt_scene(&sc, cell);
+    sc.final_strain = 6e-4;
+    sc.checkpoint_every = 3;
+    sc.n_snapshots = 2;
+    sc.snapshot_strain[0] = 2e-4;
+    sc.snapshot_strain[1] = 5e-4;
+    femdem_sim a, b;
+    femdem_error err;
+    sc.out_dir = dir_a;
+    CHECK(femdem_sim_init(&a, &sc, &err) == FEMDEM_OK);
+    CHECK(femdem_sim_run(&a, &err) == FEMDEM_OK);
+    /* run without snapshots to step 4 (checkpoint at 3), resumed asking for both */
+    sc.out_dir = dir_b;
+    sc.n_snapshots = 0;
+    CHECK(femdem_sim_init(&b, &sc, &err) == FEMDEM_OK);
+    for (int s = 0; s < 4; s++) CHECK(femdem_sim_step(&b, &err) == FEMDEM_OK && femdem_sim_write_step(&b, &err) == FEMDEM_OK);
+    femdem_sim_free(&b);
+    sc.n_snapshots = 2;
+    char ck[128], pa[128], pb[128];
+    snprintf(ck, sizeof ck, "%s/checkpoint.bin", dir_b);
+    CHECK(femdem_sim_resume_file(&b, &sc, ck, &err) == FEMDEM_OK && b.step == 3);
+    CHECK(femdem_sim_run(&b, &err) == FEMDEM_OK);
+    const char *ext[] = { "vtk", "csv", "quads" };
+    for (int e = 0; e < 3; e++) {
+        snprintf(pa, sizeof pa, "%s/snap_eps0.0200.%s", dir_a, ext[e]);
+        snprintf(pb, sizeof pb, "%s/snap_eps0.0200.%s", dir_b, ext[e]);
+        CHECK(access(pa, F_OK) == 0 && access(pb, F_OK) != 0);
+        snprintf(pa, sizeof pa, "%s/snap_eps0.0500.%s", dir_a, ext[e]);
+        snprintf(pb, sizeof pb, "%s/snap_eps0.0500.%s", dir_b, ext[e]);
+        CHECK(fdt_same_file(pa, pb));
+    }
+    CHECK(b.next_snapshot == 2);
+    NOTE("resumed at step 3 asking for snapshots at 0.02 %% (passed) and 0.05 %%: the first left out, the second "
+         "the uninterrupted run's bytes");
+    femdem_sim_free(&a);
+    femdem_sim_free(&b);
+    return 0;
+}
+
 static int test_femdem_resume(void)
 {
     const char *cell = fdt_cell_file();
@@ -1323,6 +1385,7 @@ static const test_case femdem_tests[] = {
     { "femdem_loose_settling", test_femdem_loose_settling },
     { "femdem_accept_within", test_femdem_accept_within },
     { "femdem_liquefied_note", test_femdem_liquefied_note },
+    { "femdem_resume_snapshots", test_femdem_resume_snapshots },
     { "femdem_post_peak_converges", test_femdem_post_peak_converges },
     { "femdem_fd_tangent", test_femdem_fd_tangent },
     { "femdem_elastic_shortcut", test_femdem_elastic_shortcut },
