@@ -61,6 +61,25 @@ static void whole_run(const femdem_sim *sim, int n_discs)
     const double cell_steps = (double)(rn->dem_steps - r0->dem_steps);
     printf("bench_femdem: the whole run's DEM: %.4g cell-steps, %.4g disc-steps, %.1f million disc-steps per second (all "
            "threads)\n", cell_steps, cell_steps * n_discs, dem > 0 ? cell_steps * n_discs / dem / 1e6 : 0.0);
+    /* where the time goes: the five costliest steps (a snap's path is most of its step's cost) */
+    enum { TOP = 5 };
+    int top[TOP], n_top = 0;
+    for (int k = 1; k <= n; k++) {
+        const double t = sim->records[k].wall_s - sim->records[k - 1].wall_s;
+        int at = n_top < TOP ? n_top++ : TOP;
+        while (at > 0 && sim->records[top[at - 1]].wall_s - sim->records[top[at - 1] - 1].wall_s < t) {
+            if (at < TOP) top[at] = top[at - 1];
+            at--;
+        }
+        if (at < TOP) top[at] = k;
+    }
+    for (int i = 0; i < n_top; i++) {
+        const femdem_record *r = &sim->records[top[i]];
+        printf("bench_femdem:   step %d (eps1 %.2f %%): %.1f s (%.1f %% of the run), %d iterations, %d path sub-steps, "
+               "%.3g cell-steps\n", r->step, 100 * r->eps1, r->wall_s - sim->records[top[i] - 1].wall_s,
+               100 * (r->wall_s - sim->records[top[i] - 1].wall_s) / wall, r->newton_iters, r->path_substeps,
+               (double)(r->dem_steps - sim->records[top[i] - 1].dem_steps));
+    }
 }
 
 int main(int argc, char **argv)
