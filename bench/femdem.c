@@ -3,7 +3,7 @@
    assembly, linear solve, the rest), DEM throughput, peak memory.
    Build: cc -O2 -std=c11 -ffp-contract=off -fopenmp -I. bench/femdem.c -llapacke -lm -o build/bench_femdem
    Run:   build/bench_femdem [--steps N] [--full] [--mesh NXxNY] [--cell FILE] [--threads N] [--rule R]
-                                [--out DIR [--checkpoint-every N]]
+                                [--out DIR [--checkpoint-every N]] [--progress]
           (default: the first 5 load steps; --full: the whole scene to 2 % axial strain; --rule
           reference: the reference implementation's rule instead of quasi-static cells; --out:
           the scene's files (build/biaxial's snapshots at 0.35, 1 and 2 % among them) and
@@ -28,6 +28,12 @@ static double median3(const double v[3])
 {
     double lo = fmin(v[0], v[1]), hi = fmax(v[0], v[1]);
     return fmax(lo, fmin(hi, v[2]));
+}
+
+static void log_stderr(void *user, const char *message)
+{
+    (void)user;
+    fprintf(stderr, "%s\n", message);
 }
 
 /* A resumed run's figures over all its steps, from the records its checkpoint carried. */
@@ -84,7 +90,7 @@ static void whole_run(const femdem_sim *sim, int n_discs)
 
 int main(int argc, char **argv)
 {
-    int steps = 5, full = 0, threads = 0, checkpoint_every = 10;
+    int steps = 5, full = 0, threads = 0, checkpoint_every = 10, progress = 0;
     const char *mesh = "12x20", *cell = NULL, *rule = "quasi-static", *out = NULL;
     ex_option opts[] = {
         { "--steps", EX_INT, &steps, "load steps to time", 1, 100000 },
@@ -95,6 +101,7 @@ int main(int argc, char **argv)
         { "--rule", EX_STRING, &rule, "quasi-static | reference", 0, 0 },
         { "--out", EX_STRING, &out, "folder for the scene's files and checkpoints; a checkpoint there is resumed", 0, 0 },
         { "--checkpoint-every", EX_INT, &checkpoint_every, "with --out: steps between checkpoints", 1, 100000 },
+        { "--progress", EX_FLAG, &progress, "the scene's progress lines on stderr (a line a step, one a minute in a long step)", 0, 0 },
     };
     int r = ex_parse(argc, argv, opts, (int)(sizeof opts / sizeof opts[0]), "usage: bench_femdem [options]");
     if (r) return r > 0 ? 0 : 2;
@@ -117,6 +124,10 @@ int main(int argc, char **argv)
         struct timespec ts;
         timespec_get(&ts, TIME_UTC);
         t0 = ts.tv_sec + 1e-9 * ts.tv_nsec;
+    }
+    if (progress) {
+        sc.log = log_stderr;
+        sc.progress_every = 60;
     }
     char ckpt[4200] = "";
     int resuming = 0;
