@@ -374,6 +374,10 @@ typedef struct upfem_model {
     double *refine;         /* 3 * n3: right-hand side, residual, row magnitudes */
     int *ipiv;
     size_t mat_size;
+    bool solved_since_numbering; /* a system was solved with the present boundary conditions */
+    uint64_t eq_hash, eq_hash_solved; /* the numbering's hash, and that of the last solved one */
+    bool restored;          /* a committed state was restored: its constraints were solved */
+    long long n_regularised; /* solves whose singular displacement block was regularised */
 } upfem_model;
 
 /* Isotropic linear elastic material (plane strain), for verification and teaching:
@@ -1487,6 +1491,7 @@ UPFEM_API upfem_status upfem_model_add_tie(upfem_model *m, int n, const int *nod
     if (tie_id) *tie_id = m->n_ties;
     m->n_ties++;
     m->numbering_dirty = true;
+    m->restored = m->step_count > 0;
     return UPFEM_OK;
 }
 
@@ -1534,6 +1539,8 @@ static int upfem__find(int *parent, int i)
     while (parent[i] != i) i = parent[i] = parent[parent[i]];
     return i;
 }
+
+static uint64_t upfem__fnv(const unsigned char *p, size_t n);
 
 static upfem_status upfem__number(upfem_model *m, upfem_error *err)
 {
@@ -1607,6 +1614,11 @@ static upfem_status upfem__number(upfem_model *m, upfem_error *err)
     m->n_eq = n;
     m->bandwidth = bw;
     m->numbering_dirty = false;
+    /* the same constraints as a system solved before (or as the restored state's) */
+    m->eq_hash = upfem__fnv((const unsigned char *)m->eq, sizeof(int) * 3 * (size_t)nn);
+    if (m->restored) m->eq_hash_solved = m->eq_hash;
+    m->restored = false;
+    m->solved_since_numbering = m->eq_hash_solved != 0 && m->eq_hash == m->eq_hash_solved;
     return UPFEM_OK;
 }
 
@@ -1949,6 +1961,9 @@ static void upfem__solve_backward_error(upfem_model *m, const double *b0, const 
    of 1e-13 Pa comes out with 1e-9 Pa of noise that drives a spurious flux. Iterative
    refinement with the same factors (Skeel) restores row-wise accuracy; it runs only
    while a field's componentwise backward error exceeds 1e-2 of its Newton tolerance. */
+/* The regularisation of a displacement block left singular by the material (upfem__solve). */
+#define UPFEM__REGULARISE 1e-4
+
 static upfem_status upfem__solve(upfem_model *m, upfem_error *err)
 {
     int n = m->n_eq, kl = m->bandwidth;
@@ -1990,24 +2005,51 @@ static upfem_status upfem__solve(upfem_model *m, upfem_error *err)
     lapack_int *ipiv = (lapack_int *)m->ipiv;
     if (sizeof(lapack_int) != sizeof(int)) return upfem__fail(err, UPFEM_ERR_BAD_ARG, "unsupported lapack_int size");
     double dmin = INFINITY, dmax = 0;
-    if (m->par.solver == UPFEM_SOLVER_DENSE) {
-        info = LAPACKE_dgesv(LAPACK_COL_MAJOR, n, 1, m->mat_a, n, ipiv, b, n);
-        for (int i = 0; i < n; i++) {
-            double v = fabs(m->mat_a[(size_t)i * (size_t)n + (size_t)i]);
-            if (v < dmin) dmin = v;
-            if (v > dmax) dmax = v;
+    const size_t mat_len = m->par.solver == UPFEM_SOLVER_DENSE ? (size_t)n * (size_t)n : (size_t)(3 * kl + 1) * (size_t)n;
+    for (int attempt = 0;; attempt++) {
+        dmin = INFINITY;
+        dmax = 0;
+        if (m->par.solver == UPFEM_SOLVER_DENSE) {
+            info = LAPACKE_dgesv(LAPACK_COL_MAJOR, n, 1, m->mat_a, n, ipiv, b, n);
+            for (int i = 0; i < n; i++) {
+                double v = fabs(m->mat_a[(size_t)i * (size_t)n + (size_t)i]);
+                if (v < dmin) dmin = v;
+                if (v > dmax) dmax = v;
+            }
+        } else {
+            info = LAPACKE_dgbsv(LAPACK_COL_MAJOR, n, kl, kl, 1, m->mat_a, 3 * kl + 1, ipiv, b, n);
+            for (int i = 0; i < n; i++) {
+                double v = fabs(m->mat_a[(size_t)(2 * kl) + (size_t)i * (size_t)(3 * kl + 1)]);
+                if (v < dmin) dmin = v;
+                if (v > dmax) dmax = v;
+            }
         }
-    } else {
-        info = LAPACKE_dgbsv(LAPACK_COL_MAJOR, n, kl, kl, 1, m->mat_a, 3 * kl + 1, ipiv, b, n);
-        for (int i = 0; i < n; i++) {
-            double v = fabs(m->mat_a[(size_t)(2 * kl) + (size_t)i * (size_t)(3 * kl + 1)]);
-            if (v < dmin) dmin = v;
-            if (v > dmax) dmax = v;
-        }
+        if (info < 0 || (info == 0 && dmin > 1e-13 * dmax)) break;
+        /* Singular where the same boundary conditions gave a regular system before: the
+           material's tangents left a region without stiffness (cells that lost every
+           contact), not the constraints. The displacement block's diagonal gets
+           UPFEM__REGULARISE of its largest entry (1 after the row scaling) and the system
+           is factored again: a correction along the mode is then bounded by the residual
+           over that stiffness, a regular direction moves by that fraction, and the
+           residual, which judges convergence, is the material's own. */
+        if (attempt > 0 || !m->solved_since_numbering) break;
+        memcpy(m->mat_a, m->mat_copy, sizeof(double) * mat_len);
+        for (int i = 0; i < n; i++)
+            if (m->eq_field[i] == 0) {
+                *upfem__mat_ref(m, i, i) += UPFEM__REGULARISE;
+                if (m->par.solver == UPFEM_SOLVER_DENSE) m->mat_copy[(size_t)i * (size_t)n + (size_t)i] += UPFEM__REGULARISE;
+                else m->mat_copy[(size_t)(2 * kl) + (size_t)i * (size_t)(3 * kl + 1)] += UPFEM__REGULARISE;
+            }
+        memcpy(b, b0, sizeof(double) * (size_t)n);
+        m->n_regularised++;
+        upfem__log(m, "singular system after a regular one with the same constraints (pivot ratio %.3g): the "
+                      "displacement block regularised by %g of its largest entry", dmax > 0 ? dmin / dmax : 0.0,
+                   UPFEM__REGULARISE);
     }
     if (info < 0) return upfem__fail(err, UPFEM_ERR_BAD_ARG, "LAPACKE solver: argument %d illegal (info = %d)", (int)-info, (int)info);
     /* A zero pivot, or one 1e-13 below the largest, means constraints leave a mechanism
-       or an undetermined pressure. */
+       or an undetermined pressure, or material tangents a region without stiffness that
+       the regularisation above did not fix. */
     if (info > 0 || !(dmin > 1e-13 * dmax)) {
         int bad = info > 0 ? (int)info - 1 : 0;
         if (info == 0) {
@@ -2022,7 +2064,8 @@ static upfem_status upfem__solve(upfem_model *m, upfem_error *err)
             if (m->eq[d] == bad) { node = (int)(d / 3); comp = (int)(d % 3); break; }
         return upfem__fail(err, UPFEM_ERR_SINGULAR,
                            "singular system (LAPACKE info = %d, pivot ratio %.3g) at equation %d (node %d, comp %d): "
-                           "the boundary conditions leave a rigid-body mode or an undetermined pressure",
+                           "the boundary conditions leave a rigid-body mode or an undetermined pressure, or the "
+                           "material's tangents a region without stiffness",
                            (int)info, dmax > 0 ? dmin / dmax : 0.0, bad, node, comp);
     }
     double berr[2], last = INFINITY;
@@ -2045,6 +2088,8 @@ static upfem_status upfem__solve(upfem_model *m, upfem_error *err)
         b[i] *= col[m->eq_field[i]];
         if (!isfinite(b[i])) return upfem__fail(err, UPFEM_ERR_SINGULAR, "solution not finite at equation %d", i);
     }
+    m->solved_since_numbering = true;
+    m->eq_hash_solved = m->eq_hash;
     return UPFEM_OK;
 }
 

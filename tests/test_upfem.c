@@ -1264,6 +1264,95 @@ static int test_upfem_accept_material_failure(void)
    halved correction is the answer. Without backtracking the step would need a cut. With
    tol_correction (passes 2 and 3) the halved predictor is the whole correction so far, not
    a small one: one more iteration, whose correction is, ends the step. */
+/* An elastic material whose points 4-7 (the second element) lose all their stiffness when
+   told (lost): from then on they answer with the last committed stress and a zero tangent,
+   as DEM cells that lost every contact. The nodes of that element alone are then held by
+   nothing: the system is singular although the constraints were fine. */
+typedef struct hollow {
+    upfem_elastic el;
+    int lost;
+    double last[4 * 8], frozen[4 * 8];
+} hollow;
+
+static upfem_status hollow_trial(void *user, int n, const double *grad_du, double dt, double *stress, double *tangent,
+                                 double *porosity, upfem_error *err)
+{
+    hollow *h = (hollow *)user;
+    upfem_status st = upfem_elastic_material(&h->el).trial(&h->el, n, grad_du, dt, stress, tangent, porosity, err);
+    for (int g = 4; g < 8 && g < n && !st && h->lost; g++) {
+        for (int k = 0; k < 4; k++) stress[4 * g + k] = h->frozen[4 * g + k];
+        for (int k = 0; k < 16; k++) tangent[16 * g + k] = 0;
+    }
+    if (!st) memcpy(h->last, stress, sizeof(double) * 4 * (size_t)(n < 8 ? n : 8));
+    return st;
+}
+
+static upfem_status hollow_commit(void *user, int n, upfem_error *err)
+{
+    hollow *h = (hollow *)user;
+    if (!h->lost) memcpy(h->frozen, h->last, sizeof h->frozen);
+    return upfem_elastic_material(&h->el).commit(&h->el, n, err);
+}
+
+static int test_upfem_singular_material(void)
+{
+    for (int pass = 0; pass < 2; pass++) {
+        upfem_mesh mesh = { 0 };
+        upfem_params par;
+        upfem_model m = { 0 };
+        hollow h;
+        memset(&h, 0, sizeof h);
+        upfem_params_default(&par);
+        par.dry = 1;
+        CHECK(upfem_elastic_init(&h.el, 8, 1e9, 0.3, 0.0, NULL, NULL) == UPFEM_OK);
+        upfem_material mat = { hollow_trial, hollow_commit, &h, NULL, NULL, NULL };
+        int tie;
+        CHECK(upfem_mesh_rectangle(&mesh, 1.0, 1.0, 2, 1, NULL) == UPFEM_OK);
+        CHECK(upfem_model_init(&m, &mesh, &par, mat, NULL) == UPFEM_OK);
+        upfem_error err;
+        if (pass == 1) {
+            /* the top loaded, the bottom not held: singular from the first solve, and refused
+               as before */
+            int nodes[16];
+            int n = upfem_mesh_nodes_where(&mesh, 1, 1.0, 1e-12, nodes, 16);
+            CHECK(n > 0);
+            CHECK(upfem_model_add_tie(&m, n, nodes, 1, &tie, NULL) == UPFEM_OK);
+            CHECK(upfem_model_set_tie_force(&m, tie, -1e6, NULL) == UPFEM_OK);
+            upfem_status st = upfem_model_step(&m, 1.0, &err);
+            NOTE("unconstrained: %s: %s", upfem_status_name(st), err.message);
+            CHECK(st == UPFEM_ERR_SINGULAR && strstr(err.message, "rigid-body mode") && m.n_regularised == 0);
+        } else {
+            int nodes[16];
+            int n = hold_bottom_find_top(&m, &mesh, 1.0, nodes, 16);
+            CHECK(n > 0);
+            CHECK(upfem_model_add_tie(&m, n, nodes, 1, &tie, NULL) == UPFEM_OK);
+            CHECK(upfem_model_set_tie_force(&m, tie, -1e6, NULL) == UPFEM_OK);
+            upfem_status st1 = upfem_model_step(&m, 1.0, &err);
+            if (st1) NOTE("first step: %s", err.message);
+            CHECK(st1 == UPFEM_OK && m.last.converged && m.n_regularised == 0);
+            double u1[3 * 32];
+            CHECK(3 * m.n_nodes <= 3 * 32);
+            memcpy(u1, m.u, sizeof(double) * 2 * (size_t)m.n_nodes);
+            /* the second element loses its stiffness: more load goes to the first alone */
+            h.lost = 1;
+            CHECK(upfem_model_set_tie_force(&m, tie, -1.5e6, NULL) == UPFEM_OK);
+            upfem_status st = upfem_model_step(&m, 1.0, &err);
+            double moved = 0;
+            for (int k = 0; k < 2 * m.n_nodes; k++) moved = fmax(moved, fabs(m.u[k] - u1[k]));
+            NOTE("second element without stiffness: %s, %d iterations, force residual %.2g, %lld regularised solves, "
+                 "largest displacement change %.3g m", upfem_status_name(st), m.last.iterations, m.last.res_force,
+                 m.n_regularised, moved);
+            if (st) NOTE("%s", err.message);
+            CHECK(st == UPFEM_OK && m.last.converged && m.n_regularised >= 1);
+            CHECK(m.last.res_force <= par.tol_force && moved > 0 && moved < 1e-2);
+        }
+        upfem_model_free(&m);
+        upfem_elastic_free(&h.el);
+        upfem_mesh_free(&mesh);
+    }
+    return 0;
+}
+
 static int test_upfem_backtrack_refused_trial(void)
 {
     double u_unbounded[18] = { 0 }, largest = 0;
@@ -1624,6 +1713,7 @@ static const test_case upfem_tests[] = {
     { "upfem_accept_within", test_upfem_accept_within },
     { "upfem_accept_material_failure", test_upfem_accept_material_failure },
     { "upfem_backtrack_refused_trial", test_upfem_backtrack_refused_trial },
+    { "upfem_singular_material", test_upfem_singular_material },
     { "upfem_path_snap_back", test_upfem_path_snap_back },
     { "upfem_path_snap_back_anderson", test_upfem_path_snap_back_anderson },
     { "upfem_path_stall", test_upfem_path_stall },
