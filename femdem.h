@@ -585,9 +585,9 @@ FEMDEM_API femdem_status femdem_sim_save_file(const femdem_sim *sim, const char 
    (cell.rve of a prepared or re-confined packing; after a resume, history.csv cut back to
    the checkpoint's step), and called at the start itself (femdem_sim_run does) a fresh
    run's checkpoint.bin at step 0 when checkpoint_every > 0; then the snapshots whose
-   strain was reached (after a resume, one at a strain passed before the checkpoint, which
-   the run that wrote it did not make, is left out) (snap_epsX.vtk, .csv, .quads: X is the strain in percent, 4
-   decimals), global.csv and steps.csv (rewritten whole), this step's rows of history.csv,
+   strain was reached (snap_epsX.vtk, .csv, .quads: X is the strain in percent, 4
+   decimals; after a resume, one at a strain passed before the checkpoint, which the run
+   that wrote it did not make, is left out), global.csv and steps.csv (rewritten whole), this step's rows of history.csv,
    and checkpoint.bin every checkpoint_every steps and at the last. Nothing without
    out_dir. */
 FEMDEM_API femdem_status femdem_sim_write_step(femdem_sim *sim, femdem_error *err);

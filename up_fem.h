@@ -374,8 +374,8 @@ typedef struct upfem_model {
     double *refine;         /* 3 * n3: right-hand side, residual, row magnitudes */
     int *ipiv;
     size_t mat_size;
-    bool solved_since_numbering; /* a system was solved with the present boundary conditions */
-    uint64_t eq_hash, eq_hash_solved; /* the numbering's hash, and that of the last solved one */
+    uint64_t eq_hash, eq_hash_solved; /* the numbering's hash, and that of the last solved one
+                               (equal: a system was solved with the present constraints) */
     bool restored;          /* a committed state was restored: its constraints were solved */
     long long n_regularised; /* solves whose singular displacement block was regularised */
 } upfem_model;
@@ -1491,7 +1491,6 @@ UPFEM_API upfem_status upfem_model_add_tie(upfem_model *m, int n, const int *nod
     if (tie_id) *tie_id = m->n_ties;
     m->n_ties++;
     m->numbering_dirty = true;
-    m->restored = m->step_count > 0;
     return UPFEM_OK;
 }
 
@@ -1618,7 +1617,6 @@ static upfem_status upfem__number(upfem_model *m, upfem_error *err)
     m->eq_hash = upfem__fnv((const unsigned char *)m->eq, sizeof(int) * 3 * (size_t)nn);
     if (m->restored) m->eq_hash_solved = m->eq_hash;
     m->restored = false;
-    m->solved_since_numbering = m->eq_hash_solved != 0 && m->eq_hash == m->eq_hash_solved;
     return UPFEM_OK;
 }
 
@@ -1953,6 +1951,9 @@ static void upfem__solve_backward_error(upfem_model *m, const double *b0, const 
         if (den[i] > 0 && fabs(r[i]) / den[i] > berr[m->eq_field[i]]) berr[m->eq_field[i]] = fabs(r[i]) / den[i];
 }
 
+/* The regularisation of a displacement block left singular by the material (upfem__solve). */
+#define UPFEM__REGULARISE 1e-4
+
 /* Scale the free system per field (column scale of the pressure unknowns, row scale of
    each field's equations), solve it with LAPACKE and write the correction to sol.
    Partial pivoting is backward stable for the whole system but not row by row: where
@@ -1961,9 +1962,6 @@ static void upfem__solve_backward_error(upfem_model *m, const double *b0, const 
    of 1e-13 Pa comes out with 1e-9 Pa of noise that drives a spurious flux. Iterative
    refinement with the same factors (Skeel) restores row-wise accuracy; it runs only
    while a field's componentwise backward error exceeds 1e-2 of its Newton tolerance. */
-/* The regularisation of a displacement block left singular by the material (upfem__solve). */
-#define UPFEM__REGULARISE 1e-4
-
 static upfem_status upfem__solve(upfem_model *m, upfem_error *err)
 {
     int n = m->n_eq, kl = m->bandwidth;
@@ -2032,7 +2030,7 @@ static upfem_status upfem__solve(upfem_model *m, upfem_error *err)
            is factored again: a correction along the mode is then bounded by the residual
            over that stiffness, a regular direction moves by that fraction, and the
            residual, which judges convergence, is the material's own. */
-        if (attempt > 0 || !m->solved_since_numbering) break;
+        if (attempt > 0 || m->eq_hash_solved == 0 || m->eq_hash != m->eq_hash_solved) break;
         memcpy(m->mat_a, m->mat_copy, sizeof(double) * mat_len);
         for (int i = 0; i < n; i++)
             if (m->eq_field[i] == 0) {
@@ -2088,7 +2086,6 @@ static upfem_status upfem__solve(upfem_model *m, upfem_error *err)
         b[i] *= col[m->eq_field[i]];
         if (!isfinite(b[i])) return upfem__fail(err, UPFEM_ERR_SINGULAR, "solution not finite at equation %d", i);
     }
-    m->solved_since_numbering = true;
     m->eq_hash_solved = m->eq_hash;
     return UPFEM_OK;
 }
@@ -3233,6 +3230,7 @@ UPFEM_API upfem_status upfem_model_restore(upfem_model *m, const void *buf, size
 #undef UPFEM__GET
     memcpy(m->fixed, p, 3 * nn);
     m->numbering_dirty = true;
+    m->restored = m->step_count > 0;
     upfem__reactions(m);
     return UPFEM_OK;
 }
