@@ -19,6 +19,7 @@ if ! command -v mpirun > /dev/null 2>&1 || [ ! -x "$B/mpi/biaxial" ]; then
     echo "$passed passed, $failed failed"
     exit 0
 fi
+. "$(dirname "${BASH_SOURCE[0]}")/kill_on_line.sh"
 T=$(mktemp -d "${TMPDIR:-/tmp}/femdem_mpi.XXXXXX")
 trap 'rm -rf "$T"' EXIT
 MPIRUN=(mpirun --oversubscribe)
@@ -82,36 +83,28 @@ for scene in SMALL LARGE; do
 done
 
 # ---- a run killed under -np 3, resumed ----
-K="--mesh 2x4 $C --dt 20 --strain 0.005 --snapshots 0.003 --history -1,5 --checkpoint-every 4"
+# 50 load steps: the kill at the 9th leaves 41 to go, so that it lands inside the run even when the
+# machine is fast (with 25 a fast machine once finished the run before the kill)
+K="--mesh 2x4 $C --dt 10 --strain 0.005 --snapshots 0.003 --history -1,5 --checkpoint-every 4"
 killed() {
-    # the run in a process group of its own, killed whole (SIGKILL) at its 9th step; niced, so
-    # that this loop, which watches for that step, is not starved by the three ranks. A launch
-    # that ends at once with nothing from the program (mpirun's own failure to start, seen on a
-    # loaded machine) is tried again, up to three times; its output is in the message otherwise.
-    local d=$1 launch rc n
+    # killed the moment its 9th step's line arrives (tests/kill_on_line.sh); niced, so that the
+    # reader is not starved by the three ranks. A launch that ends at once with nothing from the
+    # program (mpirun's own failure to start, seen on a loaded machine) is tried again, up to
+    # three times; its output is in the message otherwise.
+    local d=$1 launch
     for launch in 1 2 3; do
         rm -rf "$d"
-        setsid nice "${MPIRUN[@]}" -np 3 "$B/mpi/biaxial" ${K/--quiet/} --out "$d" > "$T/kill.out" 2> "$T/kill.log" &
-        local pid=$!
-        n=0
-        until grep -q "^step 9/" "$T/kill.log" 2> /dev/null; do
-            kill -0 "$pid" 2> /dev/null || break
-            n=$((n + 1))
-            [ $n -lt 60000 ] || break
-            sleep 0.01
-        done
-        kill -9 -- -"$pid" 2> /dev/null
-        wait "$pid" 2> /dev/null
-        rc=$?
+        kill_on_line "^step 9/" "$T/kill.out" "$T/kill.log" \
+            nice "${MPIRUN[@]}" -np 3 "$B/mpi/biaxial" ${K/--quiet/} --out "$d" && return 0
         [ -s "$T/kill.log" ] && break
         echo "  (launch $launch under -np 3 ended at once with nothing from the program; again)"
     done
-    if ! grep -q "^step 9/" "$T/kill.log" 2> /dev/null; then
-        why_killed="it had not reached step 9 after $((n / 100)) s (exit $rc): $(tail -n 3 "$T/kill.log" "$T/kill.out" 2> /dev/null | tr '\n' ' ')"
-        return 1
+    if [ $killed_seen = 0 ]; then
+        why_killed="it had not reached step 9 (exit $killed_rc): $(tail -n 3 "$T/kill.log" "$T/kill.out" 2> /dev/null | tr '\n' ' ')"
+    else
+        why_killed="the run ended before it was killed (exit $killed_rc)"
     fi
-    why_killed="the run ended before it was killed"
-    [ $rc -eq 137 ]
+    return 1
 }
 nice "$B/biaxial" $K --out "$T/K.plain" > /dev/null 2>&1
 for how in "np3" "np2" "plain"; do

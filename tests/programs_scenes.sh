@@ -34,22 +34,13 @@ same_run() {
 }
 
 # stopped_at PATTERN LOG COMMAND...: runs the command and kills it (SIGKILL, as a crash or
-# a shut-down machine would) once a line of its stderr matches PATTERN; 0 when it was
-# killed before it ended by itself.
+# a shut-down machine would) the moment a line of its stderr matches PATTERN
+# (tests/kill_on_line.sh); 0 when it was killed before it ended by itself.
+. "$(dirname "${BASH_SOURCE[0]}")/kill_on_line.sh"
 stopped_at() {
     local pat=$1 log=$2
     shift 2
-    "$@" > /dev/null 2> "$log" &
-    local pid=$! n=0
-    until grep -Eq -- "$pat" "$log" 2> /dev/null; do
-        kill -0 "$pid" 2> /dev/null || break
-        n=$((n + 1))
-        [ $n -lt 12000 ] || break
-        sleep 0.005
-    done
-    kill -9 "$pid" 2> /dev/null
-    wait "$pid" 2> /dev/null
-    [ $? -eq 137 ]
+    kill_on_line "$pat" /dev/null "$log" "$@"
 }
 
 S="--particles 120 --large 2 --seed 11 --no-plots"
