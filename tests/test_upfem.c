@@ -1353,6 +1353,69 @@ static int test_upfem_singular_material(void)
     return 0;
 }
 
+/* The same loss of stiffness in the first solve after a resume: the restored state's
+   constraints were solved before it was saved, so the singular system is the material's and
+   is regularised, as in the run that was not stopped; a model that never solved (no
+   restore) and meets it in its first solve is refused. */
+static int test_upfem_singular_after_restore(void)
+{
+    upfem_mesh mesh = { 0 };
+    upfem_params par;
+    hollow h[3]; /* the material of each model: uninterrupted, restored, never solved */
+    upfem_model m[3];
+    int tie[3], nodes[16];
+    upfem_error err;
+    upfem_params_default(&par);
+    par.dry = 1;
+    CHECK(upfem_mesh_rectangle(&mesh, 1.0, 1.0, 2, 1, NULL) == UPFEM_OK);
+    for (int k = 0; k < 3; k++) {
+        memset(&h[k], 0, sizeof h[k]);
+        memset(&m[k], 0, sizeof m[k]);
+        CHECK(upfem_elastic_init(&h[k].el, 8, 1e9, 0.3, 0.0, NULL, NULL) == UPFEM_OK);
+        h[k].lost = k == 2; /* before init, which asks the material for its first tangent */
+        upfem_material mat = { hollow_trial, hollow_commit, &h[k], NULL, NULL, NULL };
+        CHECK(upfem_model_init(&m[k], &mesh, &par, mat, NULL) == UPFEM_OK);
+        int n = hold_bottom_find_top(&m[k], &mesh, 1.0, nodes, 16);
+        CHECK(n > 0);
+        CHECK(upfem_model_add_tie(&m[k], n, nodes, 1, &tie[k], NULL) == UPFEM_OK);
+        CHECK(upfem_model_set_tie_force(&m[k], tie[k], -1e6, NULL) == UPFEM_OK);
+    }
+    CHECK(upfem_model_step(&m[0], 1.0, &err) == UPFEM_OK && m[0].last.converged);
+    /* the resume: the model's committed state through save and restore, the material's copied */
+    size_t size = 0;
+    CHECK(upfem_model_save(&m[0], NULL, 0, &size, NULL) == UPFEM_OK && size > 0);
+    void *buf = malloc(size);
+    CHECK(buf != NULL);
+    CHECK(upfem_model_save(&m[0], buf, size, &size, NULL) == UPFEM_OK);
+    CHECK(upfem_model_restore(&m[1], buf, size, &err) == UPFEM_OK);
+    free(buf);
+    memcpy(h[1].el.strain, h[0].el.strain, sizeof(double) * 4 * 8);
+    memcpy(h[1].frozen, h[0].frozen, sizeof h[1].frozen);
+    for (int k = 0; k < 3; k++) {
+        h[k].lost = 1;
+        CHECK(upfem_model_set_tie_force(&m[k], tie[k], -1.5e6, NULL) == UPFEM_OK);
+    }
+    upfem_status st0 = upfem_model_step(&m[0], 1.0, &err);
+    upfem_status st1 = upfem_model_step(&m[1], 1.0, &err);
+    if (st1) NOTE("restored: %s", err.message);
+    double differ = 0;
+    for (int k = 0; k < 2 * m[0].n_nodes; k++) differ = fmax(differ, fabs(m[1].u[k] - m[0].u[k]));
+    NOTE("uninterrupted: %s, %lld regularised solves; restored: %s, %lld regularised solves, %d iterations, "
+         "largest difference %.3g m", upfem_status_name(st0), m[0].n_regularised, upfem_status_name(st1),
+         m[1].n_regularised, m[1].last.iterations, differ);
+    CHECK(st0 == UPFEM_OK && st1 == UPFEM_OK && m[1].last.converged && m[1].n_regularised >= 1);
+    CHECK(m[1].n_regularised == m[0].n_regularised && differ == 0);
+    upfem_status st2 = upfem_model_step(&m[2], 1.0, &err);
+    NOTE("never solved: %s: %s", upfem_status_name(st2), err.message);
+    CHECK(st2 == UPFEM_ERR_SINGULAR && m[2].n_regularised == 0 && m[2].step_count == 0);
+    for (int k = 0; k < 3; k++) {
+        upfem_model_free(&m[k]);
+        upfem_elastic_free(&h[k].el);
+    }
+    upfem_mesh_free(&mesh);
+    return 0;
+}
+
 static int test_upfem_backtrack_refused_trial(void)
 {
     double u_unbounded[18] = { 0 }, largest = 0;
@@ -1714,6 +1777,7 @@ static const test_case upfem_tests[] = {
     { "upfem_accept_material_failure", test_upfem_accept_material_failure },
     { "upfem_backtrack_refused_trial", test_upfem_backtrack_refused_trial },
     { "upfem_singular_material", test_upfem_singular_material },
+    { "upfem_singular_after_restore", test_upfem_singular_after_restore },
     { "upfem_path_snap_back", test_upfem_path_snap_back },
     { "upfem_path_snap_back_anderson", test_upfem_path_snap_back_anderson },
     { "upfem_path_stall", test_upfem_path_stall },
