@@ -431,6 +431,9 @@ typedef struct femdem_scene {
     double path_arc;          /* the path's first sub-step, as a fraction of what the rest
                                  of the step would strain the failing points; default 0.25 */
     int path_max_substeps;    /* sub-steps before the path is given up; default 200 */
+    double path_jump;         /* a path sub-step whose platen moves more than this many
+                                 times what the committed tangent gives for its arc is cut as
+                                 a jump to another branch (up_fem.h); 0 = never (default) */
     int path_stall;           /* a path sub-step whose force residual has not halved within
                                  this many iterations is cut (up_fem.h); 0 = only at
                                  max_iterations. Default 0: on the cells' snap a sub-step
@@ -1803,6 +1806,7 @@ FEMDEM_API void femdem_scene_default(femdem_scene *sc)
     sc->path_arc = 0.25;
     sc->path_max_substeps = 200;
     sc->path_stall = 0;
+    sc->path_jump = 0;
     sc->checkpoint_every = 10;
     sc->n_history = 2;
     sc->history_points[0] = -1;
@@ -1860,6 +1864,8 @@ FEMDEM_API femdem_status femdem_scene_check(const femdem_scene *sc, femdem_error
                 "path_max_substeps = %d: must be in [1, 100000]", sc->path_max_substeps);
     FEMDEM__REQ(sc->path_stall >= 0 && sc->path_stall <= 10000, "path_stall = %d: must be in [0, 10000] (0 = never)",
                 sc->path_stall);
+    FEMDEM__REQ(sc->path_jump == 0 || (isfinite(sc->path_jump) && sc->path_jump >= 1),
+                "path_jump = %g: must be 0 (never) or finite and >= 1", sc->path_jump);
     FEMDEM__REQ(sc->n_snapshots >= 0 && sc->n_snapshots <= FEMDEM_MAX_SNAPSHOTS, "n_snapshots = %d: in [0, %d]", sc->n_snapshots,
                 FEMDEM_MAX_SNAPSHOTS);
     for (int k = 0; k < sc->n_snapshots; k++)
@@ -2148,6 +2154,7 @@ static femdem_status femdem__sim_model(femdem_sim *sim, femdem_error *err)
     par.path_arc = sc->path_arc;
     par.path_max_substeps = sc->path_max_substeps;
     par.path_stall = sc->path_stall;
+    par.path_jump = sc->path_jump;
     if (sc->log) {
         par.log = femdem__model_log;
         par.log_user = sim;
@@ -2439,7 +2446,10 @@ static uint64_t femdem__scene_key(const femdem_scene *sc)
                    (double)sc->rve.warm_start, (double)sc->path_after, sc->path_arc,
                    (double)sc->path_max_substeps, sc->rve.packing_tol, (double)sc->rve.predict, (double)sc->path_stall,
                    sc->rve.settle_loose, sc->accept_within };
-    return femdem__fnv(FEMDEM__FNV_START, v, sizeof v);
+    uint64_t h = femdem__fnv(FEMDEM__FNV_START, v, sizeof v);
+    /* knobs added since, in the key only when set: images written before them resume */
+    if (sc->path_jump != 0) h = femdem__fnv(h, &sc->path_jump, sizeof sc->path_jump);
+    return h;
 }
 
 /* The image as a stream of bytes: only counted (a size query), written to or read from

@@ -88,7 +88,12 @@
      previous sub-step's advance), and the landing gets what is left. Edge pressures and
      other ties' forces are held at the step's end values along the path. A path that has
      not landed after params.path_max_substeps sub-steps is left where it is and the
-     step ends as without path following (cuts, accept_unconverged). step_info reports
+     step ends as without path following (cuts, accept_unconverged). With
+     params.path_jump = K > 0, a converged sub-step whose tie moved more than K times what
+     the committed tangent gives for its arc (and more than a tenth of the step's own
+     increment) is a jump to another branch, not a piece of the path, and is cut like a
+     failure: a continuous path moves the tie by about its tangent's share (0.2 to 2 times
+     on the scenes measured), a jump by tens to hundreds of times. step_info reports
      path_substeps, path_retreat (the furthest the tie went back), path_travel (how far
      the tie moved along the path, back and forth, landing included) and path_turns (how
      often it turned): a step whose path travels many of its own increments is a
@@ -277,6 +282,9 @@ typedef struct upfem_params {
     double path_arc;        /* first sub-step's control strain, fraction of the rest of the
                                step's, (0, 1]; default 0.25 */
     int path_max_substeps;  /* path sub-steps per step, >= 1; default 200 */
+    double path_jump;       /* a path sub-step whose tie moves more than this many times
+                               what the committed tangent gives for its arc is cut as a jump
+                               off the path (PATH FOLLOWING); 0 = never (default), else >= 1 */
     int path_stall;         /* a path sub-step whose force residual has not halved within
                                this many iterations is given up and cut (as at
                                max_iterations); 0 = never (default) */
@@ -302,6 +310,9 @@ typedef struct upfem_step_info {
     double path_travel;     /* the tie's travel along the path, back and forth, its landing
                                included (m; 0 without the path) */
     int path_turns;         /* times the tie turned on the path (0 without the path) */
+    int path_jumps;         /* path sub-steps cut as jumps (params.path_jump) */
+    double path_jump_max;   /* the largest tie move of a committed path sub-step over what
+                               the committed tangent gives for its arc (0 without the path) */
     int backtracks;         /* refused trials asked again with the correction halved */
     double time_material, time_assembly, time_solve; /* wall seconds */
 } upfem_step_info;
@@ -363,6 +374,8 @@ typedef struct upfem_model {
     double *path_dir;       /* 4 per point: the probe's strain increment and shortfall; then a
                                control point's strain direction, or 0 */
     double path_weight;     /* the control points' area */
+    double path_tie_per_arc; /* the tie's move per unit control strain on the committed
+                                tangent, at the path's first sub-step */
     double *path_work;      /* 4 per node: scratch of the path's sub-steps */
     double *mix;            /* UPFEM_RELAX_ANDERSON: (2 + 2 depth) (3 n_nodes + 1): the last
                                correction and step, then the differences of the corrections and
@@ -963,6 +976,8 @@ UPFEM_API upfem_status upfem_params_check(const upfem_params *par, upfem_error *
                 par->path_max_substeps, "must be in [1, 100000]");
     UPFEM__REQ(par->path_stall >= 0 && par->path_stall <= 10000, "path_stall", par->path_stall,
                 "must be in [0, 10000] (0 = never)");
+    UPFEM__REQ(par->path_jump == 0 || (isfinite(par->path_jump) && par->path_jump >= 1), "path_jump", par->path_jump,
+                "must be 0 (never) or finite and >= 1");
 #undef UPFEM__REQ
     return UPFEM_OK;
 }
@@ -2636,7 +2651,10 @@ static upfem_status upfem__arc_correct(upfem_model *m, upfem_tie *tie, double *a
     for (size_t k = 0; k < 2 * nn; k++) c[k] += m->u_trial[k] - m->u[k];
     upfem__eq_to_u(m, m->path_b, NULL, bu);
     double phi_c = upfem__control_strain(m, c), phi_b = upfem__control_strain(m, bu);
-    if (*arc < 0) *arc = -*arc * fabs(remaining / m->path_b[m->eq[member]] * phi_b);
+    if (*arc < 0) {
+        *arc = -*arc * fabs(remaining / m->path_b[m->eq[member]] * phi_b);
+        m->path_tie_per_arc = fabs(phi_b) > 0 ? fabs(m->path_b[m->eq[member]] / phi_b) : 0;
+    }
     if (!(*arc > 0) || !(fabs(phi_b) > 0))
         return upfem__fail(err, UPFEM_ERR_NOT_CONVERGED, "path: the tie's load does not strain the control points");
     double x = (*arc - phi_c) / phi_b;
@@ -2779,8 +2797,18 @@ static upfem_status upfem__path(upfem_model *m, double dt, double *dt_used, upfe
             used *= 0.99 * left / step_adv;
             st = upfem__arc_substep(m, par->path_tie, &used, target - d, dt_sub, info, &sub);
         }
+        /* the tie's move against its tangent's share: a jump to another branch is cut */
+        double moved = fabs(upfem__dof_value(m->u_trial, tie->members[0]) - d), share = fabs(used) * m->path_tie_per_arc;
+        double jump = share > 0 ? moved / share : 0;
+        if (!st && par->path_jump > 0 && jump > par->path_jump && moved > 0.1 * span) {
+            info->path_jumps++;
+            st = upfem__fail(&sub, UPFEM_ERR_NOT_CONVERGED,
+                             "path sub-step: a jump, the tie moved %.3g, %.3g times the %.3g of its tangent (path_jump %g)",
+                             moved, jump, share, par->path_jump);
+        }
         if (!st) st = upfem__commit(m, 1.0, &sub);
         if (st == UPFEM_OK) {
+            if (jump > info->path_jump_max) info->path_jump_max = jump;
             tie->force_committed = tie->force;
             m->time += dt_sub;
             t_left -= dt_sub;

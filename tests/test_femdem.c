@@ -666,6 +666,10 @@ static int test_femdem_bad_input(void)
     CHECK(femdem_scene_check(&sc, &err) == FEMDEM_ERR_BAD_ARG && strstr(err.message, "path_stall"));
     NOTE("%s", err.message);
     femdem_scene_default(&sc);
+    sc.path_jump = 0.5;
+    CHECK(femdem_scene_check(&sc, &err) == FEMDEM_ERR_BAD_ARG && strstr(err.message, "path_jump"));
+    NOTE("%s", err.message);
+    femdem_scene_default(&sc);
     sc.accept_within = 0.5;
     CHECK(femdem_scene_check(&sc, &err) == FEMDEM_ERR_BAD_ARG && strstr(err.message, "accept_within"));
     NOTE("%s", err.message);
@@ -1250,6 +1254,43 @@ static int test_femdem_post_peak_converges(void)
     return 0;
 }
 
+/* path_jump: the 2x4 post-peak scene without the guard has a path sub-step whose platen
+   moved many times its tangent's share (a jump to another branch); with the guard set below
+   that, such sub-steps are cut (path_jumps > 0) and no committed one moves more. */
+static int test_femdem_path_jump(void)
+{
+    double without = 0, with = 0, k = 0;
+    int cut = 0, converged[2] = { 0, 0 }, steps[2] = { 0, 0 };
+    for (int pass = 0; pass < 2; pass++) {
+        femdem_scene sc;
+        CHECK(fdt_post_peak_scene(&sc) == 0);
+        sc.path_jump = k;
+        femdem_sim sim;
+        femdem_error err;
+        CHECK(femdem_sim_init(&sim, &sc, &err) == FEMDEM_OK);
+        femdem_status st = FEMDEM_OK;
+        while (sim.step < sim.n_steps && !(st = femdem_sim_step(&sim, &err))) {
+            const upfem_step_info *in = &sim.model.last;
+            if (pass == 0) without = fmax(without, in->path_jump_max);
+            else with = fmax(with, in->path_jump_max);
+            if (pass == 1) cut += in->path_jumps;
+            else CHECK(in->path_jumps == 0);
+            converged[pass] += in->converged;
+            steps[pass]++;
+        }
+        if (st) NOTE("path_jump %g: %s", k, err.message);
+        CHECK(st == FEMDEM_OK);
+        femdem_sim_free(&sim);
+        if (pass == 0) k = fmax(1.0, 0.5 * without);
+    }
+    NOTE("without the guard: the largest committed path sub-step moved the platen %.3g times its tangent's share, "
+         "%d of %d steps converged; path_jump %.3g: %d sub-steps cut as jumps, the largest committed %.3g, "
+         "%d of %d converged", without, converged[0], steps[0], k, cut, with, converged[1], steps[1]);
+    CHECK(without > 2); /* the scene has a jump to cut */
+    CHECK(cut >= 1 && with <= k);
+    return 0;
+}
+
 /* A bonded hexagonal lattice answers any small affine increment with the closed-form
    isotropic stiffness (rve_lattice_stress); the finite-difference tangent of the cells
    must find it, at the cost of four more DEM runs per trial. */
@@ -1387,6 +1428,7 @@ static const test_case femdem_tests[] = {
     { "femdem_liquefied_note", test_femdem_liquefied_note },
     { "femdem_resume_snapshots", test_femdem_resume_snapshots },
     { "femdem_post_peak_converges", test_femdem_post_peak_converges },
+    { "femdem_path_jump", test_femdem_path_jump },
     { "femdem_fd_tangent", test_femdem_fd_tangent },
     { "femdem_elastic_shortcut", test_femdem_elastic_shortcut },
     { 0, 0 }

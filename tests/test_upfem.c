@@ -956,6 +956,12 @@ static int test_upfem_bad_input(void)
     par.path_stall = -1;
     CHECK(upfem_params_check(&par, &err) == UPFEM_ERR_BAD_ARG && strstr(err.message, "path_stall"));
     NOTE("%s", err.message);
+    for (int k = 0; k < 2; k++) {
+        upfem_params_default(&par);
+        par.path_jump = k ? NAN : 0.5;
+        CHECK(upfem_params_check(&par, &err) == UPFEM_ERR_BAD_ARG && strstr(err.message, "path_jump"));
+        NOTE("%s", err.message);
+    }
     /* a pressure condition in a dry model, and a non-corner pressure */
     upfem_params_default(&par);
     par.dry = 1;
