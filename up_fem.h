@@ -92,8 +92,9 @@
      params.path_jump = K > 0, a converged sub-step whose tie moved more than K times what
      the committed tangent gives for its arc (and more than a tenth of the step's own
      increment) is a jump to another branch, not a piece of the path, and is cut like a
-     failure: a continuous path moves the tie by about its tangent's share (0.2 to 2 times
-     on the scenes measured), a jump by tens to hundreds of times. step_info reports
+     failure (step_info.path_jumps; path_jump_max is the largest committed sub-step's ratio,
+     also with the guard off); a path that cannot go on without a jump gives up as above
+     and the step lands under displacement control. step_info reports
      path_substeps, path_retreat (the furthest the tie went back), path_travel (how far
      the tie moved along the path, back and forth, landing included) and path_turns (how
      often it turned): a step whose path travels many of its own increments is a
