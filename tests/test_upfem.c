@@ -1359,10 +1359,12 @@ static int test_upfem_singular_material(void)
     return 0;
 }
 
-/* The same loss of stiffness in the first solve after a resume: the restored state's
-   constraints were solved before it was saved, so the singular system is the material's and
-   is regularised, as in the run that was not stopped; a model that never solved (no
-   restore) and meets it in its first solve is refused. */
+/* The same loss of stiffness across a resume: the run saved after a step whose system was
+   regularised (the committed tangent of the second element is zero), so the first solve
+   after the restore is singular. The restored state's constraints were solved before it
+   was saved, so that system is the material's and is regularised, as in the run that was not
+   stopped; a model that never solved and meets a singular system in its first solve is
+   refused. */
 static int test_upfem_singular_after_restore(void)
 {
     upfem_mesh mesh = { 0 };
@@ -1387,6 +1389,9 @@ static int test_upfem_singular_after_restore(void)
         CHECK(upfem_model_set_tie_force(&m[k], tie[k], -1e6, NULL) == UPFEM_OK);
     }
     CHECK(upfem_model_step(&m[0], 1.0, &err) == UPFEM_OK && m[0].last.converged);
+    h[0].lost = 1;
+    CHECK(upfem_model_set_tie_force(&m[0], tie[0], -1.5e6, NULL) == UPFEM_OK);
+    CHECK(upfem_model_step(&m[0], 1.0, &err) == UPFEM_OK && m[0].last.converged && m[0].n_regularised >= 1);
     /* the resume: the model's committed state through save and restore, the material's copied */
     size_t size = 0;
     CHECK(upfem_model_save(&m[0], NULL, 0, &size, NULL) == UPFEM_OK && size > 0);
@@ -1397,20 +1402,19 @@ static int test_upfem_singular_after_restore(void)
     free(buf);
     memcpy(h[1].el.strain, h[0].el.strain, sizeof(double) * 4 * 8);
     memcpy(h[1].frozen, h[0].frozen, sizeof h[1].frozen);
-    for (int k = 0; k < 3; k++) {
-        h[k].lost = 1;
-        CHECK(upfem_model_set_tie_force(&m[k], tie[k], -1.5e6, NULL) == UPFEM_OK);
-    }
+    h[1].lost = 1;
+    long long before = m[0].n_regularised;
+    for (int k = 0; k < 3; k++) CHECK(upfem_model_set_tie_force(&m[k], tie[k], -2e6, NULL) == UPFEM_OK);
     upfem_status st0 = upfem_model_step(&m[0], 1.0, &err);
     upfem_status st1 = upfem_model_step(&m[1], 1.0, &err);
     if (st1) NOTE("restored: %s", err.message);
     double differ = 0;
     for (int k = 0; k < 2 * m[0].n_nodes; k++) differ = fmax(differ, fabs(m[1].u[k] - m[0].u[k]));
-    NOTE("uninterrupted: %s, %lld regularised solves; restored: %s, %lld regularised solves, %d iterations, "
-         "largest difference %.3g m", upfem_status_name(st0), m[0].n_regularised, upfem_status_name(st1),
+    NOTE("third step: uninterrupted %s, %lld regularised solves; restored %s, %lld regularised solves, %d iterations, "
+         "largest difference %.3g m", upfem_status_name(st0), m[0].n_regularised - before, upfem_status_name(st1),
          m[1].n_regularised, m[1].last.iterations, differ);
     CHECK(st0 == UPFEM_OK && st1 == UPFEM_OK && m[1].last.converged && m[1].n_regularised >= 1);
-    CHECK(m[1].n_regularised == m[0].n_regularised && differ == 0);
+    CHECK(m[1].n_regularised == m[0].n_regularised - before && differ == 0);
     upfem_status st2 = upfem_model_step(&m[2], 1.0, &err);
     NOTE("never solved: %s: %s", upfem_status_name(st2), err.message);
     CHECK(st2 == UPFEM_ERR_SINGULAR && m[2].n_regularised == 0 && m[2].step_count == 0);
