@@ -2013,30 +2013,22 @@ static upfem_status upfem__solve(upfem_model *m, upfem_error *err)
     for (int i = 0; i < n; i++) b[i] *= row[m->eq_field[i]];
     double *b0 = m->refine, *r = m->refine + n3, *den = m->refine + 2 * n3;
     memcpy(b0, b, sizeof(double) * (size_t)n);
-    memcpy(m->mat_copy, m->mat_a,
-           sizeof(double) * (m->par.solver == UPFEM_SOLVER_DENSE ? (size_t)n * (size_t)n : (size_t)(3 * kl + 1) * (size_t)n));
+    const size_t mat_len = m->par.solver == UPFEM_SOLVER_DENSE ? (size_t)n * (size_t)n : (size_t)(3 * kl + 1) * (size_t)n;
+    memcpy(m->mat_copy, m->mat_a, sizeof(double) * mat_len);
     lapack_int info;
     lapack_int *ipiv = (lapack_int *)m->ipiv;
     if (sizeof(lapack_int) != sizeof(int)) return upfem__fail(err, UPFEM_ERR_BAD_ARG, "unsupported lapack_int size");
     double dmin = INFINITY, dmax = 0;
-    const size_t mat_len = m->par.solver == UPFEM_SOLVER_DENSE ? (size_t)n * (size_t)n : (size_t)(3 * kl + 1) * (size_t)n;
     for (int attempt = 0;; attempt++) {
+        if (m->par.solver == UPFEM_SOLVER_DENSE) info = LAPACKE_dgesv(LAPACK_COL_MAJOR, n, 1, m->mat_a, n, ipiv, b, n);
+        else info = LAPACKE_dgbsv(LAPACK_COL_MAJOR, n, kl, kl, 1, m->mat_a, 3 * kl + 1, ipiv, b, n);
+        /* the pivots: the factor's diagonal */
         dmin = INFINITY;
         dmax = 0;
-        if (m->par.solver == UPFEM_SOLVER_DENSE) {
-            info = LAPACKE_dgesv(LAPACK_COL_MAJOR, n, 1, m->mat_a, n, ipiv, b, n);
-            for (int i = 0; i < n; i++) {
-                double v = fabs(m->mat_a[(size_t)i * (size_t)n + (size_t)i]);
-                if (v < dmin) dmin = v;
-                if (v > dmax) dmax = v;
-            }
-        } else {
-            info = LAPACKE_dgbsv(LAPACK_COL_MAJOR, n, kl, kl, 1, m->mat_a, 3 * kl + 1, ipiv, b, n);
-            for (int i = 0; i < n; i++) {
-                double v = fabs(m->mat_a[(size_t)(2 * kl) + (size_t)i * (size_t)(3 * kl + 1)]);
-                if (v < dmin) dmin = v;
-                if (v > dmax) dmax = v;
-            }
+        for (int i = 0; i < n; i++) {
+            double v = fabs(*upfem__mat_ref(m, i, i));
+            if (v < dmin) dmin = v;
+            if (v > dmax) dmax = v;
         }
         if (info < 0 || (info == 0 && dmin > 1e-13 * dmax)) break;
         /* Singular where the same boundary conditions gave a regular system before: the
@@ -2049,11 +2041,8 @@ static upfem_status upfem__solve(upfem_model *m, upfem_error *err)
         if (attempt > 0 || m->eq_hash_solved == 0 || m->eq_hash != m->eq_hash_solved) break;
         memcpy(m->mat_a, m->mat_copy, sizeof(double) * mat_len);
         for (int i = 0; i < n; i++)
-            if (m->eq_field[i] == 0) {
-                *upfem__mat_ref(m, i, i) += UPFEM__REGULARISE;
-                if (m->par.solver == UPFEM_SOLVER_DENSE) m->mat_copy[(size_t)i * (size_t)n + (size_t)i] += UPFEM__REGULARISE;
-                else m->mat_copy[(size_t)(2 * kl) + (size_t)i * (size_t)(3 * kl + 1)] += UPFEM__REGULARISE;
-            }
+            if (m->eq_field[i] == 0) *upfem__mat_ref(m, i, i) += UPFEM__REGULARISE;
+        memcpy(m->mat_copy, m->mat_a, sizeof(double) * mat_len); /* the refinement's matrix too */
         memcpy(b, b0, sizeof(double) * (size_t)n);
         m->n_regularised++;
         upfem__log(m, "singular system after a regular one with the same constraints (pivot ratio %.3g): the "
@@ -2067,11 +2056,8 @@ static upfem_status upfem__solve(upfem_model *m, upfem_error *err)
     if (info > 0 || !(dmin > 1e-13 * dmax)) {
         int bad = info > 0 ? (int)info - 1 : 0;
         if (info == 0) {
-            for (int i = 0; i < n; i++) {
-                double v = m->par.solver == UPFEM_SOLVER_DENSE ? fabs(m->mat_a[(size_t)i * (size_t)n + (size_t)i])
-                                                              : fabs(m->mat_a[(size_t)(2 * kl) + (size_t)i * (size_t)(3 * kl + 1)]);
-                if (v == dmin) { bad = i; break; }
-            }
+            for (int i = 0; i < n; i++)
+                if (fabs(*upfem__mat_ref(m, i, i)) == dmin) { bad = i; break; }
         }
         int node = -1, comp = -1;
         for (size_t d = 0; d < n3; d++)

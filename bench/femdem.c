@@ -30,12 +30,6 @@ static double median3(const double v[3])
     return fmax(lo, fmin(hi, v[2]));
 }
 
-static void log_stderr(void *user, const char *message)
-{
-    (void)user;
-    fprintf(stderr, "%s\n", message);
-}
-
 /* A resumed run's figures over all its steps, from the records its checkpoint carried. */
 static void whole_run(const femdem_sim *sim, int n_discs)
 {
@@ -126,7 +120,7 @@ int main(int argc, char **argv)
         t0 = ts.tv_sec + 1e-9 * ts.tv_nsec;
     }
     if (progress) {
-        sc.log = log_stderr;
+        sc.log = ex_log_stderr;
         sc.progress_every = 60;
     }
     char ckpt[4200] = "";

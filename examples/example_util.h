@@ -122,6 +122,13 @@ static inline int ex_parse(int argc, char **argv, const ex_option *opts, int n, 
     return ex_parse_seen(argc, argv, opts, n, usage, NULL);
 }
 
+/* A library's progress lines (femdem_scene.log, upfem_params.log), on stderr. */
+static inline void ex_log_stderr(void *user, const char *message)
+{
+    (void)user;
+    fprintf(stderr, "%s\n", message);
+}
+
 /* mkdir -p; returns 0 on success. */
 static inline int ex_mkdir_p(const char *dir)
 {

@@ -87,13 +87,6 @@ static inline int scene_threads(int threads)
 #endif
 }
 
-/* The progress lines of a scene, on stderr. */
-static inline void scene_log_stderr(void *user, const char *message)
-{
-    (void)user;
-    fprintf(stderr, "%s\n", message);
-}
-
 /* The scene defaults, with the examples' snapshot strains (0.35 %, 1 % and 2 %) and
    every list flag's default as its text, so that --help shows it. */
 static inline void scene__defaults(args *a)
@@ -262,7 +255,7 @@ static inline int scene_parse(int argc, char **argv, args *a, const scene_progra
     sc->rve.quasi_static = a->quasi_static;
     sc->rve.warm_start = a->warm_start;
     sc->rve.predict = a->predict;
-    sc->log = a->quiet ? NULL : scene_log_stderr;
+    sc->log = a->quiet ? NULL : ex_log_stderr;
     int nx, ny;
     char extra;
     if (sscanf(a->mesh, "%dx%d%c", &nx, &ny, &extra) != 2 || nx < 1 || ny < 1 || nx > 1000 || ny > 1000) {
@@ -383,7 +376,7 @@ static inline int scene_resume(args *a, const scene_program *prog)
     a->threads = threads;
     a->quiet = quiet;
     a->no_plots |= no_plots;
-    a->sc.log = quiet ? NULL : scene_log_stderr;
+    a->sc.log = quiet ? NULL : ex_log_stderr;
     return 0;
 }
 

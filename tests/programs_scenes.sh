@@ -33,15 +33,9 @@ same_run() {
     return $bad
 }
 
-# stopped_at PATTERN LOG COMMAND...: runs the command and kills it (SIGKILL, as a crash or
-# a shut-down machine would) the moment a line of its stderr matches PATTERN
-# (tests/kill_on_line.sh); 0 when it was killed before it ended by itself.
+# kill_on_line: a run killed (SIGKILL, as a crash or a shut-down machine would) the moment a
+# line of its stderr matches
 . "$(dirname "${BASH_SOURCE[0]}")/kill_on_line.sh"
-stopped_at() {
-    local pat=$1 log=$2
-    shift 2
-    kill_on_line "$pat" /dev/null "$log" "$@"
-}
 
 S="--particles 120 --large 2 --seed 11 --no-plots"
 
@@ -115,7 +109,7 @@ expect "biaxial: the run uninterrupted" 0 -- "$B/biaxial" $R --quiet --out "$T/w
 cp "$T/stdout" "$T/whole.out"
 # shellcheck disable=SC2086
 holds "biaxial stopped after step 1 of 12 (checkpoints every 10)" "it ended before it was stopped" \
-    stopped_at "^step 1/" "$T/stop.log" "$B/biaxial" $R --out "$T/stopped"
+    kill_on_line "^step 1/" /dev/null "$T/stop.log" "$B/biaxial" $R --out "$T/stopped"
 expect "biaxial --resume after a stop before step 10: from step 0" 0 --has "resuming at step 0 of 12" \
     --lacks "since the resume" -- "$B/biaxial" --resume "$T/stopped" --quiet
 cp "$T/stdout" "$T/resumed.out"
@@ -136,7 +130,7 @@ D="--mesh 1x2 $S --strain 0.0012 --snapshots 0.001 --checkpoint-every 3"
 expect "drained_vs_dry: uninterrupted" 0 -- "$B/drained_vs_dry" $D --quiet --out "$T/dvd_whole"
 # shellcheck disable=SC2086
 holds "drained_vs_dry stopped in its dry run (step 5 of 12)" "it ended before it was stopped" \
-    stopped_at "^step 5/" "$T/stop_dvd.log" "$B/drained_vs_dry" $D --out "$T/dvd_stopped"
+    kill_on_line "^step 5/" /dev/null "$T/stop_dvd.log" "$B/drained_vs_dry" $D --out "$T/dvd_stopped"
 expect "drained_vs_dry --resume" 0 --has "dry: resumed at step [0-9]+ of 12" -- \
     "$B/drained_vs_dry" --resume "$T/dvd_stopped" --quiet
 holds "drained_vs_dry resumed: the uninterrupted comparison's files" "files differ" same_run "$T/dvd_whole" "$T/dvd_stopped"

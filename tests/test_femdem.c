@@ -1259,8 +1259,8 @@ static int test_femdem_post_peak_converges(void)
    that, such sub-steps are cut (path_jumps > 0) and no committed one moves more. */
 static int test_femdem_path_jump(void)
 {
-    double without = 0, with = 0, k = 0;
-    int cut = 0, converged[2] = { 0, 0 }, steps[2] = { 0, 0 };
+    double k = 0, jump_max[2] = { 0, 0 }; /* without the guard, with it at k */
+    int cuts[2] = { 0, 0 }, converged[2] = { 0, 0 }, steps[2] = { 0, 0 };
     for (int pass = 0; pass < 2; pass++) {
         femdem_scene sc;
         CHECK(fdt_post_peak_scene(&sc) == 0);
@@ -1271,23 +1271,22 @@ static int test_femdem_path_jump(void)
         femdem_status st = FEMDEM_OK;
         while (sim.step < sim.n_steps && !(st = femdem_sim_step(&sim, &err))) {
             const upfem_step_info *in = &sim.model.last;
-            if (pass == 0) without = fmax(without, in->path_jump_max);
-            else with = fmax(with, in->path_jump_max);
-            if (pass == 1) cut += in->path_jumps;
-            else CHECK(in->path_jumps == 0);
+            jump_max[pass] = fmax(jump_max[pass], in->path_jump_max);
+            cuts[pass] += in->path_jumps;
             converged[pass] += in->converged;
             steps[pass]++;
         }
         if (st) NOTE("path_jump %g: %s", k, err.message);
         CHECK(st == FEMDEM_OK);
         femdem_sim_free(&sim);
-        if (pass == 0) k = fmax(1.0, 0.5 * without);
+        if (pass == 0) k = fmax(1.0, 0.5 * jump_max[0]);
     }
     NOTE("without the guard: the largest committed path sub-step moved the platen %.3g times its tangent's share, "
          "%d of %d steps converged; path_jump %.3g: %d sub-steps cut as jumps, the largest committed %.3g, "
-         "%d of %d converged", without, converged[0], steps[0], k, cut, with, converged[1], steps[1]);
-    CHECK(without > 2); /* the scene has a jump to cut */
-    CHECK(cut >= 1 && with <= k);
+         "%d of %d converged", jump_max[0], converged[0], steps[0], k, cuts[1], jump_max[1], converged[1], steps[1]);
+    CHECK(cuts[0] == 0);
+    CHECK(jump_max[0] > 2); /* the scene has a jump to cut */
+    CHECK(cuts[1] >= 1 && jump_max[1] <= k);
     return 0;
 }
 

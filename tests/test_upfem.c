@@ -1265,11 +1265,6 @@ static int test_upfem_accept_material_failure(void)
     return 0;
 }
 
-/* The picky material handing over half its stiffness, its limit 1.5 times the answer's
-   largest strain, under a force: the predictor overshoots by two, is refused, and the
-   halved correction is the answer. Without backtracking the step would need a cut. With
-   tol_correction (passes 2 and 3) the halved predictor is the whole correction so far, not
-   a small one: one more iteration, whose correction is, ends the step. */
 /* An elastic material whose points 4-7 (the second element) lose all their stiffness when
    told (lost): from then on they answer with the last committed stress and a zero tangent,
    as DEM cells that lost every contact. The nodes of that element alone are then held by
@@ -1426,6 +1421,11 @@ static int test_upfem_singular_after_restore(void)
     return 0;
 }
 
+/* The picky material handing over half its stiffness, its limit 1.5 times the answer's
+   largest strain, under a force: the predictor overshoots by two, is refused, and the
+   halved correction is the answer. Without backtracking the step would need a cut. With
+   tol_correction (passes 2 and 3) the halved predictor is the whole correction so far, not
+   a small one: one more iteration, whose correction is, ends the step. */
 static int test_upfem_backtrack_refused_trial(void)
 {
     double u_unbounded[18] = { 0 }, largest = 0;
