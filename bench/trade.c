@@ -20,6 +20,9 @@
           build/bench_trade --full --only tol,settle,steps --references --jobs 2
                                             (the base and each knob tightened, two runs at a time
                                              on one thread each)
+          ... --path-jump 10                 (every run with the path's jump guard, femdem's
+                                             path_jump; rows read with --from or --append are
+                                             taken as they are: keep such sweeps in their own DIR)
           ... --checkpoint-every 10          (runs longer than a sitting: each run's files and a
                                              checkpoint every 10 steps in DIR/KNOB_LABEL/; the same
                                              command again goes on from them, its wall and CPU
@@ -159,8 +162,8 @@ static int times_add(const char *path, int step, double wall, double cpu)
 /* One run. With run_dir (checkpoint_every > 0) the scene writes its files there
    (global.csv, steps.csv, checkpoint.bin every checkpoint_every steps) and a run whose
    checkpoint is there goes on from it, its times from run_dir/times.txt. */
-static int run_one(const setting *st, double final_strain, const char *log_path, const char *run_dir,
-                   int checkpoint_every, result *r)
+static int run_one(const setting *st, double final_strain, double path_jump, const char *log_path,
+                   const char *run_dir, int checkpoint_every, result *r)
 {
     femdem_scene sc;
     femdem_scene_default(&sc);
@@ -179,6 +182,7 @@ static int run_one(const setting *st, double final_strain, const char *log_path,
     }
     if (st->tol > 0) sc.tol_force = st->tol;
     if (st->weak_factor > 0) sc.weak_factor = st->weak_factor;
+    sc.path_jump = path_jump;
     sc.checkpoint_every = run_dir ? checkpoint_every : 0;
     sc.out_dir = run_dir;
     sc.n_snapshots = 0;
@@ -341,7 +345,7 @@ static double rel(double a, double b) { return fabs(a - b) / fabs(b); }
 int main(int argc, char **argv)
 {
     int full = 0, append = 0, references = 0, jobs = 1, checkpoint_every = 0;
-    double strain = 0;
+    double strain = 0, path_jump = 0;
     const char *only = NULL, *out = "build/trade", *skip = NULL, *from = NULL;
     ex_option opts[] = {
         { "--full", EX_FLAG, &full, "every knob (to 2 % unless --strain)", 0, 0 },
@@ -352,10 +356,11 @@ int main(int argc, char **argv)
         { "--skip", EX_STRING, &skip, "settings (labels, comma-separated) left out", 0, 0 },
         { "--from", EX_STRING, &from, "a trade.csv of ours: runs found there (same label and strain) are taken from it, not run", 0, 0 },
         { "--append", EX_FLAG, &append, "add the rows to an existing DIR/trade.csv (the plot shows them all)", 0, 0 },
+        { "--path-jump", EX_DOUBLE, &path_jump, "every run with this path jump guard (femdem's path_jump; 0 = off, the scene's default)", 0, 1e6 },
         { "--checkpoint-every", EX_INT, &checkpoint_every, "each run's files in DIR/KNOB_LABEL/ with a checkpoint every N steps; a run whose checkpoint is there goes on from it (0 = none)", 0, 1000000 },
         { "--out", EX_STRING, &out, "folder for trade.csv and pareto.png", 0, 0 },
     };
-    int rc = ex_parse(argc, argv, opts, (int)(sizeof opts / sizeof opts[0]), "usage: bench_trade [--full] [--strain S] [--only KNOB,...] [--references] [--jobs N] [--skip LABEL,...] [--from CSV] [--append] [--checkpoint-every N] [--out DIR]");
+    int rc = ex_parse(argc, argv, opts, (int)(sizeof opts / sizeof opts[0]), "usage: bench_trade [--full] [--strain S] [--only KNOB,...] [--references] [--jobs N] [--skip LABEL,...] [--from CSV] [--append] [--path-jump K] [--checkpoint-every N] [--out DIR]");
     if (rc) return rc > 0 ? 0 : 2;
     const setting *set = full ? full_settings : short_settings;
     int n = full ? (int)(sizeof full_settings / sizeof *set) : (int)(sizeof short_settings / sizeof *set);
@@ -376,7 +381,8 @@ int main(int argc, char **argv)
     FILE *csv = fopen(path, old ? "a" : "w");
     if (!csv) { fprintf(stderr, "bench_trade: cannot write '%s'\n", path); return 1; }
     if (!old) fputs(csv_header, csv);
-    printf("bench_trade: undrained 40 MPa scene to %.3g %%; errors against each knob's reference (*)\n", 100 * final_strain);
+    printf("bench_trade: undrained 40 MPa scene to %.3g %%%s; errors against each knob's reference (*)\n", 100 * final_strain,
+           path_jump > 0 ? ", path jump guard on" : "");
     printf("%-9s %-21s %5s %6s %8s %7s %5s %5s | %6s %5s %6s %6s %6s %6s %5s | %7s %6s %6s %6s %6s %6s %5s %7s\n",
            "knob", "setting", "discs", "mesh", "wall s", "cpu s", "unc", "its", "peak", "eps", "s1@h", "p@h", "s1@end",
            "p@end", "dip", "e_peak", "e_eps", "e_s1@h", "e_p@h", "e_s1@e", "e_p@e", "e_dip", "error");
@@ -422,7 +428,7 @@ int main(int argc, char **argv)
             if (!(isalnum((unsigned char)name[c]) || name[c] == '.' || name[c] == '-')) name[c] = '_';
         char log_path[4500];
         snprintf(log_path, sizeof log_path, "%s.log", name);
-        int bad = run_one(&set[k], final_strain, log_path, checkpoint_every ? name : NULL, checkpoint_every, &res[k]) != 0;
+        int bad = run_one(&set[k], final_strain, path_jump, log_path, checkpoint_every ? name : NULL, checkpoint_every, &res[k]) != 0;
         failed_init += bad;
 #ifdef _OPENMP
 #pragma omp critical(bench_trade_print)
