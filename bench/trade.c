@@ -3,7 +3,9 @@
    platens, weak points, quasi-static cells; 6x10 mesh) and every run is compared with the
    most accurate setting of the same knob: peak sigma1_eff and its axial strain, sigma1_eff
    and p at half the final strain and at the end, band dip at the end. The "rule" group
-   sets the reference implementation's rule (dynamic cells) beside the defaults.
+   sets the reference implementation's rule (dynamic cells) beside the defaults; the "noise"
+   group moves a knob by 1 % (and the weak points' cohesion by 1e-6), which cannot matter
+   to the physics: the answer's own sensitivity, the floor for the other groups' errors.
    Prints a table; writes DIR/runs.csv (each run's row as it ends, errors not yet known: a
    sweep stopped half-way resumes with --from DIR/runs.csv), DIR/trade.csv and, with gnuplot, DIR/pareto.png (error against
    CPU time: with --jobs the runs share the cores, and a run's own thread time stays its cost).
@@ -52,9 +54,11 @@ typedef struct setting {
     int nx, ny;
     double tol;
     double weak_factor;       /* cohesion factor of the weak points (the paper's 0.8) */
+    double scale;             /* the noise rows: the default of `knob_scaled` times this */
+    const char *knob_scaled;  /* "settle", "steps" or "tol" */
 } setting;
 
-#define BASE(knob, ref) { knob, "base", ref, 0, 0, 0, 0, 0, 0, 0, 0 }
+#define BASE(group, ref) { .knob = group, .label = "base", .reference = ref }
 
 static const setting full_settings[] = {
     BASE("tol", 0),
@@ -74,6 +78,12 @@ static const setting full_settings[] = {
     { .knob = "rule", .label = "ref. 2.5e-6/step", .rule = 1, .strain_per_step = 2.5e-6 },
     BASE("noise", 1),
     { .knob = "noise", .label = "weak x (1+1e-6)", .weak_factor = 0.8 * (1 + 1e-6) },
+    /* knobs moved by 1 %, far less than any row above moves them: how far such a change,
+       which cannot matter to the physics, moves the answer is the floor under which a
+       knob's error says nothing */
+    { .knob = "noise", .label = "settle tol x 1.01", .scale = 1.01, .knob_scaled = "settle" },
+    { .knob = "noise", .label = "per step x 1.01", .scale = 1.01, .knob_scaled = "steps" },
+    { .knob = "noise", .label = "tol x 1.01", .scale = 1.01, .knob_scaled = "tol" },
     { .knob = "discs", .label = "~200 discs", .particles = 215 },
     { .knob = "discs", .label = "~400 discs", .particles = 430 },
     BASE("discs", 1),
@@ -182,6 +192,9 @@ static int run_one(const setting *st, double final_strain, double path_jump, con
     }
     if (st->tol > 0) sc.tol_force = st->tol;
     if (st->weak_factor > 0) sc.weak_factor = st->weak_factor;
+    if (st->knob_scaled && !strcmp(st->knob_scaled, "settle")) sc.rve.settle_tol *= st->scale;
+    if (st->knob_scaled && !strcmp(st->knob_scaled, "steps")) sc.rve.strain_per_step *= st->scale;
+    if (st->knob_scaled && !strcmp(st->knob_scaled, "tol")) sc.tol_force *= st->scale;
     sc.path_jump = path_jump;
     sc.checkpoint_every = run_dir ? checkpoint_every : 0;
     sc.out_dir = run_dir;
