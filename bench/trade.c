@@ -55,7 +55,8 @@ typedef struct setting {
     double tol;
     double weak_factor;       /* cohesion factor of the weak points (the paper's 0.8) */
     double scale;             /* the noise rows: the default of `knob_scaled` times this */
-    const char *knob_scaled;  /* "settle", "steps" or "tol" */
+    const char *knob_scaled;  /* "settle", "steps" or "tol" (not sigma3: the packing is
+                                 prepared at it, and would be another packing) */
 } setting;
 
 #define BASE(group, ref) { .knob = group, .label = "base", .reference = ref }
@@ -467,6 +468,8 @@ int main(int argc, char **argv)
     if (failed_init) return 1;
     for (int k = 0; k < n; k++)
         if (chosen[k] && !strcmp(set[k].label, "base")) res[k] = res[base_at];
+    double floor_e[7] = { 0 }; /* the largest of each error over the noise rows */
+    int n_noise = 0;
     for (int i = 0; i < n;) {
         int j = i;
         while (j < n && !strcmp(set[j].knob, set[i].knob)) j++;
@@ -493,12 +496,22 @@ int main(int argc, char **argv)
                    set[k].knob, set[k].label, k == ref ? "*" : " ", r->discs, mesh, r->wall, r->cpu, r->unconverged,
                    r->iterations, r->peak * 1e-6, 100 * r->peak_eps, r->s1[0] * 1e-6, r->p[0] * 1e-6, r->s1[1] * 1e-6, r->p[1] * 1e-6,
                    r->dip, 100 * e[0], e[1], 100 * e[2], 100 * e[3], 100 * e[4], 100 * e[5], e[6], 100 * worst);
+            if (!strcmp(set[k].knob, "noise") && k != ref) {
+                n_noise++;
+                for (int q = 0; q < 7; q++) floor_e[q] = isnan(e[q]) || isnan(floor_e[q]) ? NAN : fmax(floor_e[q], e[q]);
+            }
             double ew[8] = { e[0], e[1], e[2], e[3], e[4], e[5], e[6], worst };
             write_row(csv, &set[k], k == ref, r, ew, final_strain);
         }
         fflush(stdout);
         i = j;
     }
+    if (n_noise)
+        printf("bench_trade: noise floor (the largest change of %d noise rows against their base): peak %.2f %%, its strain "
+               "%.3f points, sigma1' / p %.2f / %.2f %% at half, %.2f / %.2f %% at the end, dip %.1f deg; a knob's "
+               "error below it is not resolved\n",
+               n_noise, 100 * floor_e[0], floor_e[1], 100 * floor_e[2], 100 * floor_e[3], 100 * floor_e[4],
+               100 * floor_e[5], floor_e[6]);
     fclose(csv);
     int drawn = 0;
     char png[8500], file[8500];
