@@ -47,7 +47,8 @@ typedef struct result {
     int unconverged, steps;
 } result;
 
-static int run_one(const setting *st, double weak_factor, double final_strain, int n_at, const double *at, result *r)
+static int run_one(const setting *st, double weak_factor, double final_strain, double path_jump, int n_at, const double *at,
+                   result *r)
 {
     femdem_scene sc;
     femdem_scene_default(&sc);
@@ -66,6 +67,7 @@ static int run_one(const setting *st, double weak_factor, double final_strain, i
     if (st->plain) sc.relaxation = UPFEM_RELAX_NONE;
     if (st->tight) sc.rve.settle_loose = 0;
     if (st->max_iterations > 0) sc.max_iterations = st->max_iterations;
+    sc.path_jump = path_jump;
     sc.checkpoint_every = 0;
     double w0 = ex_now();
     femdem_sim sim;
@@ -104,17 +106,18 @@ static int run_one(const setting *st, double weak_factor, double final_strain, i
 int main(int argc, char **argv)
 {
     int n_real = 3;
-    double strain = 0.006, perturb = 1e-5;
+    double strain = 0.006, perturb = 1e-5, path_jump = 0;
     const char *only = "defaults", *out = "build/spread";
     ex_option opts[] = {
         { "--strain", EX_DOUBLE, &strain, "final axial strain, a multiple of 2e-4 (default 0.006)", 4e-4, 0.05 },
         { "--realisations", EX_INT, &n_real, "runs per setting (default 3)", 1, MAX_REAL },
         { "--perturb", EX_DOUBLE, &perturb, "relative change of the weak factor between realisations (default 1e-5)", 0, 0.1 },
         { "--only", EX_STRING, &only, "settings, comma-separated, or all: defaults, tol2e-4 (with settle_tol 2e-5), settle5e-5, steps1.25e-6, plain (no relaxation), tight (no inexact Newton), iters60 (60 Newton iterations per try, the default before)", 0, 0 },
+        { "--path-jump", EX_DOUBLE, &path_jump, "every run with this path jump guard (femdem's path_jump; 0 = off, the default)", 0, 1e6 },
         { "--out", EX_STRING, &out, "folder for spread.csv", 0, 0 },
     };
     int rc = ex_parse(argc, argv, opts, (int)(sizeof opts / sizeof opts[0]),
-                      "usage: bench_spread [--strain S] [--realisations R] [--perturb X] [--only LIST] [--out DIR]");
+                      "usage: bench_spread [--strain S] [--realisations R] [--perturb X] [--only LIST] [--path-jump K] [--out DIR]");
     if (rc) return rc > 0 ? 0 : 2;
     /* the strains reported, from 0.4 % (past the scene's peak at 0.34 %): every 0.1 % to 0.6 %,
        every 0.2 % to 1 %, then every 0.5 % */
@@ -131,7 +134,7 @@ int main(int argc, char **argv)
     for (int i = 0; i < n_at; i++) fprintf(csv, ",sigma1_%.4g,p_%.4g", at[i], at[i]);
     fprintf(csv, "\n");
     printf("bench_spread: 2x4 undrained 40 MPa, 111-disc cells, to %.2f %%; %d realisations per setting (weak factor "
-           "0.8 x (1 + k %.0e))\n", 100 * strain, n_real, perturb);
+           "0.8 x (1 + k %.0e))%s\n", 100 * strain, n_real, perturb, path_jump > 0 ? "; path jump guard on" : "");
     static result res[N_SETTINGS][MAX_REAL];
     double base_mean[MAX_AT];
     int have_base = 0;
@@ -148,7 +151,7 @@ int main(int argc, char **argv)
         for (int k = 0; k < n_real; k++) {
             double wf = 0.8 * (1 + k * perturb);
             result *r = &res[s][k];
-            if (run_one(&settings[s], wf, strain, n_at, at, r)) return 1;
+            if (run_one(&settings[s], wf, strain, path_jump, n_at, at, r)) return 1;
             fprintf(csv, "%s,%.10g,%d,%d,%.3f,%lld,%.1f,%.6g,%.4g", settings[s].name, wf, r->steps, r->unconverged,
                     r->iterations, r->cell_steps, r->wall, r->peak, r->peak_eps);
             for (int i = 0; i < n_at; i++) fprintf(csv, ",%.6g,%.6g", r->s1[i], r->p[i]);
