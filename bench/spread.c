@@ -1,7 +1,10 @@
 /* bench_spread: how far the answer after the peak moves when nothing physical changes, and
    whether a knob moves it further. Every setting runs the same scene several times, each
    realisation with the weak points' cohesion factor changed by k x --perturb (k = 0, 1, ..;
-   1e-5 by default: far below any physical meaning, the cells' bonds alike to 5 digits).
+   1e-5 by default: far below any physical meaning, the cells' bonds alike to 5 digits),
+   or with --vary sigma3 the confinement (one packing brought to each: 1e-5 is 400 Pa). A
+   bond either breaks or not, so weak factors close together often give the same run;
+   sigma3 loads every cell and parts the realisations more often.
    Before the peak the realisations agree to the cells' rest tolerance; after it each one may
    break other bonds first and follow another branch. The table gives, per setting and
    strain, the realisations' mean sigma1_eff, their spread (largest minus smallest) and the
@@ -47,20 +50,30 @@ typedef struct result {
     int unconverged, steps;
 } result;
 
-static int run_one(const setting *st, double weak_factor, double final_strain, double path_jump, int n_at, const double *at,
-                   result *r)
+/* The scene's defaults with its cell recipe (120 discs, 2 large ones). */
+static void spread_scene(femdem_scene *sc)
+{
+    femdem_scene_default(sc);
+    sc->nx = 2;
+    sc->ny = 4;
+    sc->condition = FEMDEM_UNDRAINED;
+    sc->sigma3 = 40e6;
+    sc->dt = 20;
+    sc->cell.n_particles = 120;
+    sc->cell.n_large = 2;
+}
+
+/* One realisation: the weak factor and sigma3 given; packing NULL: the scene prepares it
+   at sigma3, else that packing (prepared at 40 MPa) is brought to sigma3. */
+static int run_one(const setting *st, double weak_factor, double sigma3, const rve_cell *packing, double final_strain,
+                   double path_jump, int n_at, const double *at, result *r)
 {
     femdem_scene sc;
-    femdem_scene_default(&sc);
-    sc.nx = 2;
-    sc.ny = 4;
-    sc.condition = FEMDEM_UNDRAINED;
-    sc.sigma3 = 40e6;
-    sc.dt = 20;
+    spread_scene(&sc);
     sc.final_strain = final_strain;
-    sc.cell.n_particles = 120;
-    sc.cell.n_large = 2;
     sc.weak_factor = weak_factor;
+    sc.sigma3 = sigma3;
+    sc.packing = packing;
     if (st->tol > 0) sc.tol_force = st->tol;
     if (st->settle_tol > 0) sc.rve.settle_tol = st->settle_tol;
     if (st->strain_per_step > 0) sc.rve.strain_per_step = st->strain_per_step;
@@ -77,8 +90,8 @@ static int run_one(const setting *st, double weak_factor, double final_strain, d
         return -1;
     }
     if (femdem_sim_run(&sim, &err))
-        printf("bench_spread: %s, weak factor %.8g stopped at eps1 = %.3f %%: %s\n", st->name, weak_factor,
-               100 * sim.records[sim.step].eps1, err.message);
+        printf("bench_spread: %s, weak factor %.8g, sigma3 %.10g MPa stopped at eps1 = %.3f %%: %s\n", st->name, weak_factor,
+               sigma3 / 1e6, 100 * sim.records[sim.step].eps1, err.message);
     r->wall = ex_now() - w0;
     r->steps = sim.step;
     r->cell_steps = sim.cells.total_dem_steps;
@@ -107,17 +120,18 @@ int main(int argc, char **argv)
 {
     int n_real = 3;
     double strain = 0.006, perturb = 1e-5, path_jump = 0;
-    const char *only = "defaults", *out = "build/spread";
+    const char *only = "defaults", *out = "build/spread", *vary = "weak";
     ex_option opts[] = {
         { "--strain", EX_DOUBLE, &strain, "final axial strain, a multiple of 2e-4 (default 0.006)", 4e-4, 0.05 },
         { "--realisations", EX_INT, &n_real, "runs per setting (default 3)", 1, MAX_REAL },
-        { "--perturb", EX_DOUBLE, &perturb, "relative change of the weak factor between realisations (default 1e-5)", 0, 0.1 },
+        { "--perturb", EX_DOUBLE, &perturb, "relative change of the varied number between realisations (default 1e-5)", 0, 0.1 },
+        { "--vary", EX_STRING, &vary, "what the realisations change: weak (the weak points' cohesion factor, the default) or sigma3 (the confinement; one packing, prepared at 40 MPa, brought to each)", 0, 0 },
         { "--only", EX_STRING, &only, "settings, comma-separated, or all: defaults, tol2e-4 (with settle_tol 2e-5), settle5e-5, steps1.25e-6, plain (no relaxation), tight (no inexact Newton), iters60 (60 Newton iterations per try, the default before)", 0, 0 },
         { "--path-jump", EX_DOUBLE, &path_jump, "every run with this path jump guard (femdem's path_jump; 0 = off, the default)", 0, 1e6 },
         { "--out", EX_STRING, &out, "folder for spread.csv", 0, 0 },
     };
     int rc = ex_parse(argc, argv, opts, (int)(sizeof opts / sizeof opts[0]),
-                      "usage: bench_spread [--strain S] [--realisations R] [--perturb X] [--only LIST] [--path-jump K] [--out DIR]");
+                      "usage: bench_spread [--strain S] [--realisations R] [--perturb X] [--vary weak|sigma3] [--only LIST] [--path-jump K] [--out DIR]");
     if (rc) return rc > 0 ? 0 : 2;
     /* the strains reported, from 0.4 % (past the scene's peak at 0.34 %): every 0.1 % to 0.6 %,
        every 0.2 % to 1 %, then every 0.5 % */
@@ -130,11 +144,31 @@ int main(int argc, char **argv)
     snprintf(path, sizeof path, "%s/spread.csv", out);
     FILE *csv = fopen(path, "w");
     if (!csv) { fprintf(stderr, "bench_spread: cannot write '%s'\n", path); return 1; }
-    fprintf(csv, "setting,weak_factor,steps,unconverged,iterations,cell_steps,wall_s,peak_sigma1,peak_eps1");
+    int by_sigma3 = !strcmp(vary, "sigma3");
+    if (!by_sigma3 && strcmp(vary, "weak")) {
+        fprintf(stderr, "bench_spread: --vary '%s': weak or sigma3\n", vary);
+        return 2;
+    }
+    /* varying sigma3, every realisation starts from one packing: preparing it at each
+       sigma3 would give another packing, not a perturbed one */
+    rve_cell packing = { 0 };
+    if (by_sigma3) {
+        femdem_scene sc;
+        spread_scene(&sc);
+        rve_params p = sc.cell;
+        p.confinement = sc.sigma3;
+        rve_error re;
+        if (rve_cell_prepare(&packing, &p, &re)) {
+            fprintf(stderr, "bench_spread: preparing the packing: %s\n", re.message);
+            return 1;
+        }
+    }
+    fprintf(csv, "setting,weak_factor,sigma3,steps,unconverged,iterations,cell_steps,wall_s,peak_sigma1,peak_eps1");
     for (int i = 0; i < n_at; i++) fprintf(csv, ",sigma1_%.4g,p_%.4g", at[i], at[i]);
     fprintf(csv, "\n");
-    printf("bench_spread: 2x4 undrained 40 MPa, 111-disc cells, to %.2f %%; %d realisations per setting (weak factor "
-           "0.8 x (1 + k %.0e))%s\n", 100 * strain, n_real, perturb, path_jump > 0 ? "; path jump guard on" : "");
+    printf("bench_spread: 2x4 undrained 40 MPa, 111-disc cells, to %.2f %%; %d realisations per setting ("
+           "%s x (1 + k %.0e))%s\n", 100 * strain, n_real, by_sigma3 ? "sigma3 40 MPa" : "weak factor 0.8", perturb,
+           path_jump > 0 ? "; path jump guard on" : "");
     static result res[N_SETTINGS][MAX_REAL];
     double base_mean[MAX_AT];
     int have_base = 0;
@@ -149,10 +183,10 @@ int main(int argc, char **argv)
             n_ok[i] = 0;
         }
         for (int k = 0; k < n_real; k++) {
-            double wf = 0.8 * (1 + k * perturb);
+            double wf = by_sigma3 ? 0.8 : 0.8 * (1 + k * perturb), s3 = by_sigma3 ? 40e6 * (1 + k * perturb) : 40e6;
             result *r = &res[s][k];
-            if (run_one(&settings[s], wf, strain, path_jump, n_at, at, r)) return 1;
-            fprintf(csv, "%s,%.10g,%d,%d,%.3f,%lld,%.1f,%.6g,%.4g", settings[s].name, wf, r->steps, r->unconverged,
+            if (run_one(&settings[s], wf, s3, by_sigma3 ? &packing : NULL, strain, path_jump, n_at, at, r)) return 1;
+            fprintf(csv, "%s,%.10g,%.10g,%d,%d,%.3f,%lld,%.1f,%.6g,%.4g", settings[s].name, wf, s3, r->steps, r->unconverged,
                     r->iterations, r->cell_steps, r->wall, r->peak, r->peak_eps);
             for (int i = 0; i < n_at; i++) fprintf(csv, ",%.6g,%.6g", r->s1[i], r->p[i]);
             fprintf(csv, "\n");
@@ -191,6 +225,7 @@ int main(int argc, char **argv)
         fflush(stdout);
     }
     fclose(csv);
+    rve_cell_free(&packing);
     printf("\nbench_spread: sigma1_eff in MPa; spread = (largest - smallest) / mean over the realisations; shift = the "
            "setting's mean against the defaults' mean; wrote %s\n", path);
     return 0;
