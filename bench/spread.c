@@ -133,6 +133,11 @@ int main(int argc, char **argv)
     int rc = ex_parse(argc, argv, opts, (int)(sizeof opts / sizeof opts[0]),
                       "usage: bench_spread [--strain S] [--realisations R] [--perturb X] [--vary weak|sigma3] [--only LIST] [--path-jump K] [--out DIR]");
     if (rc) return rc > 0 ? 0 : 2;
+    int by_sigma3 = !strcmp(vary, "sigma3");
+    if (!by_sigma3 && strcmp(vary, "weak")) {
+        fprintf(stderr, "bench_spread: --vary '%s': weak or sigma3\n", vary);
+        return 2;
+    }
     /* the strains reported, from 0.4 % (past the scene's peak at 0.34 %): every 0.1 % to 0.6 %,
        every 0.2 % to 1 %, then every 0.5 % */
     double at[MAX_AT];
@@ -144,19 +149,14 @@ int main(int argc, char **argv)
     snprintf(path, sizeof path, "%s/spread.csv", out);
     FILE *csv = fopen(path, "w");
     if (!csv) { fprintf(stderr, "bench_spread: cannot write '%s'\n", path); return 1; }
-    int by_sigma3 = !strcmp(vary, "sigma3");
-    if (!by_sigma3 && strcmp(vary, "weak")) {
-        fprintf(stderr, "bench_spread: --vary '%s': weak or sigma3\n", vary);
-        return 2;
-    }
     /* varying sigma3, every realisation starts from one packing: preparing it at each
        sigma3 would give another packing, not a perturbed one */
     rve_cell packing = { 0 };
+    femdem_scene base;
+    spread_scene(&base);
     if (by_sigma3) {
-        femdem_scene sc;
-        spread_scene(&sc);
-        rve_params p = sc.cell;
-        p.confinement = sc.sigma3;
+        rve_params p = base.cell;
+        p.confinement = base.sigma3;
         rve_error re;
         if (rve_cell_prepare(&packing, &p, &re)) {
             fprintf(stderr, "bench_spread: preparing the packing: %s\n", re.message);
@@ -183,7 +183,8 @@ int main(int argc, char **argv)
             n_ok[i] = 0;
         }
         for (int k = 0; k < n_real; k++) {
-            double wf = by_sigma3 ? 0.8 : 0.8 * (1 + k * perturb), s3 = by_sigma3 ? 40e6 * (1 + k * perturb) : 40e6;
+            double wf = base.weak_factor * (by_sigma3 ? 1 : 1 + k * perturb);
+            double s3 = base.sigma3 * (by_sigma3 ? 1 + k * perturb : 1);
             result *r = &res[s][k];
             if (run_one(&settings[s], wf, s3, by_sigma3 ? &packing : NULL, strain, path_jump, n_at, at, r)) return 1;
             fprintf(csv, "%s,%.10g,%.10g,%d,%d,%.3f,%lld,%.1f,%.6g,%.4g", settings[s].name, wf, s3, r->steps, r->unconverged,
