@@ -4,8 +4,8 @@
    most accurate setting of the same knob: peak sigma1_eff and its axial strain, sigma1_eff
    and p at half the final strain and at the end, band dip at the end. The "rule" group
    sets the reference implementation's rule (dynamic cells) beside the defaults; the "noise"
-   group moves a knob by 1 % (and the weak points' cohesion by 1e-6), which cannot matter
-   to the physics: the answer's own sensitivity, the floor for the other groups' errors.
+   group moves a knob by 1 % (the force tolerance by 5 %, the weak points' cohesion by 1e-6),
+   which cannot matter to the physics: the answer's own sensitivity, the floor for the other groups' errors.
    Prints a table; writes DIR/runs.csv (each run's row as it ends, errors not yet known: a
    sweep stopped half-way resumes with --from DIR/runs.csv), DIR/trade.csv and, with gnuplot, DIR/pareto.png (error against
    CPU time: with --jobs the runs share the cores, and a run's own thread time stays its cost).
@@ -81,10 +81,11 @@ static const setting full_settings[] = {
     { .knob = "noise", .label = "weak x (1+1e-6)", .weak_factor = 0.8 * (1 + 1e-6) },
     /* knobs moved by 1 %, far less than any row above moves them: how far such a change,
        which cannot matter to the physics, moves the answer is the floor under which a
-       knob's error says nothing */
+       knob's error says nothing. The force tolerance by 5 %: 1 % changed no convergence
+       check of the defaults' run (the same bytes to 0.51 %) */
     { .knob = "noise", .label = "settle tol x 1.01", .scale = 1.01, .knob_scaled = "settle" },
     { .knob = "noise", .label = "per step x 1.01", .scale = 1.01, .knob_scaled = "steps" },
-    { .knob = "noise", .label = "tol x 1.01", .scale = 1.01, .knob_scaled = "tol" },
+    { .knob = "noise", .label = "tol x 1.05", .scale = 1.05, .knob_scaled = "tol" },
     { .knob = "discs", .label = "~200 discs", .particles = 215 },
     { .knob = "discs", .label = "~400 discs", .particles = 430 },
     BASE("discs", 1),
