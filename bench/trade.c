@@ -54,9 +54,6 @@ typedef struct setting {
     int nx, ny;
     double tol;
     double weak_factor;       /* cohesion factor of the weak points (the paper's 0.8) */
-    double scale;             /* the noise rows: the default of `knob_scaled` times this */
-    const char *knob_scaled;  /* "settle", "steps" or "tol" (not sigma3: the packing is
-                                 prepared at it, and would be another packing) */
 } setting;
 
 #define BASE(group, ref) { .knob = group, .label = "base", .reference = ref }
@@ -81,11 +78,13 @@ static const setting full_settings[] = {
     { .knob = "noise", .label = "weak x (1+1e-6)", .weak_factor = 0.8 * (1 + 1e-6) },
     /* knobs moved by 1 %, far less than any row above moves them: how far such a change,
        which cannot matter to the physics, moves the answer is the floor under which a
-       knob's error says nothing. The force tolerance by 5 %: 1 % changed no convergence
-       check of the defaults' run (the same bytes to 0.51 %) */
-    { .knob = "noise", .label = "settle tol x 1.01", .scale = 1.01, .knob_scaled = "settle" },
-    { .knob = "noise", .label = "per step x 1.01", .scale = 1.01, .knob_scaled = "steps" },
-    { .knob = "noise", .label = "tol x 1.05", .scale = 1.05, .knob_scaled = "tol" },
+       knob's error says nothing (the defaults times 1.01, as the rows above give theirs as
+       numbers). The force tolerance by 5 %: 1 % changed no convergence check of the
+       defaults' run (the same bytes to 0.51 %). Not sigma3: the packing is prepared at it,
+       so another sigma3 would be another packing */
+    { .knob = "noise", .label = "settle tol x 1.01", .settle_tol = 1e-4 * 1.01 },
+    { .knob = "noise", .label = "per step x 1.01", .strain_per_step = 2.5e-6 * 1.01 },
+    { .knob = "noise", .label = "tol x 1.05", .tol = 1e-3 * 1.05 },
     { .knob = "discs", .label = "~200 discs", .particles = 215 },
     { .knob = "discs", .label = "~400 discs", .particles = 430 },
     BASE("discs", 1),
@@ -194,9 +193,6 @@ static int run_one(const setting *st, double final_strain, double path_jump, con
     }
     if (st->tol > 0) sc.tol_force = st->tol;
     if (st->weak_factor > 0) sc.weak_factor = st->weak_factor;
-    if (st->knob_scaled && !strcmp(st->knob_scaled, "settle")) sc.rve.settle_tol *= st->scale;
-    if (st->knob_scaled && !strcmp(st->knob_scaled, "steps")) sc.rve.strain_per_step *= st->scale;
-    if (st->knob_scaled && !strcmp(st->knob_scaled, "tol")) sc.tol_force *= st->scale;
     sc.path_jump = path_jump;
     sc.checkpoint_every = run_dir ? checkpoint_every : 0;
     sc.out_dir = run_dir;
