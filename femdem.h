@@ -433,7 +433,9 @@ typedef struct femdem_scene {
     int path_max_substeps;    /* sub-steps before the path is given up; default 200 */
     double path_jump;         /* a path sub-step whose platen moves more than this many
                                  times what the committed tangent gives for its arc is cut as
-                                 a jump to another branch (up_fem.h); 0 = never (default) */
+                                 a jump to another branch (up_fem.h; a step that can go on
+                                 neither without the jump nor by displacement control keeps
+                                 it); 0 = never (default) */
     int path_stall;           /* a path sub-step whose force residual has not halved within
                                  this many iterations is cut (up_fem.h); 0 = only at
                                  max_iterations. Default 0: on the cells' snap a sub-step

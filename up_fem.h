@@ -94,7 +94,9 @@
      increment) is a jump to another branch, not a piece of the path, and is cut like a
      failure (step_info.path_jumps; path_jump_max is the largest committed sub-step's ratio,
      also with the guard off); a path that cannot go on without a jump gives up as above
-     and the step lands under displacement control. step_info reports
+     and the step lands under displacement control. If that fails too, the jump was the
+     only way on (a break in the path, not a branch beside it): the path goes on once more
+     from where it stopped, its jumps kept (step_info.path_unguarded). step_info reports
      path_substeps, path_retreat (the furthest the tie went back), path_travel (how far
      the tie moved along the path, back and forth, landing included) and path_turns (how
      often it turned): a step whose path travels many of its own increments is a
@@ -312,6 +314,8 @@ typedef struct upfem_step_info {
                                included (m; 0 without the path) */
     int path_turns;         /* times the tie turned on the path (0 without the path) */
     int path_jumps;         /* path sub-steps cut as jumps (params.path_jump) */
+    int path_unguarded;     /* 1: the path gave up at a jump, displacement control failed
+                               from there, and the path went on with its jumps kept */
     double path_jump_max;   /* the largest tie move of a committed path sub-step over what
                                the committed tangent gives for its arc (0 without the path) */
     int backtracks;         /* refused trials asked again with the correction halved */
@@ -2715,9 +2719,12 @@ static void upfem__path_travel(upfem_step_info *info, int *heading, double delta
 }
 
 /* Follow the path from the committed state until the prescribed tie par.path_tie lands on
-   its target, committing each sub-step. UPFEM_ERR_NOT_CONVERGED: given up, the model at
-   the last committed sub-step and the tie prescribed again. */
-static upfem_status upfem__path(upfem_model *m, double dt, double *dt_used, upfem_step_info *info, upfem_error *err)
+   its target, committing each sub-step; a converged sub-step that moves the tie more than
+   jump_limit (> 0) times its tangent's share is cut. UPFEM_ERR_NOT_CONVERGED: given up, the
+   model at the last committed sub-step and the tie prescribed again; *gave_up_on_jump says
+   whether the last sub-step tried was cut as a jump. */
+static upfem_status upfem__path(upfem_model *m, double dt, double jump_limit, double *dt_used, upfem_step_info *info,
+                                bool *gave_up_on_jump, upfem_error *err)
 {
     const upfem_params *par = &m->par;
     upfem_tie *tie = &m->ties[par->path_tie];
@@ -2738,6 +2745,7 @@ static upfem_status upfem__path(upfem_model *m, double dt, double *dt_used, upfe
     *dt_used = 0;
     int fails = 0, n = 0, landed_from = -1, heading = 0;
     upfem_error sub;
+    *gave_up_on_jump = false;
     while (n < par->path_max_substeps) {
         if (n > 0 && landed_from < n && advance > 0 && dir * (target - d) <= 1.5 * advance) {
             landed_from = n;
@@ -2787,11 +2795,13 @@ static upfem_status upfem__path(upfem_model *m, double dt, double *dt_used, upfe
         /* the tie's move against its tangent's share: a jump to another branch is cut */
         double moved = fabs(upfem__dof_value(m->u_trial, tie->members[0]) - d), share = fabs(used) * m->path_tie_per_arc;
         double jump = share > 0 ? moved / share : 0;
-        if (!st && par->path_jump > 0 && jump > par->path_jump && moved > 0.1 * span) {
+        *gave_up_on_jump = false;
+        if (!st && jump_limit > 0 && jump > jump_limit && moved > 0.1 * span) {
             info->path_jumps++;
+            *gave_up_on_jump = true;
             st = upfem__fail(&sub, UPFEM_ERR_NOT_CONVERGED,
                              "path sub-step: a jump, the tie moved %.3g, %.3g times the %.3g of its tangent (path_jump %g)",
-                             moved, jump, share, par->path_jump);
+                             moved, jump, share, jump_limit);
         }
         if (!st) st = upfem__commit(m, 1.0, &sub);
         if (st == UPFEM_OK) {
@@ -2853,6 +2863,7 @@ UPFEM_API upfem_status upfem_model_step(upfem_model *m, double dt, upfem_error *
     bool path = m->par.path_after > 0 && m->ties[m->par.path_tie].fixed;
     double f0 = 0, width = 1;
     double path_f = 2, path_t_left = 0; /* after a path that gave up: where, and the time left */
+    bool path_jumped = false;           /* ... and whether it gave up at a jump it was denied */
     st = UPFEM_OK;
     upfem_error sub_err;
     while (f0 < 1) {
@@ -2881,7 +2892,7 @@ UPFEM_API upfem_status upfem_model_step(upfem_model *m, double dt, upfem_error *
             path = false;
             upfem__log(m, "step %d: following the path (%s)", m->step_count + 1, sub_err.message);
             double used = 0;
-            st = upfem__path(m, dt * (1 - f0), &used, &info, &sub_err);
+            st = upfem__path(m, dt * (1 - f0), m->par.path_jump, &used, &info, &path_jumped, &sub_err);
             if (st == UPFEM_OK) {
                 f0 = 1;
                 break;
@@ -2893,7 +2904,21 @@ UPFEM_API upfem_status upfem_model_step(upfem_model *m, double dt, upfem_error *
             width = 1 - f0;
             continue;
         }
-        if (info.cuts >= m->par.max_cuts) break;
+        if (info.cuts >= m->par.max_cuts) {
+            if (path_jumped) {
+                /* the path gave up at a jump and displacement control failed after it: the
+                   jump was the way on (a break in the path, not a branch beside it), so the
+                   path goes on from here once more and keeps its jumps */
+                path_jumped = false;
+                info.path_unguarded = 1;
+                upfem__log(m, "step %d: the path again, its jumps kept (%s)", m->step_count + 1, sub_err.message);
+                double used = 0;
+                bool unused;
+                st = upfem__path(m, path_t_left * (1 - f0) / (1 - path_f), 0.0, &used, &info, &unused, &sub_err);
+                if (st == UPFEM_OK) f0 = 1;
+            }
+            break;
+        }
         info.cuts++;
         width = (f1 - f0) / 2;
         upfem__log(m, "step %d: cut to %.4g of the step (%s)", m->step_count + 1, width, sub_err.message);

@@ -1290,6 +1290,39 @@ static int test_femdem_path_jump(void)
     return 0;
 }
 
+/* A path that gives up at a jump lands by displacement control; where that fails too
+   the jump was the only way on (a break in the path), and the path goes on once more with
+   its jumps kept (path_unguarded). On the 2x4 post-peak scene with no more Newton
+   iterations after the give-up than the path's tries (8) and no residual accepted above the
+   tolerance, the landing fails in step 17; every step must still converge. */
+static int test_femdem_path_break(void)
+{
+    femdem_scene sc;
+    CHECK(fdt_post_peak_scene(&sc) == 0);
+    sc.path_jump = 5.41;
+    sc.max_iterations = 8;
+    sc.accept_within = 1;
+    femdem_sim sim;
+    femdem_error err;
+    CHECK(femdem_sim_init(&sim, &sc, &err) == FEMDEM_OK);
+    femdem_status st = FEMDEM_OK;
+    int converged = 0, steps = 0, unguarded = 0, jumps = 0;
+    while (sim.step < sim.n_steps && !(st = femdem_sim_step(&sim, &err))) {
+        const upfem_step_info *in = &sim.model.last;
+        converged += in->converged;
+        unguarded += in->path_unguarded;
+        jumps += in->path_jumps;
+        steps++;
+    }
+    if (st) NOTE("%s", err.message);
+    NOTE("%d of %d steps converged, %d sub-steps cut as jumps, %d steps went on with their jumps kept", converged,
+         steps, jumps, unguarded);
+    CHECK(st == FEMDEM_OK && converged == sim.n_steps);
+    CHECK(unguarded >= 1 && jumps >= 1);
+    femdem_sim_free(&sim);
+    return 0;
+}
+
 /* A bonded hexagonal lattice answers any small affine increment with the closed-form
    isotropic stiffness (rve_lattice_stress); the finite-difference tangent of the cells
    must find it, at the cost of four more DEM runs per trial. */
@@ -1428,6 +1461,7 @@ static const test_case femdem_tests[] = {
     { "femdem_resume_snapshots", test_femdem_resume_snapshots },
     { "femdem_post_peak_converges", test_femdem_post_peak_converges },
     { "femdem_path_jump", test_femdem_path_jump },
+    { "femdem_path_break", test_femdem_path_break },
     { "femdem_fd_tangent", test_femdem_fd_tangent },
     { "femdem_elastic_shortcut", test_femdem_elastic_shortcut },
     { 0, 0 }
