@@ -1254,39 +1254,54 @@ static int test_femdem_post_peak_converges(void)
     return 0;
 }
 
+/* A scene run to its end (or its failure), its path's counts summed over the steps. */
+typedef struct fdt_path_counts {
+    int steps, converged, jumps, unguarded;
+    double jump_max;
+} fdt_path_counts;
+
+static femdem_status fdt_run_path(const femdem_scene *sc, fdt_path_counts *c, femdem_error *err)
+{
+    memset(c, 0, sizeof *c);
+    femdem_sim sim;
+    femdem_status st = femdem_sim_init(&sim, sc, err);
+    if (st) return st;
+    while (sim.step < sim.n_steps && !(st = femdem_sim_step(&sim, err))) {
+        const upfem_step_info *in = &sim.model.last;
+        c->jump_max = fmax(c->jump_max, in->path_jump_max);
+        c->jumps += in->path_jumps;
+        c->unguarded += in->path_unguarded;
+        c->converged += in->converged;
+        c->steps++;
+    }
+    femdem_sim_free(&sim);
+    return st;
+}
+
 /* path_jump: the 2x4 post-peak scene without the guard has a path sub-step whose platen
    moved many times its tangent's share (a jump to another branch); with the guard set below
    that, such sub-steps are cut (path_jumps > 0) and no committed one moves more. */
 static int test_femdem_path_jump(void)
 {
-    double k = 0, jump_max[2] = { 0, 0 }; /* without the guard, with it at k */
-    int cuts[2] = { 0, 0 }, converged[2] = { 0, 0 }, steps[2] = { 0, 0 };
+    double k = 0;
+    fdt_path_counts c[2]; /* without the guard, with it at k */
     for (int pass = 0; pass < 2; pass++) {
         femdem_scene sc;
         CHECK(fdt_post_peak_scene(&sc) == 0);
         sc.path_jump = k;
-        femdem_sim sim;
         femdem_error err;
-        CHECK(femdem_sim_init(&sim, &sc, &err) == FEMDEM_OK);
-        femdem_status st = FEMDEM_OK;
-        while (sim.step < sim.n_steps && !(st = femdem_sim_step(&sim, &err))) {
-            const upfem_step_info *in = &sim.model.last;
-            jump_max[pass] = fmax(jump_max[pass], in->path_jump_max);
-            cuts[pass] += in->path_jumps;
-            converged[pass] += in->converged;
-            steps[pass]++;
-        }
+        femdem_status st = fdt_run_path(&sc, &c[pass], &err);
         if (st) NOTE("path_jump %g: %s", k, err.message);
         CHECK(st == FEMDEM_OK);
-        femdem_sim_free(&sim);
-        if (pass == 0) k = fmax(1.0, 0.5 * jump_max[0]);
+        if (pass == 0) k = fmax(1.0, 0.5 * c[0].jump_max);
     }
     NOTE("without the guard: the largest committed path sub-step moved the platen %.3g times its tangent's share, "
          "%d of %d steps converged; path_jump %.3g: %d sub-steps cut as jumps, the largest committed %.3g, "
-         "%d of %d converged", jump_max[0], converged[0], steps[0], k, cuts[1], jump_max[1], converged[1], steps[1]);
-    CHECK(cuts[0] == 0);
-    CHECK(jump_max[0] > 2); /* the scene has a jump to cut */
-    CHECK(cuts[1] >= 1 && jump_max[1] <= k);
+         "%d of %d converged", c[0].jump_max, c[0].converged, c[0].steps, k, c[1].jumps, c[1].jump_max,
+         c[1].converged, c[1].steps);
+    CHECK(c[0].jumps == 0);
+    CHECK(c[0].jump_max > 2); /* the scene has a jump to cut */
+    CHECK(c[1].jumps >= 1 && c[1].jump_max <= k);
     return 0;
 }
 
@@ -1302,24 +1317,14 @@ static int test_femdem_path_break(void)
     sc.path_jump = 5.41;
     sc.max_iterations = 8;
     sc.accept_within = 1;
-    femdem_sim sim;
     femdem_error err;
-    CHECK(femdem_sim_init(&sim, &sc, &err) == FEMDEM_OK);
-    femdem_status st = FEMDEM_OK;
-    int converged = 0, steps = 0, unguarded = 0, jumps = 0;
-    while (sim.step < sim.n_steps && !(st = femdem_sim_step(&sim, &err))) {
-        const upfem_step_info *in = &sim.model.last;
-        converged += in->converged;
-        unguarded += in->path_unguarded;
-        jumps += in->path_jumps;
-        steps++;
-    }
+    fdt_path_counts c;
+    femdem_status st = fdt_run_path(&sc, &c, &err);
     if (st) NOTE("%s", err.message);
-    NOTE("%d of %d steps converged, %d sub-steps cut as jumps, %d steps went on with their jumps kept", converged,
-         steps, jumps, unguarded);
-    CHECK(st == FEMDEM_OK && converged == sim.n_steps);
-    CHECK(unguarded >= 1 && jumps >= 1);
-    femdem_sim_free(&sim);
+    NOTE("%d of %d steps converged, %d sub-steps cut as jumps, %d steps went on with their jumps kept", c.converged,
+         c.steps, c.jumps, c.unguarded);
+    CHECK(st == FEMDEM_OK && c.converged == c.steps);
+    CHECK(c.unguarded >= 1 && c.jumps >= 1);
     return 0;
 }
 
