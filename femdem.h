@@ -492,11 +492,17 @@ typedef struct femdem_record {
     double dip_active;        /* deg, orientation of the band active in this step (top 10 %
                                  of the eps_q increment), from horizontal, signed */
     double dip_total;         /* deg, the same for the accumulated eps_q */
-    /* last, so that a record of checkpoint version 7 is this one's beginning (they are 0
-       in the steps of such a checkpoint) */
+    /* last, so that a record of an older checkpoint version is this one's beginning (the
+       fields it lacks are 0 in the steps of such a checkpoint); from here on version 7 lacks */
     double path_travel;       /* how far the platen moved on the path, back and forth, as
                                  axial strain (a step's own increment when it never turned) */
     int path_turns;           /* how often the platen turned on the path */
+    /* from here on version 8 lacks */
+    int path_jumps;           /* path sub-steps cut as jumps (scene path_jump) */
+    int path_unguarded;       /* 1: the path gave up at a jump, landing failed, and it went on
+                                 with its jumps kept */
+    double path_jump_max;     /* the largest committed sub-step's platen move over what the
+                                 committed tangent gives for its arc (0 without the path) */
 } femdem_record;
 
 /* A running scene. It points into itself: initialise it in place, never copy it. */
@@ -557,8 +563,9 @@ FEMDEM_API femdem_status femdem_scene_check(const femdem_scene *sc, femdem_error
 FEMDEM_API femdem_status femdem_sim_init(femdem_sim *sim, const femdem_scene *sc, femdem_error *err);
 /* The same from an image of femdem_sim_save: the scene must be the one that wrote it
    (its numbers are checked; file names, outputs and the log may differ). Images of this
-   version (8) and of version 7 are read (a version-7 record has no path_travel and
-   path_turns: 0). A damaged or foreign image, or another version, is FEMDEM_ERR_BAD_FILE. */
+   version (9) and of versions 7 and 8 are read (the record fields a version lacks are 0:
+   version 8 has no path_jumps, path_unguarded and path_jump_max, version 7 nothing from
+   path_travel on). A damaged or foreign image, or another version, is FEMDEM_ERR_BAD_FILE. */
 FEMDEM_API femdem_status femdem_sim_resume(femdem_sim *sim, const femdem_scene *sc, const void *image, size_t size,
                                            femdem_error *err);
 /* One load step (dt, strain_rate * dt of axial strain) and its record. Writes nothing. */
@@ -2128,6 +2135,9 @@ static void femdem__record(femdem_sim *sim, int step)
     r->path_back = step > 0 ? m->last.path_retreat / H : 0;
     r->path_travel = step > 0 ? m->last.path_travel / H : 0;
     r->path_turns = step > 0 ? m->last.path_turns : 0;
+    r->path_jumps = step > 0 ? m->last.path_jumps : 0;
+    r->path_unguarded = step > 0 ? m->last.path_unguarded : 0;
+    r->path_jump_max = step > 0 ? m->last.path_jump_max : 0;
     r->wall_s = sim->wall_used + (femdem__now() - sim->wall_start);
 }
 
@@ -2420,8 +2430,18 @@ FEMDEM_API femdem_status femdem_sim_run(femdem_sim *sim, femdem_error *err)
 /* ---- save and resume ---- */
 
 #define FEMDEM__MAGIC 0x4b434446u /* "FDCK" */
-#define FEMDEM__CKPT_VERSION 8u
-#define FEMDEM__CKPT_VERSION_OLD 7u /* still read: its records end before path_travel */
+#define FEMDEM__CKPT_VERSION 9u
+#define FEMDEM__CKPT_VERSION_OLDEST 7u /* 7 and 8 are still read: their records are shorter */
+
+/* Bytes of a record in an image of that version: version 7 ends before path_travel,
+   version 8 after path_turns (its size then, the struct's padding included). */
+static size_t femdem__record_bytes(uint32_t version)
+{
+    const size_t align = _Alignof(femdem_record);
+    if (version == 7u) return offsetof(femdem_record, path_travel);
+    if (version == 8u) return (offsetof(femdem_record, path_turns) + sizeof(int) + align - 1) / align * align;
+    return sizeof(femdem_record);
+}
 #define FEMDEM__FNV_START 1469598103934665603ull
 
 static uint64_t femdem__fnv(uint64_t h, const void *data, size_t n)
@@ -2748,9 +2768,9 @@ static femdem_status femdem__resume_cells(femdem_sim *s, femdem__stream *r, cons
     uint64_t key;
     if (!femdem__get(r, hdr, sizeof hdr) || hdr[0] != FEMDEM__MAGIC)
         return femdem__fail(err, FEMDEM_ERR_BAD_FILE, "'%s' is not a femdem checkpoint", name);
-    if (hdr[1] != FEMDEM__CKPT_VERSION && hdr[1] != FEMDEM__CKPT_VERSION_OLD)
-        return femdem__fail(err, FEMDEM_ERR_BAD_FILE, "'%s': checkpoint version %u, this code reads %u and %u", name,
-                            hdr[1], FEMDEM__CKPT_VERSION_OLD, FEMDEM__CKPT_VERSION);
+    if (hdr[1] < FEMDEM__CKPT_VERSION_OLDEST || hdr[1] > FEMDEM__CKPT_VERSION)
+        return femdem__fail(err, FEMDEM_ERR_BAD_FILE, "'%s': checkpoint version %u, this code reads %u to %u", name,
+                            hdr[1], FEMDEM__CKPT_VERSION_OLDEST, FEMDEM__CKPT_VERSION);
     if (!femdem__get(r, &key, sizeof key) || key != femdem__scene_key(&s->scene) || hdr[2] != (uint32_t)np ||
         hdr[3] != (uint32_t)s->n_steps)
         return femdem__fail(err, FEMDEM_ERR_BAD_FILE,
@@ -2765,10 +2785,15 @@ static femdem_status femdem__resume_cells(femdem_sim *s, femdem__stream *r, cons
     femdem__block b[FEMDEM__N_BLOCKS];
     femdem__blocks(s, ints, &wall, counters, b);
     for (int k = 0; k < FEMDEM__N_BLOCKS; k++) {
-        if (b[k].p == (void *)s->records && hdr[1] == FEMDEM__CKPT_VERSION_OLD) {
-            /* version 7: each record without the fields from path_travel on */
+        if (b[k].p == (void *)s->records && hdr[1] != FEMDEM__CKPT_VERSION) {
+            /* an older version: each record without the fields it did not have */
+            const size_t bytes = femdem__record_bytes(hdr[1]);
             memset(s->records, 0, b[k].n);
-            for (int j = 0; j <= s->n_steps; j++) femdem__get(r, &s->records[j], offsetof(femdem_record, path_travel));
+            for (int j = 0; j <= s->n_steps; j++) {
+                femdem__get(r, &s->records[j], bytes);
+                memset((char *)&s->records[j] + offsetof(femdem_record, path_jumps), 0,
+                       sizeof(femdem_record) - offsetof(femdem_record, path_jumps));
+            }
         } else
             femdem__get(r, b[k].p, b[k].n);
     }
@@ -3053,14 +3078,16 @@ FEMDEM_API femdem_status femdem_sim_write_global(const femdem_sim *sim, femdem_e
     if (!f) return femdem__fail(err, FEMDEM_ERR_IO, "cannot write '%s'", tmp);
     fprintf(f, "step,eps1,res_force,res_flow,cuts,dem_s,assembly_s,solve_s,band_dip_active,band_dip_total,"
                "dem_steps,settle_steps,dem_answers,reused,relaxed_tangents,unsettled,path_substeps,path_back,path_travel,"
-               "path_turns\n");
+               "path_turns,path_jumps,path_unguarded,path_jump_max\n");
     for (int k = 1; k <= sim->step; k++) {
         const femdem_record *r = &sim->records[k], *q = &sim->records[k - 1];
-        fprintf(f, "%d,%.8g,%.3g,%.3g,%d,%.4f,%.4f,%.4f,%.1f,%.1f,%lld,%lld,%lld,%lld,%lld,%d,%d,%.4g,%.4g,%d\n", r->step,
+        fprintf(f, "%d,%.8g,%.3g,%.3g,%d,%.4f,%.4f,%.4f,%.1f,%.1f,%lld,%lld,%lld,%lld,%lld,%d,%d,%.4g,%.4g,%d,%d,%d,%.4g\n",
+                r->step,
                 r->eps1, r->res_force, r->res_flow, r->cuts, r->time_dem, r->time_assembly, r->time_solve, r->dip_active,
                 r->dip_total, r->dem_steps - q->dem_steps, r->settle_steps - q->settle_steps,
                 r->dem_answers - q->dem_answers, r->reused - q->reused, r->relaxed_tangents - q->relaxed_tangents,
-                r->unsettled, r->path_substeps, r->path_back, r->path_travel, r->path_turns);
+                r->unsettled, r->path_substeps, r->path_back, r->path_travel, r->path_turns, r->path_jumps,
+                r->path_unguarded, r->path_jump_max);
     }
     if (fclose(f) || rename(tmp, path)) return femdem__fail(err, FEMDEM_ERR_IO, "error writing '%s'", path);
     return FEMDEM_OK;

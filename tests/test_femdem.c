@@ -508,9 +508,9 @@ static int test_femdem_resume(void)
     NOTE("damaged image: %s", err.message);
     img[need / 2] ^= 0x20;
     {
-        /* the image as version 7 wrote it (each record ending before path_travel, its own
-           checksum) resumes to the same state with those fields 0; a version this code does
-           not know is refused by name */
+        /* the image as versions 8 and 7 wrote it (each record ending after path_turns, or
+           before path_travel; its own checksum) resumes to the same state with the fields
+           it lacks 0; a version this code does not know is refused by name */
         int ints[4];
         double wall;
         long long counters[FEMDEM__N_COUNTERS];
@@ -518,18 +518,29 @@ static int test_femdem_resume(void)
         femdem__blocks(&a, ints, &wall, counters, blk);
         size_t off = 4 * sizeof(uint32_t) + sizeof(uint64_t); /* header and scene key */
         for (int k = 0; blk[k].p != (void *)a.records; k++) off += blk[k].n;
-        const size_t rec7 = offsetof(femdem_record, path_travel), nrec = (size_t)a.n_steps + 1;
-        const size_t after = off + nrec * sizeof(femdem_record), n7 = need - nrec * (sizeof(femdem_record) - rec7);
-        unsigned char *old = (unsigned char *)malloc(n7);
+        const size_t nrec = (size_t)a.n_steps + 1, after = off + nrec * sizeof(femdem_record);
+        unsigned char *old = (unsigned char *)malloc(need);
         CHECK(old != NULL);
-        memcpy(old, img, off);
-        for (size_t j = 0; j < nrec; j++) memcpy(old + off + j * rec7, img + off + j * sizeof(femdem_record), rec7);
-        memcpy(old + off + nrec * rec7, img + after, need - after - sizeof(uint64_t));
-        for (uint32_t version = 7; version >= 6; version--) {
+        /* the older records' sizes as the compiler lays such a record out */
+        struct record_v8 {
+            _Alignas(femdem_record) unsigned char head[offsetof(femdem_record, path_turns)];
+            int path_turns;
+        };
+        CHECK(femdem__record_bytes(8) == sizeof(struct record_v8));
+        CHECK(femdem__record_bytes(7) == offsetof(femdem_record, path_travel));
+        for (uint32_t version = 8; version >= 6; version--) {
+            /* version 6 had the records of 7: refused by its number, not by its size */
+            const size_t rec = femdem__record_bytes(version == 6 ? 7 : version);
+            const size_t kept = version == 8 ? offsetof(femdem_record, path_jumps) : rec;
+            const size_t n_old = need - nrec * (sizeof(femdem_record) - rec);
+            CHECK(rec < sizeof(femdem_record) && kept <= rec);
+            memcpy(old, img, off);
+            for (size_t j = 0; j < nrec; j++) memcpy(old + off + j * rec, img + off + j * sizeof(femdem_record), rec);
+            memcpy(old + off + nrec * rec, img + after, need - after - sizeof(uint64_t));
             memcpy(old + sizeof(uint32_t), &version, sizeof version);
-            uint64_t h = femdem__fnv(FEMDEM__FNV_START, old, n7 - sizeof h);
-            memcpy(old + n7 - sizeof h, &h, sizeof h);
-            femdem_status rs = femdem_sim_resume(&m, &sc, old, n7, &err);
+            uint64_t h = femdem__fnv(FEMDEM__FNV_START, old, n_old - sizeof h);
+            memcpy(old + n_old - sizeof h, &h, sizeof h);
+            femdem_status rs = femdem_sim_resume(&m, &sc, old, n_old, &err);
             if (version == 6) {
                 NOTE("version 6: %s", err.message);
                 CHECK(rs == FEMDEM_ERR_BAD_FILE && strstr(err.message, "version 6") != NULL);
@@ -539,8 +550,10 @@ static int test_femdem_resume(void)
             CHECK(m.step == a.step && m.cells.n_answers == a.cells.n_answers);
             CHECK(memcmp(m.model.u, a.model.u, sizeof(double) * 2 * (size_t)a.mesh.n_nodes) == 0);
             for (size_t j = 0; j < nrec; j++) {
-                CHECK(memcmp(&m.records[j], &a.records[j], rec7) == 0);
-                CHECK(m.records[j].path_travel == 0 && m.records[j].path_turns == 0);
+                CHECK(memcmp(&m.records[j], &a.records[j], kept) == 0);
+                CHECK(m.records[j].path_jumps == 0 && m.records[j].path_unguarded == 0 &&
+                      m.records[j].path_jump_max == 0);
+                if (version == 7) CHECK(m.records[j].path_travel == 0 && m.records[j].path_turns == 0);
             }
             femdem_sim_free(&m);
         }
@@ -1258,6 +1271,7 @@ static int test_femdem_post_peak_converges(void)
 typedef struct fdt_path_counts {
     int steps, converged, jumps, unguarded;
     double jump_max;
+    int records_off; /* steps whose record (steps.csv's row) disagrees with the step's info */
 } fdt_path_counts;
 
 static femdem_status fdt_run_path(const femdem_scene *sc, fdt_path_counts *c, femdem_error *err)
@@ -1273,6 +1287,9 @@ static femdem_status fdt_run_path(const femdem_scene *sc, fdt_path_counts *c, fe
         c->unguarded += in->path_unguarded;
         c->converged += in->converged;
         c->steps++;
+        const femdem_record *r = &sim.records[sim.step];
+        c->records_off += r->path_jumps != in->path_jumps || r->path_unguarded != in->path_unguarded ||
+                          r->path_jump_max != in->path_jump_max;
     }
     femdem_sim_free(&sim);
     return st;
@@ -1302,6 +1319,7 @@ static int test_femdem_path_jump(void)
     CHECK(c[0].jumps == 0);
     CHECK(c[0].jump_max > 2); /* the scene has a jump to cut */
     CHECK(c[1].jumps >= 1 && c[1].jump_max <= k);
+    CHECK(c[0].records_off == 0 && c[1].records_off == 0); /* steps.csv says what the steps did */
     return 0;
 }
 
@@ -1325,6 +1343,7 @@ static int test_femdem_path_break(void)
          c.steps, c.jumps, c.unguarded);
     CHECK(st == FEMDEM_OK && c.converged == c.steps);
     CHECK(c.unguarded >= 1 && c.jumps >= 1);
+    CHECK(c.records_off == 0);
     return 0;
 }
 
