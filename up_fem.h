@@ -96,7 +96,10 @@
      also with the guard off); a path that cannot go on without a jump gives up as above
      and the step lands under displacement control. If that fails too, the jump was the
      only way on (a break in the path, not a branch beside it): the path goes on once more
-     from where it stopped, its jumps kept (step_info.path_unguarded). step_info reports
+     from where it stopped, its jumps kept (step_info.path_unguarded). A landing that fails
+     while the tie is past the target (a sub-step jumped over it) ends the path at once:
+     going on would take the tie further off, so the step lands from there under
+     displacement control with its full iterations and cuts. step_info reports
      path_substeps, path_retreat (the furthest the tie went back), path_travel (how far
      the tie moved along the path, back and forth, landing included) and path_turns (how
      often it turned): a step whose path travels many of its own increments is a
@@ -2769,6 +2772,14 @@ static upfem_status upfem__path(upfem_model *m, double dt, double jump_limit, do
             }
             if (st != UPFEM_ERR_NOT_CONVERGED && st != UPFEM_ERR_MATERIAL) return upfem__fail(err, st, "%s", sub.message);
             upfem__log(m, "step %d: landing after path sub-step %d failed (%s)", m->step_count + 1, n, sub.message);
+            if (dir * (target - d) < 0) {
+                /* the tie is past the target (a sub-step jumped over it): going on takes it
+                   further away and every later landing starts further off, so the path
+                   gives up here and the step lands from here with its full iterations */
+                upfem__fail(&sub, UPFEM_ERR_NOT_CONVERGED, "the tie ran %.3g past its target and did not land from there",
+                            fabs(target - d));
+                break;
+            }
             tie->fixed = false;
             tie->force = tie->force_committed;
             st = upfem__number(m, err);

@@ -555,6 +555,8 @@ typedef struct softening {
                                         since the commit answers 5 % off, alternately up and
                                         down (a cell whose bonds break differently per trial) */
     int calls;
+    double jump_at, jump_ds;         /* > 0: the strength steps up by jump_ds at kappa >= jump_at
+                                        (a break: the path jumps at a constant control strain) */
 } softening;
 
 /* The strain after the increment grad_du H of a point whose committed strain is eps (4,
@@ -572,7 +574,7 @@ static double softening_strength(const softening *sm, double k, double *slope)
     if (k <= sm->kappa0) { *slope = sm->E; return sm->E * k; }
     if (k <= k1) { *slope = -sm->Hs; return f - sm->Hs * (k - sm->kappa0); }
     *slope = sm->Hr;
-    return sm->s_res + sm->Hr * (k - k1);
+    return sm->s_res + sm->Hr * (k - k1) + (sm->jump_at > 0 && k >= sm->jump_at ? sm->jump_ds : 0);
 }
 
 static upfem_status softening_trial(void *user, int n, const double *grad_du, double dt, double *stress,
@@ -629,6 +631,7 @@ typedef struct softening_case {
     upfem_relaxation relax;
     int secant, path_stall;
     double jitter_above;
+    double jump_at, jump_ds; /* softening.jump_at, jump_ds (0: none) */
 } softening_case;
 
 /* The softening column of 5 rows, loaded by its top tie in steps of 1e-4 m to 1.5e-3 m.
@@ -640,7 +643,9 @@ static int softening_run(const softening_case *sc, int *failed_at, double d_out[
     double eps[4 * NP], eps_t[4 * NP], kap[NP], kap_t[NP];
     memset(eps, 0, sizeof eps);
     memset(kap, 0, sizeof kap);
-    softening sm = { 1e9, 0.95e-3, 1e9, 3e5, 2e7, NP, 8, 12, eps, eps_t, kap, kap_t, sc->secant, sc->jitter_above, 0 };
+    softening sm = { 1e9,    0.95e-3, 1e9,          3e5, 2e7,           NP,          8,          12,
+                     eps,    eps_t,   kap,          kap_t, sc->secant,  sc->jitter_above, 0, sc->jump_at,
+                     sc->jump_ds };
     upfem_mesh mesh = { 0 };
     upfem_params par;
     upfem_params_default(&par);
@@ -685,7 +690,7 @@ static int path_snap_back(const softening_case *sc, int *iterations, int *cuts)
     upfem_step_info info[16];
     int failed, secant = sc->secant;
     if (!secant && !(sc->jitter_above > 0)) {
-        softening_case fixed = { 0, UPFEM_RELAX_NONE, 0, 0, 0 };
+        softening_case fixed = { 0, UPFEM_RELAX_NONE, 0, 0, 0, 0, 0 };
         CHECK(softening_run(&fixed, &failed, d, s, k, info) == 0);
         CHECK(failed == 10);
     }
@@ -695,7 +700,7 @@ static int path_snap_back(const softening_case *sc, int *iterations, int *cuts)
     double worst_d = 0, worst_s = 0, retreat = 0;
     int path_steps = 0, its = 0, n_cuts = 0;
     for (int j = 1; j <= 15; j++) {
-        softening sm = { E, kappa0, Hs, s_res, 2e7, 0, 0, 0, NULL, NULL, NULL, NULL, 0, 0, 0 };
+        softening sm = { E, kappa0, Hs, s_res, 2e7, 0, 0, 0, NULL, NULL, NULL, NULL, 0, 0, 0, 0, 0 };
         double slope, want_s = j * 1e-4 <= L * kappa0 ? E * j * 1e-4 : softening_strength(&sm, k[j], &slope);
         double want_d = (L - h) * want_s / E + h * (j * 1e-4 <= L * kappa0 ? want_s / E : k[j]);
         worst_d = fmax(worst_d, fabs(d[j] - 1e-4 * j) / 1e-4);
@@ -740,7 +745,7 @@ static int path_snap_back(const softening_case *sc, int *iterations, int *cuts)
 
 static int test_upfem_path_snap_back(void)
 {
-    softening_case sc = { 6, UPFEM_RELAX_NONE, 0, 0, 0 };
+    softening_case sc = { 6, UPFEM_RELAX_NONE, 0, 0, 0, 0, 0 };
     int its;
     return path_snap_back(&sc, &its, NULL);
 }
@@ -751,10 +756,10 @@ static int test_upfem_path_snap_back(void)
 static int test_upfem_path_snap_back_anderson(void)
 {
     int its_plain, its_mixed;
-    softening_case exact = { 6, UPFEM_RELAX_ANDERSON, 0, 0, 0 };
+    softening_case exact = { 6, UPFEM_RELAX_ANDERSON, 0, 0, 0, 0, 0 };
     CHECK(path_snap_back(&exact, &its_mixed, NULL) == 0);
     /* the softening row handing over its secant, blind to the softening */
-    softening_case plain = { 6, UPFEM_RELAX_NONE, 1, 0, 0 }, mixed = { 6, UPFEM_RELAX_ANDERSON, 1, 0, 0 };
+    softening_case plain = { 6, UPFEM_RELAX_NONE, 1, 0, 0, 0, 0 }, mixed = { 6, UPFEM_RELAX_ANDERSON, 1, 0, 0, 0, 0 };
     CHECK(path_snap_back(&plain, &its_plain, NULL) == 0);
     CHECK(path_snap_back(&mixed, &its_mixed, NULL) == 0);
     NOTE("secant tangent in the softening row: %d iterations with plain corrections, %d with Anderson", its_plain,
@@ -771,13 +776,43 @@ static int test_upfem_path_snap_back_anderson(void)
 static int test_upfem_path_stall(void)
 {
     int its_limit, its_stall, cuts_limit, cuts_stall;
-    softening_case at_limit = { 6, UPFEM_RELAX_NONE, 0, 0, 1.5e-4 }, stall = { 6, UPFEM_RELAX_NONE, 0, 4, 1.5e-4 };
+    softening_case at_limit = { 6, UPFEM_RELAX_NONE, 0, 0, 1.5e-4, 0, 0 }, stall = { 6, UPFEM_RELAX_NONE, 0, 4, 1.5e-4, 0, 0 };
     CHECK(path_snap_back(&at_limit, &its_limit, &cuts_limit) == 0);
     CHECK(path_snap_back(&stall, &its_stall, &cuts_stall) == 0);
     NOTE("jittering weak row: %d iterations and %d cuts cut at max_iterations, %d and %d with path_stall 4", its_limit,
          cuts_limit, its_stall, cuts_stall);
     CHECK(cuts_limit >= 1 && cuts_stall >= 1);
     CHECK(its_stall < its_limit);
+    return 0;
+}
+
+/* A break past the target: the softening row's strength steps up by 2.5e5 Pa at kappa =
+   4.2e-3, so the top jumps from 1.12e-3 to 1.32e-3 m at a constant control strain and no
+   state balances step 12's 1.2e-3 m on the loading branch. The path's sub-step across the
+   break carries the tie past the target; the jittering row (1.5e-4, as above) makes the
+   landing from there fail. Going on would take the tie further away, so the path gives up at
+   once and the step lands by cut displacement control from the break: the row unloads at
+   the kappa it broke at, d = s (0.8 / E + 0.2 kappa / s(kappa)). */
+static int test_upfem_path_past_target(void)
+{
+    const softening_case sc = { 6, UPFEM_RELAX_NONE, 0, 0, 1.5e-4, 4.2e-3, 2.5e5 };
+    int failed;
+    double d[16], s[16], k[16];
+    upfem_step_info info[16];
+    CHECK(softening_run(&sc, &failed, d, s, k, info) == 0);
+    CHECK(failed == 0);
+    const int j = 12;
+    NOTE("step %d: %d path sub-steps, %d cuts, %d iterations, the path's tie travelled %.4g mm; kappa %.5g, s %.6g Pa "
+         "at d %.6g mm",
+         j, info[j].path_substeps, info[j].cuts, info[j].iterations, 1e3 * info[j].path_travel, k[j], s[j], 1e3 * d[j]);
+    softening sm = { 1e9, 0.95e-3, 1e9, 3e5, 2e7, 0, 0, 0, NULL, NULL, NULL, NULL, 0, 0, 0, sc.jump_at, sc.jump_ds };
+    double slope, s_k = softening_strength(&sm, k[j], &slope);
+    double want_s = d[j] / (0.8 / sm.E + 0.2 * k[j] / s_k);
+    CHECK(info[j].path_substeps >= 1 && info[j].path_travel > 1.5e-4); /* the path went past the target */
+    CHECK(k[j] >= sc.jump_at && k[j] <= sc.jump_at * 1.01);            /* landed from the break */
+    CHECK(fabs(d[j] - 1.2e-3) <= 1e-12);
+    CHECK(fabs(s[j] - want_s) <= 1e-6 * want_s);
+    CHECK(info[j].path_substeps < 50);
     return 0;
 }
 
@@ -1791,6 +1826,7 @@ static const test_case upfem_tests[] = {
     { "upfem_path_snap_back", test_upfem_path_snap_back },
     { "upfem_path_snap_back_anderson", test_upfem_path_snap_back_anderson },
     { "upfem_path_stall", test_upfem_path_stall },
+    { "upfem_path_past_target", test_upfem_path_past_target },
     { "upfem_anderson", test_upfem_anderson },
     { "upfem_settling_material", test_upfem_settling_material },
     { "upfem_loads_in_place", test_upfem_loads_in_place },
