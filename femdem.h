@@ -2432,6 +2432,7 @@ FEMDEM_API femdem_status femdem_sim_run(femdem_sim *sim, femdem_error *err)
 #define FEMDEM__MAGIC 0x4b434446u /* "FDCK" */
 #define FEMDEM__CKPT_VERSION 9u
 #define FEMDEM__CKPT_VERSION_OLDEST 7u /* 7 and 8 are still read: their records are shorter */
+#define FEMDEM__FNV_START 1469598103934665603ull
 
 /* Bytes of a record in an image of that version: version 7 ends before path_travel,
    version 8 after path_turns (its size then, the struct's padding included). */
@@ -2442,7 +2443,6 @@ static size_t femdem__record_bytes(uint32_t version)
     if (version == 8u) return (offsetof(femdem_record, path_turns) + sizeof(int) + align - 1) / align * align;
     return sizeof(femdem_record);
 }
-#define FEMDEM__FNV_START 1469598103934665603ull
 
 static uint64_t femdem__fnv(uint64_t h, const void *data, size_t n)
 {
