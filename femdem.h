@@ -2434,14 +2434,19 @@ FEMDEM_API femdem_status femdem_sim_run(femdem_sim *sim, femdem_error *err)
 #define FEMDEM__CKPT_VERSION_OLDEST 7u /* 7 and 8 are still read: their records are shorter */
 #define FEMDEM__FNV_START 1469598103934665603ull
 
-/* Bytes of a record in an image of that version: version 7 ends before path_travel,
-   version 8 after path_turns (its size then, the struct's padding included). */
+/* A record of that version: the bytes of its fields (version 7 ends before path_travel,
+   version 8 before path_jumps) and its size in the image, the struct's padding included. */
+static size_t femdem__record_fields(uint32_t version)
+{
+    if (version == 7u) return offsetof(femdem_record, path_travel);
+    if (version == 8u) return offsetof(femdem_record, path_jumps);
+    return sizeof(femdem_record);
+}
+
 static size_t femdem__record_bytes(uint32_t version)
 {
     const size_t align = _Alignof(femdem_record);
-    if (version == 7u) return offsetof(femdem_record, path_travel);
-    if (version == 8u) return (offsetof(femdem_record, path_turns) + sizeof(int) + align - 1) / align * align;
-    return sizeof(femdem_record);
+    return (femdem__record_fields(version) + align - 1) / align * align;
 }
 
 static uint64_t femdem__fnv(uint64_t h, const void *data, size_t n)
@@ -2786,13 +2791,12 @@ static femdem_status femdem__resume_cells(femdem_sim *s, femdem__stream *r, cons
     femdem__blocks(s, ints, &wall, counters, b);
     for (int k = 0; k < FEMDEM__N_BLOCKS; k++) {
         if (b[k].p == (void *)s->records && hdr[1] != FEMDEM__CKPT_VERSION) {
-            /* an older version: each record without the fields it did not have */
-            const size_t bytes = femdem__record_bytes(hdr[1]);
-            memset(s->records, 0, b[k].n);
+            /* an older version: each record without the fields it did not have (its
+               padding, read with it, falls on them too) */
+            const size_t fields = femdem__record_fields(hdr[1]), bytes = femdem__record_bytes(hdr[1]);
             for (int j = 0; j <= s->n_steps; j++) {
                 femdem__get(r, &s->records[j], bytes);
-                memset((char *)&s->records[j] + offsetof(femdem_record, path_jumps), 0,
-                       sizeof(femdem_record) - offsetof(femdem_record, path_jumps));
+                memset((char *)&s->records[j] + fields, 0, sizeof(femdem_record) - fields);
             }
         } else
             femdem__get(r, b[k].p, b[k].n);

@@ -643,9 +643,8 @@ static int softening_run(const softening_case *sc, int *failed_at, double d_out[
     double eps[4 * NP], eps_t[4 * NP], kap[NP], kap_t[NP];
     memset(eps, 0, sizeof eps);
     memset(kap, 0, sizeof kap);
-    softening sm = { 1e9,    0.95e-3, 1e9,          3e5, 2e7,           NP,          8,          12,
-                     eps,    eps_t,   kap,          kap_t, sc->secant,  sc->jitter_above, 0, sc->jump_at,
-                     sc->jump_ds };
+    softening sm = { 1e9, 0.95e-3, 1e9, 3e5, 2e7, NP, 8, 12, eps, eps_t, kap, kap_t,
+                     sc->secant, sc->jitter_above, 0, sc->jump_at, sc->jump_ds };
     upfem_mesh mesh = { 0 };
     upfem_params par;
     upfem_params_default(&par);
