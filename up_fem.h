@@ -42,7 +42,8 @@
      field over the dofs, taken at the absolute level of the state so that it cannot
      vanish in a step in which nothing moves or flows:
        force: |sigma'| . |grad N|, alpha |p| |grad N| (the Gauss-point sums before any
-              cancellation) and the external force;
+              cancellation) and the external force (on the path not its tie's force, an
+              unknown as the reaction is under displacement control);
        flow:  the coupling alpha |grad N| . (|u| + |u_start|) plus alpha (|sigma'| +
               alpha |p|) / |D| (the volumetric strain the stress level would cause in the
               skeleton, |D| the largest tangent entry), the storage S (|p| + |p_start|), and
@@ -370,6 +371,8 @@ typedef struct upfem_model {
     int *eq;                /* 3 per node: equation or -1 */
     int n_eq, bandwidth;
     bool numbering_dirty;   /* the equations must be numbered again before the next step */
+    int ref_skip;           /* a dof whose external force the residual's scale leaves out
+                               (the path tie's unknown force), or -1 */
     unsigned char *eq_field;/* 0 = force, 1 = flow, per equation */
     double *f_reaction;     /* 3 per node: internal minus external force after the last step */
     upfem_step_info last;
@@ -1372,6 +1375,7 @@ UPFEM_API upfem_status upfem_model_init(upfem_model *model, const upfem_mesh *me
     st = mat.commit(mat.user, np, err);
     if (st) goto fail_reported;
     m.numbering_dirty = true;
+    m.ref_skip = -1;
     m.last.converged = true;
     *model = m;
     return UPFEM_OK;
@@ -1931,7 +1935,7 @@ static void upfem__residual_norms(upfem_model *m, double *rel_force, double *rel
             if (x > ref_p) ref_p = x;
         } else {
             double x = a > b ? a : b;
-            double ex = fabs(m->ext[d]);
+            double ex = (int)d == m->ref_skip ? 0.0 : fabs(m->ext[d]);
             x = x > ex ? x : ex;
             if (x > ref_f) ref_f = x;
         }
@@ -2726,8 +2730,8 @@ static void upfem__path_travel(upfem_step_info *info, int *heading, double delta
    jump_limit (> 0) times its tangent's share is cut. UPFEM_ERR_NOT_CONVERGED: given up, the
    model at the last committed sub-step and the tie prescribed again; *gave_up_on_jump says
    whether the last sub-step tried was cut as a jump. */
-static upfem_status upfem__path(upfem_model *m, double dt, double jump_limit, double *dt_used, upfem_step_info *info,
-                                bool *gave_up_on_jump, upfem_error *err)
+static upfem_status upfem__path_run(upfem_model *m, double dt, double jump_limit, double *dt_used,
+                                    upfem_step_info *info, bool *gave_up_on_jump, upfem_error *err)
 {
     const upfem_params *par = &m->par;
     upfem_tie *tie = &m->ties[par->path_tie];
@@ -2850,6 +2854,19 @@ static upfem_status upfem__path(upfem_model *m, double dt, double jump_limit, do
     st = upfem__number(m, err);
     if (st) return st;
     return upfem__fail(err, UPFEM_ERR_NOT_CONVERGED, "path following gave up after %d sub-steps (%s)", n, sub.message);
+}
+
+/* The path (upfem__path_run). Its tie's force is an unknown, as the reaction is under
+   displacement control, and stays out of the residual's scale: with the whole platen force
+   on one equation the scale would be ten times that of the landing on a 12-element top,
+   and a converged sub-step ten times further from equilibrium than its landing may be. */
+static upfem_status upfem__path(upfem_model *m, double dt, double jump_limit, double *dt_used, upfem_step_info *info,
+                                bool *gave_up_on_jump, upfem_error *err)
+{
+    m->ref_skip = m->ties[m->par.path_tie].members[0];
+    upfem_status st = upfem__path_run(m, dt, jump_limit, dt_used, info, gave_up_on_jump, err);
+    m->ref_skip = -1;
+    return st;
 }
 
 UPFEM_API upfem_status upfem_model_step(upfem_model *m, double dt, upfem_error *err)

@@ -557,6 +557,9 @@ typedef struct softening {
     int calls;
     double jump_at, jump_ds;         /* > 0: the strength steps up by jump_ds at kappa >= jump_at
                                         (a break: the path jumps at a constant control strain) */
+    double stiff_by;                 /* > 1: a weak point past its peak hands over its tangent
+                                        this many times too stiff, so Newton closes in on its
+                                        state by a constant factor an iteration */
 } softening;
 
 /* The strain after the increment grad_du H of a point whose committed strain is eps (4,
@@ -610,6 +613,8 @@ static upfem_status softening_trial(void *user, int n, const double *grad_du, do
         for (int a = 0; a < 16; a++) D[a] *= 1 - w;
         /* d sigma_a / d H_22 gains -d w / d H_22 De_a = dw De_a (kappa = -eps_22) */
         for (int a = 0; a < 4; a++) D[4 * a + 3] += dw * De[a];
+        if (sm->stiff_by > 1 && w > 0)
+            for (int a = 0; a < 16; a++) D[a] *= sm->stiff_by;
         porosity[g] = 0.3;
     }
     sm->calls++;
@@ -644,7 +649,7 @@ static int softening_run(const softening_case *sc, int *failed_at, double d_out[
     memset(eps, 0, sizeof eps);
     memset(kap, 0, sizeof kap);
     softening sm = { 1e9, 0.95e-3, 1e9, 3e5, 2e7, NP, 8, 12, eps, eps_t, kap, kap_t,
-                     sc->secant, sc->jitter_above, 0, sc->jump_at, sc->jump_ds };
+                     sc->secant, sc->jitter_above, 0, sc->jump_at, sc->jump_ds, 0 };
     upfem_mesh mesh = { 0 };
     upfem_params par;
     upfem_params_default(&par);
@@ -699,7 +704,7 @@ static int path_snap_back(const softening_case *sc, int *iterations, int *cuts)
     double worst_d = 0, worst_s = 0, retreat = 0;
     int path_steps = 0, its = 0, n_cuts = 0;
     for (int j = 1; j <= 15; j++) {
-        softening sm = { E, kappa0, Hs, s_res, 2e7, 0, 0, 0, NULL, NULL, NULL, NULL, 0, 0, 0, 0, 0 };
+        softening sm = { E, kappa0, Hs, s_res, 2e7, 0, 0, 0, NULL, NULL, NULL, NULL, 0, 0, 0, 0, 0, 0 };
         double slope, want_s = j * 1e-4 <= L * kappa0 ? E * j * 1e-4 : softening_strength(&sm, k[j], &slope);
         double want_d = (L - h) * want_s / E + h * (j * 1e-4 <= L * kappa0 ? want_s / E : k[j]);
         worst_d = fmax(worst_d, fabs(d[j] - 1e-4 * j) / 1e-4);
@@ -804,7 +809,7 @@ static int test_upfem_path_past_target(void)
     NOTE("step %d: %d path sub-steps, %d cuts, %d iterations, the path's tie travelled %.4g mm; kappa %.5g, s %.6g Pa "
          "at d %.6g mm",
          j, info[j].path_substeps, info[j].cuts, info[j].iterations, 1e3 * info[j].path_travel, k[j], s[j], 1e3 * d[j]);
-    softening sm = { 1e9, 0.95e-3, 1e9, 3e5, 2e7, 0, 0, 0, NULL, NULL, NULL, NULL, 0, 0, 0, sc.jump_at, sc.jump_ds };
+    softening sm = { 1e9, 0.95e-3, 1e9, 3e5, 2e7, 0, 0, 0, NULL, NULL, NULL, NULL, 0, 0, 0, sc.jump_at, sc.jump_ds, 0 };
     double slope, s_k = softening_strength(&sm, k[j], &slope);
     double want_s = d[j] / (0.8 / sm.E + 0.2 * k[j] / s_k);
     CHECK(info[j].path_substeps >= 1 && info[j].path_travel > 1.5e-4); /* the path went past the target */
@@ -822,6 +827,7 @@ static int test_upfem_path_past_target(void)
 typedef struct stiffening {
     double E, b;
     double *eps, *eps_trial; /* 4 per point */
+    int stiffen_below;       /* > 0: only points below this one stiffen, the others stay linear */
 } stiffening;
 
 static upfem_status stiffening_trial(void *user, int n, const double *grad_du, double dt, double *stress,
@@ -833,7 +839,8 @@ static upfem_status stiffening_trial(void *user, int n, const double *grad_du, d
     for (int g = 0; g < n; g++) {
         double *e = st->eps_trial + 4 * g;
         strain_after(st->eps + 4 * g, grad_du + 4 * g, e);
-        double f = st->E * (1 + st->b * e[3] * e[3]), *D = tangent + 16 * g;
+        double b = st->stiffen_below > 0 && g >= st->stiffen_below ? 0 : st->b;
+        double f = st->E * (1 + b * e[3] * e[3]), *D = tangent + 16 * g;
         for (int a = 0; a < 4; a++) stress[4 * g + a] = f * e[a];
         memset(D, 0, 16 * sizeof(double));
         D[0] = D[15] = 2 * st->E;
@@ -851,12 +858,104 @@ static upfem_status stiffening_commit(void *user, int n, upfem_error *err)
     return UPFEM_OK;
 }
 
+/* The relative force residual of the state being committed as displacement control of
+   the tie judges it: the tie's dofs prescribed (their residual a reaction), the scale
+   without the tie's force. */
+static double dc_residual(const upfem_model *m, int tie)
+{
+    const upfem_tie *t = &m->ties[tie];
+    size_t n3 = 3 * (size_t)m->n_nodes;
+    double ref = 0, worst = 0;
+    for (size_t d = 0; d < n3; d++) {
+        if (!m->has_dof[d] || d % 3 == 2) continue;
+        bool member = false;
+        for (int k = 0; k < t->n_members; k++) member |= (size_t)t->members[k] == d;
+        double x = fmax(fabs(m->res_terms[d]), fmax(fabs(m->res_terms[n3 + d]), fabs(m->res_terms[2 * n3 + d])));
+        if (!member) x = fmax(x, fabs(m->ext[d]));
+        ref = fmax(ref, x);
+        if (!member && m->eq[d] >= 0) worst = fmax(worst, fabs(m->res[d] - m->ext[d]));
+    }
+    return ref > 0 ? worst / ref : 0;
+}
+
+/* A material watched at each commit: the committed state's residual as displacement
+   control judges it. */
+typedef struct dc_watch {
+    upfem_material inner;
+    const upfem_model *m;
+    int tie, commits;
+    double worst;
+} dc_watch;
+
+static upfem_status dc_watch_trial(void *user, int n, const double *grad_du, double dt, double *stress,
+                                   double *tangent, double *porosity, upfem_error *err)
+{
+    dc_watch *w = (dc_watch *)user;
+    return w->inner.trial(w->inner.user, n, grad_du, dt, stress, tangent, porosity, err);
+}
+
+static upfem_status dc_watch_commit(void *user, int n, upfem_error *err)
+{
+    dc_watch *w = (dc_watch *)user;
+    if (w->m->res) { /* not the model's own commit of its initial state */
+        w->worst = fmax(w->worst, dc_residual(w->m, w->tie));
+        w->commits++;
+    }
+    return w->inner.commit(w->inner.user, n, err);
+}
+
+/* A converged path sub-step is as near equilibrium as a converged landing. A column 6
+   elements wide (13 nodes on its top tie), its bottom row of the stiffening material
+   below and its top row linear, the tangent twice the elastic one, so that Newton closes
+   in by about a half an iteration and stops anywhere within the tolerance; path_after = 1
+   sends every step of displacement control along the path. Every committed state, path
+   sub-steps included, must meet tol_force as displacement control of the tie judges it:
+   with the whole tie force in the residual's scale, the worst committed sub-step was 2.2
+   times the tolerance. */
+static int test_upfem_path_residual_scale(void)
+{
+    enum { NX = 6, NY = 2, NP = 4 * NX * NY };
+    double eps[4 * NP], eps_t[4 * NP];
+    memset(eps, 0, sizeof eps);
+    stiffening st = { 1e9, 4e4, eps, eps_t, 4 * NX }; /* the bottom row stiffens */
+    upfem_model m = { 0 };
+    dc_watch w = { { stiffening_trial, stiffening_commit, &st, NULL, NULL, NULL }, &m, 0, 0, 0 };
+    upfem_mesh mesh = { 0 };
+    upfem_params par;
+    upfem_params_default(&par);
+    par.dry = 1;
+    par.tol_force = 1e-4;
+    par.max_iterations = 60;
+    par.max_cuts = 4;
+    par.path_after = 1;
+    par.relaxation = UPFEM_RELAX_NONE;
+    upfem_material mat = { dc_watch_trial, dc_watch_commit, &w, NULL, NULL, NULL };
+    CHECK(column_with_top_tie(&m, &mesh, NX, NY, &par, mat, &w.tie) == 0);
+    int substeps = 0, its = 0;
+    for (int k = 1; k <= 6; k++) {
+        CHECK(upfem_model_set_tie_displacement(&m, w.tie, -1e-3 * k, NULL) == UPFEM_OK);
+        upfem_error err;
+        upfem_status s = upfem_model_step(&m, 1.0, &err);
+        if (s) NOTE("step %d: %s", k, err.message);
+        CHECK(s == UPFEM_OK && m.last.converged);
+        substeps += m.last.path_substeps;
+        its += m.last.iterations;
+    }
+    NOTE("6 steps: %d path sub-steps, %d iterations, %d commits: the worst committed state's force residual under "
+         "displacement control %.3g (tol %.3g)", substeps, its, w.commits, w.worst, par.tol_force);
+    CHECK(substeps >= 6);
+    CHECK(w.worst <= par.tol_force);
+    upfem_model_free(&m);
+    upfem_mesh_free(&mesh);
+    return 0;
+}
+
 static int stiffening_run(upfem_relaxation relax, int *iterations, double *eps_top)
 {
     enum { NP = 16 };
     double eps[4 * NP], eps_t[4 * NP];
     memset(eps, 0, sizeof eps);
-    stiffening st = { 1e9, 4e4, eps, eps_t };
+    stiffening st = { 1e9, 4e4, eps, eps_t, 0 };
     upfem_mesh mesh = { 0 };
     upfem_params par;
     upfem_params_default(&par);
@@ -1826,6 +1925,7 @@ static const test_case upfem_tests[] = {
     { "upfem_path_snap_back_anderson", test_upfem_path_snap_back_anderson },
     { "upfem_path_stall", test_upfem_path_stall },
     { "upfem_path_past_target", test_upfem_path_past_target },
+    { "upfem_path_residual_scale", test_upfem_path_residual_scale },
     { "upfem_anderson", test_upfem_anderson },
     { "upfem_settling_material", test_upfem_settling_material },
     { "upfem_loads_in_place", test_upfem_loads_in_place },
