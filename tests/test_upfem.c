@@ -557,9 +557,6 @@ typedef struct softening {
     int calls;
     double jump_at, jump_ds;         /* > 0: the strength steps up by jump_ds at kappa >= jump_at
                                         (a break: the path jumps at a constant control strain) */
-    double stiff_by;                 /* > 1: a weak point past its peak hands over its tangent
-                                        this many times too stiff, so Newton closes in on its
-                                        state by a constant factor an iteration */
 } softening;
 
 /* The strain after the increment grad_du H of a point whose committed strain is eps (4,
@@ -613,8 +610,6 @@ static upfem_status softening_trial(void *user, int n, const double *grad_du, do
         for (int a = 0; a < 16; a++) D[a] *= 1 - w;
         /* d sigma_a / d H_22 gains -d w / d H_22 De_a = dw De_a (kappa = -eps_22) */
         for (int a = 0; a < 4; a++) D[4 * a + 3] += dw * De[a];
-        if (sm->stiff_by > 1 && w > 0)
-            for (int a = 0; a < 16; a++) D[a] *= sm->stiff_by;
         porosity[g] = 0.3;
     }
     sm->calls++;
@@ -649,7 +644,7 @@ static int softening_run(const softening_case *sc, int *failed_at, double d_out[
     memset(eps, 0, sizeof eps);
     memset(kap, 0, sizeof kap);
     softening sm = { 1e9, 0.95e-3, 1e9, 3e5, 2e7, NP, 8, 12, eps, eps_t, kap, kap_t,
-                     sc->secant, sc->jitter_above, 0, sc->jump_at, sc->jump_ds, 0 };
+                     sc->secant, sc->jitter_above, 0, sc->jump_at, sc->jump_ds };
     upfem_mesh mesh = { 0 };
     upfem_params par;
     upfem_params_default(&par);
@@ -704,7 +699,7 @@ static int path_snap_back(const softening_case *sc, int *iterations, int *cuts)
     double worst_d = 0, worst_s = 0, retreat = 0;
     int path_steps = 0, its = 0, n_cuts = 0;
     for (int j = 1; j <= 15; j++) {
-        softening sm = { E, kappa0, Hs, s_res, 2e7, 0, 0, 0, NULL, NULL, NULL, NULL, 0, 0, 0, 0, 0, 0 };
+        softening sm = { E, kappa0, Hs, s_res, 2e7, 0, 0, 0, NULL, NULL, NULL, NULL, 0, 0, 0, 0, 0 };
         double slope, want_s = j * 1e-4 <= L * kappa0 ? E * j * 1e-4 : softening_strength(&sm, k[j], &slope);
         double want_d = (L - h) * want_s / E + h * (j * 1e-4 <= L * kappa0 ? want_s / E : k[j]);
         worst_d = fmax(worst_d, fabs(d[j] - 1e-4 * j) / 1e-4);
@@ -809,7 +804,7 @@ static int test_upfem_path_past_target(void)
     NOTE("step %d: %d path sub-steps, %d cuts, %d iterations, the path's tie travelled %.4g mm; kappa %.5g, s %.6g Pa "
          "at d %.6g mm",
          j, info[j].path_substeps, info[j].cuts, info[j].iterations, 1e3 * info[j].path_travel, k[j], s[j], 1e3 * d[j]);
-    softening sm = { 1e9, 0.95e-3, 1e9, 3e5, 2e7, 0, 0, 0, NULL, NULL, NULL, NULL, 0, 0, 0, sc.jump_at, sc.jump_ds, 0 };
+    softening sm = { 1e9, 0.95e-3, 1e9, 3e5, 2e7, 0, 0, 0, NULL, NULL, NULL, NULL, 0, 0, 0, sc.jump_at, sc.jump_ds };
     double slope, s_k = softening_strength(&sm, k[j], &slope);
     double want_s = d[j] / (0.8 / sm.E + 0.2 * k[j] / s_k);
     CHECK(info[j].path_substeps >= 1 && info[j].path_travel > 1.5e-4); /* the path went past the target */
