@@ -2858,8 +2858,9 @@ static upfem_status upfem__path_run(upfem_model *m, double dt, double jump_limit
 
 /* The path (upfem__path_run). Its tie's force is an unknown, as the reaction is under
    displacement control, and stays out of the residual's scale: with the whole platen force
-   on one equation the scale would be ten times that of the landing on a 12-element top,
-   and a converged sub-step ten times further from equilibrium than its landing may be. */
+   on one equation the scale would be several times the landing's (about five on a
+   12-element top), and a converged sub-step as many times further from equilibrium than
+   its landing may be. */
 static upfem_status upfem__path(upfem_model *m, double dt, double jump_limit, double *dt_used, upfem_step_info *info,
                                 bool *gave_up_on_jump, upfem_error *err)
 {
