@@ -822,7 +822,7 @@ static int test_upfem_path_past_target(void)
 typedef struct stiffening {
     double E, b;
     double *eps, *eps_trial; /* 4 per point */
-    int stiffen_below;       /* > 0: only points below this one stiffen, the others stay linear */
+    int stiffen_below;       /* > 0: only the points numbered below this stiffen, the others stay linear */
 } stiffening;
 
 static upfem_status stiffening_trial(void *user, int n, const double *grad_du, double dt, double *stress,
