@@ -323,6 +323,12 @@ typedef struct femdem_cells {
     long long n_failing;      /* answers that broke bonds (against the committed cell) */
     long long n_failing_settle; /* their DEM steps of settling */
     long long n_relaxed;      /* relaxed tangents computed after the packing's */
+    /* the solver's line search (material.mark and restore), quasi-static cells only */
+    rve_cell *marked;         /* n_points cells: the trial cells at the mark, each allocated
+                                 at its first mark (nothing without a line search) */
+    double *mark_d;           /* per point at the mark: qs_D (16), qs_H (4), qs_s (5), qs_tol */
+    int *mark_i;              /* per point at the mark: qs_state, qs_moving, qs_tangent_at, ran */
+    int *qs_dirty;            /* per point: its trial cell changed since the last mark or restore */
     /* the distribution: this rank holds and steps the cells of points point_begin ..
        point_end - 1 only (every point without FEMDEM_MPI; the other cells stay empty);
        every per-point array above is whole on every rank after each trial and commit */
@@ -441,6 +447,10 @@ typedef struct femdem_scene {
                                  max_iterations. Default 0: on the cells' snap a sub-step
                                  wanders for tens of iterations before it converges past
                                  the snap, and cutting it there keeps the band from snapping */
+    int line_search;          /* an iteration whose force residual grew goes back half way
+                                 to the last iterate, its cells put back to that iterate's
+                                 state first, up to this many times (up_fem.h); keeps one
+                                 more cell per point once used. 0 = never (default) */
     bool accept_unconverged;  /* a sub-step still unconverged after max_cuts halvings is
                                  committed at its best iterate and recorded (converged = 0
                                  in global.csv, its residual in steps.csv); false: the run
@@ -933,7 +943,12 @@ FEMDEM_API void femdem_cells_free(femdem_cells *fc)
         for (int k = 0; k < 2 * fc->n_points; k++) rve_cell_free(&fc->storage[k]);
     if (fc->scratch)
         for (int k = 0; k < fc->n_scratch; k++) rve_cell_free(&fc->scratch[k]);
+    if (fc->marked)
+        for (int k = 0; k < fc->n_points; k++) rve_cell_free(&fc->marked[k]);
     femdem__free(fc->scratch);
+    femdem__free(fc->marked);
+    femdem__free(fc->mark_d);
+    femdem__free(fc->mark_i);
     femdem__free(fc->storage);
     femdem__free(fc->committed);
     femdem__free(fc->trial);
@@ -1016,9 +1031,13 @@ static femdem_status femdem__cells_alloc(femdem_cells *t, int n_points, const fe
         t->qs_D = (double *)femdem__calloc(42 * np, sizeof(double));
         t->qs_tangent_at = (int *)femdem__calloc(4 * np, sizeof(int));
         t->qs_count = (long long (*)[8])femdem__calloc(np, sizeof *t->qs_count);
+        t->marked = (rve_cell *)femdem__calloc(np, sizeof(rve_cell));
+        t->mark_d = (double *)femdem__calloc(26 * np, sizeof(double));
+        t->mark_i = (int *)femdem__calloc(5 * np, sizeof(int));
     }
     if (!t->storage || !t->committed || !t->trial || !t->status || !t->message || !t->dem_steps || !t->last_dH || !t->summary ||
-        (t->n_scratch && !t->scratch) || (opt->quasi_static && (!t->qs_D || !t->qs_tangent_at || !t->qs_count))) {
+        (t->n_scratch && !t->scratch) ||
+        (opt->quasi_static && (!t->qs_D || !t->qs_tangent_at || !t->qs_count || !t->marked || !t->mark_d || !t->mark_i))) {
         femdem_cells_free(t);
         return femdem__fail(err, FEMDEM_ERR_NO_MEMORY, "cells for %d points", n_points);
     }
@@ -1038,6 +1057,7 @@ static femdem_status femdem__cells_alloc(femdem_cells *t, int n_points, const fe
         t->qs_tangent_at_c = t->qs_tangent_at + np;
         t->qs_state = t->qs_tangent_at + 2 * np;
         t->qs_moving = t->qs_tangent_at + 3 * np;
+        t->qs_dirty = t->mark_i + 4 * np;
     }
     for (int g = 0; g < n_points; g++) {
         t->committed[g] = &t->storage[2 * g];
@@ -1456,6 +1476,7 @@ static void femdem__qs_point_trial(femdem_cells *fc, int g, const double dH[4], 
             fc->ran[g] = FEMDEM__STILL;
             return;
         }
+        fc->qs_dirty[g] = 1;
         st = rve_cell_copy(fc->trial[g], fc->committed[g], &re);
         if (!st) st = femdem__qs_run(fc, g, dH, &re);
     } else {
@@ -1468,6 +1489,7 @@ static void femdem__qs_point_trial(femdem_cells *fc, int g, const double dH[4], 
             fc->ran[g] = FEMDEM__RAN;
             return;
         }
+        fc->qs_dirty[g] = 1;
         st = femdem__qs_run(fc, g, inc, &re);
     }
     fc->ran[g] = FEMDEM__RAN;
@@ -1522,6 +1544,86 @@ static void femdem__cells_residual(void *user, double r)
     femdem_cells *fc = (femdem_cells *)user;
     double tight = fc->opt.settle_tol, loose = fc->opt.settle_loose * r;
     fc->qs_tol_now = r < 0 || !(loose > tight) ? tight : fmin(loose, 100 * tight);
+}
+
+/* material.mark: the trial cells and what the next trial reads of them, kept as they are
+   (the cells copied where a trial changed them since; a cell that holds no answer of this
+   try is never read back). */
+static upfem_status femdem__cells_mark(void *user, upfem_error *err)
+{
+    femdem_cells *fc = (femdem_cells *)user;
+    if (!fc->opt.quasi_static) return UPFEM_OK;
+    size_t np = (size_t)fc->n_points;
+    int failed = -1;
+#ifdef _OPENMP
+#pragma omp parallel for schedule(dynamic) reduction(max : failed)
+#endif
+    for (int g = fc->point_begin; g < fc->point_end; g++)
+        if (fc->qs_dirty[g] && fc->qs_state[g] == 1) {
+            rve_error re;
+            if (rve_cell_copy(&fc->marked[g], fc->trial[g], &re)) failed = g > failed ? g : failed;
+            else fc->qs_dirty[g] = 0;
+        }
+#ifdef FEMDEM_MPI
+    if (fc->rank_points) MPI_Allreduce(MPI_IN_PLACE, &failed, 1, MPI_INT, MPI_MAX, FEMDEM_MPI_COMM);
+#endif
+    if (failed >= 0) {
+        if (err) {
+            err->code = UPFEM_ERR_MATERIAL;
+            snprintf(err->message, sizeof err->message, "Gauss point %d: no memory to keep its cell for the line search",
+                     failed);
+        }
+        return UPFEM_ERR_MATERIAL;
+    }
+    for (size_t g = 0; g < np; g++) {
+        double *d = fc->mark_d + 26 * g;
+        int *i = fc->mark_i + 4 * g;
+        memcpy(d, fc->qs_D + 16 * g, sizeof(double) * 16);
+        memcpy(d + 16, fc->qs_H + 4 * g, sizeof(double) * 4);
+        memcpy(d + 20, fc->qs_s + 5 * g, sizeof(double) * 5);
+        d[25] = fc->qs_tol[g];
+        i[0] = fc->qs_state[g];
+        i[1] = fc->qs_moving[g];
+        i[2] = fc->qs_tangent_at[g];
+        i[3] = fc->ran[g];
+    }
+    return UPFEM_OK;
+}
+
+/* material.restore: the trial cells as they were at the mark. */
+static void femdem__cells_restore(void *user)
+{
+    femdem_cells *fc = (femdem_cells *)user;
+    if (!fc->opt.quasi_static) return;
+    size_t np = (size_t)fc->n_points;
+    for (size_t g = 0; g < np; g++) {
+        const double *d = fc->mark_d + 26 * g;
+        const int *i = fc->mark_i + 4 * g;
+        memcpy(fc->qs_D + 16 * g, d, sizeof(double) * 16);
+        memcpy(fc->qs_H + 4 * g, d + 16, sizeof(double) * 4);
+        memcpy(fc->qs_s + 5 * g, d + 20, sizeof(double) * 5);
+        fc->qs_tol[g] = d[25];
+        fc->qs_state[g] = i[0];
+        fc->qs_moving[g] = i[1];
+        fc->qs_tangent_at[g] = i[2];
+        fc->ran[g] = i[3];
+    }
+    /* a cell that held the mark's answer and changed since is copied back; any other one is
+       started again from its committed cell by its next trial (its state is not 1) */
+#ifdef _OPENMP
+#pragma omp parallel for schedule(dynamic)
+#endif
+    for (int g = fc->point_begin; g < fc->point_end; g++) {
+        if (fc->qs_dirty[g] && fc->qs_state[g] == 1) {
+            rve_error re;
+            /* should the copy find no memory, the point starts again from its committed cell */
+            if (rve_cell_copy(fc->trial[g], &fc->marked[g], &re)) fc->qs_state[g] = 0;
+        }
+        fc->qs_dirty[g] = 0;
+    }
+#ifdef FEMDEM_MPI
+    if (fc->rank_points) femdem__allgather(fc, fc->qs_state, sizeof(int));
+#endif
 }
 
 /* The lowest failing point of the last evaluation as the solver's error. */
@@ -1716,8 +1818,14 @@ static upfem_status femdem__cells_commit(void *user, int n, upfem_error *err)
 
 FEMDEM_API upfem_material femdem_cells_material(femdem_cells *fc)
 {
-    upfem_material m = { femdem__cells_trial, femdem__cells_commit, fc, femdem__cells_begin, femdem__cells_unsettled,
-                         fc->opt.settle_loose > 0 ? femdem__cells_residual : NULL };
+    upfem_material m = { .trial = femdem__cells_trial,
+                         .commit = femdem__cells_commit,
+                         .user = fc,
+                         .begin = femdem__cells_begin,
+                         .unsettled = femdem__cells_unsettled,
+                         .residual = fc->opt.settle_loose > 0 ? femdem__cells_residual : NULL,
+                         .mark = femdem__cells_mark,
+                         .restore = femdem__cells_restore };
     return m;
 }
 
@@ -1816,6 +1924,7 @@ FEMDEM_API void femdem_scene_default(femdem_scene *sc)
     sc->path_max_substeps = 200;
     sc->path_stall = 0;
     sc->path_jump = 0;
+    sc->line_search = 0;
     sc->checkpoint_every = 10;
     sc->n_history = 2;
     sc->history_points[0] = -1;
@@ -1875,6 +1984,8 @@ FEMDEM_API femdem_status femdem_scene_check(const femdem_scene *sc, femdem_error
                 sc->path_stall);
     FEMDEM__REQ(sc->path_jump == 0 || (isfinite(sc->path_jump) && sc->path_jump >= 1),
                 "path_jump = %g: must be 0 (never) or finite and >= 1", sc->path_jump);
+    FEMDEM__REQ(sc->line_search >= 0 && sc->line_search <= 30, "line_search = %d: must be in [0, 30] (0 = never)",
+                sc->line_search);
     FEMDEM__REQ(sc->n_snapshots >= 0 && sc->n_snapshots <= FEMDEM_MAX_SNAPSHOTS, "n_snapshots = %d: in [0, %d]", sc->n_snapshots,
                 FEMDEM_MAX_SNAPSHOTS);
     for (int k = 0; k < sc->n_snapshots; k++)
@@ -2167,6 +2278,7 @@ static femdem_status femdem__sim_model(femdem_sim *sim, femdem_error *err)
     par.path_max_substeps = sc->path_max_substeps;
     par.path_stall = sc->path_stall;
     par.path_jump = sc->path_jump;
+    par.line_search = sc->line_search;
     if (sc->log) {
         par.log = femdem__model_log;
         par.log_user = sim;
@@ -2476,6 +2588,7 @@ static uint64_t femdem__scene_key(const femdem_scene *sc)
     uint64_t h = femdem__fnv(FEMDEM__FNV_START, v, sizeof v);
     /* knobs added since, in the key only when set: images written before them resume */
     if (sc->path_jump != 0) h = femdem__fnv(h, &sc->path_jump, sizeof sc->path_jump);
+    if (sc->line_search != 0) h = femdem__fnv(h, &sc->line_search, sizeof sc->line_search);
     return h;
 }
 

@@ -55,7 +55,11 @@
      Newton tangent exact. A trial that the material refuses (UPFEM_ERR_MATERIAL, e.g.
      a DEM cell driven past what it can take by a wild correction or predictor) is asked
      again with the free part of that correction halved, up to 4 times (step_info
-     .backtracks), before the refusal ends the try. A step that does not converge is cut
+     .backtracks), before the refusal ends the try. With params.line_search = n > 0 an
+     iteration whose force residual grew above the previous iterate's goes back half way
+     to that iterate, up to n times while it stays above (step_info.line_searches), the
+     material first put back to its state at that iterate (material.mark and restore), so
+     that a trial that overshot leaves nothing behind. A step that does not converge is cut
      in halves up to params.max_cuts times; each converged sub-step is committed.
 
    PATH FOLLOWING
@@ -228,10 +232,17 @@ typedef struct upfem_material {
        called before each trial with the relative force residual the try's last trial left
        (-1 before a try's first trial, and before the best iterate's evaluation again); a
        material whose answers are approximations may answer less exactly while it is large
-       (inexact Newton), and must then count those answers in unsettled. */
+       (inexact Newton), and must then count those answers in unsettled. mark and restore,
+       for params.line_search: mark, after a trial, keeps the state that trial left as the
+       one to come back to; restore puts it back, so that the next trial goes on from the
+       marked one as if the trials since had not been made (a material whose trials leave
+       state behind, such as a warm-started DEM cell whose bonds a trial broke). Without
+       them the line search still shortens the correction, from wherever the material is. */
     void (*begin)(void *user);
     int (*unsettled)(void *user);
     void (*residual)(void *user, double res_force);
+    upfem_status (*mark)(void *user, upfem_error *err);
+    void (*restore)(void *user);
 } upfem_material;
 
 typedef enum upfem_relaxation { UPFEM_RELAX_NONE = 0, UPFEM_RELAX_AITKEN = 1, UPFEM_RELAX_ANDERSON = 2 } upfem_relaxation;
@@ -295,6 +306,12 @@ typedef struct upfem_params {
     int path_stall;         /* a path sub-step whose force residual has not halved within
                                this many iterations is given up and cut (as at
                                max_iterations); 0 = never (default) */
+    int line_search;        /* an iteration whose force residual grew above the previous
+                               iterate's goes back half way to that iterate (the material
+                               put back to it, material.mark and restore) and is evaluated
+                               again, up to this many times while the residual stays above;
+                               displacement control and path sub-steps alike, [0, 30];
+                               0 = never (default) */
     upfem_log_fn log;       /* progress messages, or NULL for silence */
     bool log_iterations;    /* also one message per Newton iteration; default false */
     void *log_user;
@@ -323,6 +340,8 @@ typedef struct upfem_step_info {
     double path_jump_max;   /* the largest tie move of a committed path sub-step over what
                                the committed tangent gives for its arc (0 without the path) */
     int backtracks;         /* refused trials asked again with the correction halved */
+    int line_searches;      /* corrections halved because the force residual grew
+                               (params.line_search) */
     double time_material, time_assembly, time_solve; /* wall seconds */
 } upfem_step_info;
 
@@ -379,6 +398,9 @@ typedef struct upfem_model {
     /* scratch, sized at init or at renumbering */
     double *u_trial, *p_trial, *u_start, *p_start;
     double *stress_trial, *tangent_trial, *porosity_trial, *grad_du, *presc, *u_best, *p_best, *prev_corr;
+    double *u_mark, *p_mark;/* params.line_search: the iterate to come back to */
+    double force_mark, res_mark; /* its path tie force and force residual */
+    bool mark_valid;        /* an iterate of this try is marked */
     double col_scale[2];    /* column scales of the last solve (u, p) */
     double row_scale[2];    /* row scales of the last solve (force, flow) */
     double *path_b;         /* n3: the response to a unit tie force (equations) */
@@ -989,6 +1011,8 @@ UPFEM_API upfem_status upfem_params_check(const upfem_params *par, upfem_error *
                 "must be in [0, 10000] (0 = never)");
     UPFEM__REQ(par->path_jump == 0 || (isfinite(par->path_jump) && par->path_jump >= 1), "path_jump", par->path_jump,
                 "must be 0 (never) or finite and >= 1");
+    UPFEM__REQ(par->line_search >= 0 && par->line_search <= 30, "line_search", par->line_search,
+                "must be in [0, 30] (0 = never)");
 #undef UPFEM__REQ
     return UPFEM_OK;
 }
@@ -1081,7 +1105,7 @@ UPFEM_API upfem_status upfem_elastic_init(upfem_elastic *el, int n_points, doubl
 
 UPFEM_API upfem_material upfem_elastic_material(upfem_elastic *el)
 {
-    upfem_material m = { upfem__elastic_trial, upfem__elastic_commit, el, NULL, NULL, NULL };
+    upfem_material m = { .trial = upfem__elastic_trial, .commit = upfem__elastic_commit, .user = el };
     return m;
 }
 
@@ -1101,7 +1125,7 @@ UPFEM_API void upfem_model_free(upfem_model *m)
                       m->point_w, m->point_N, m->point_dN, m->point_Np, m->point_dNp, m->target,
                       m->f_reaction, m->u_trial, m->p_trial, m->u_start, m->p_start,
                       m->stress_trial, m->tangent_trial, m->porosity_trial, m->grad_du, m->presc,
-                      m->u_best, m->p_best, m->prev_corr, m->path_b, m->path_dir, m->path_work, m->mix,
+                      m->u_best, m->p_best, m->u_mark, m->p_mark, m->prev_corr, m->path_b, m->path_dir, m->path_work, m->mix,
                       m->res, m->res_terms,
                       m->ext, m->sol, m->mat_a, m->mat_copy, m->refine };
     for (size_t i = 0; i < sizeof dbl / sizeof dbl[0]; i++) UPFEM_FREE(dbl[i]);
@@ -1301,6 +1325,8 @@ UPFEM_API upfem_status upfem_model_init(upfem_model *model, const upfem_mesh *me
     UPFEM__ALLOC(m.presc, n3, double);
     UPFEM__ALLOC(m.u_best, 2 * (size_t)nn, double);
     UPFEM__ALLOC(m.p_best, nn, double);
+    UPFEM__ALLOC(m.u_mark, 2 * (size_t)nn, double);
+    UPFEM__ALLOC(m.p_mark, nn, double);
     UPFEM__ALLOC(m.prev_corr, n3, double);
     UPFEM__ALLOC(m.mix, (2 + 2 * UPFEM_ANDERSON_DEPTH) * (n3 + 1), double);
     UPFEM__ALLOC(m.path_b, n3, double);
@@ -2307,6 +2333,7 @@ static void upfem__substep_begin(upfem_model *m, double f1)
     if (m->mat.begin) m->mat.begin(m->mat.user);
     m->mix_count = 0;
     m->mix_next = -1;
+    m->mark_valid = false;
     memcpy(m->u_trial, m->u, sizeof(double) * 2 * nn);
     memcpy(m->p_trial, m->p, sizeof(double) * nn);
     upfem__apply_prescribed(m, f1);
@@ -2434,6 +2461,61 @@ static void upfem__halve_correction(upfem_model *m, upfem_step_info *info)
     m->mix_next = -1;
 }
 
+/* The evaluated trial state as the iterate a line search comes back to (params.line_search),
+   with the path tie's force (tie != NULL) and the material's state (material.mark). */
+static upfem_status upfem__mark(upfem_model *m, const upfem_tie *tie, double res_force, upfem_error *err)
+{
+    size_t nn = (size_t)m->n_nodes;
+    memcpy(m->u_mark, m->u_trial, sizeof(double) * 2 * nn);
+    memcpy(m->p_mark, m->p_trial, sizeof(double) * nn);
+    m->force_mark = tie ? tie->force : 0;
+    m->res_mark = res_force;
+    m->mark_valid = true;
+    return m->mat.mark ? m->mat.mark(m->mat.user, err) : UPFEM_OK;
+}
+
+/* Line search (params.line_search): the last evaluation's force residual grew above the
+   marked iterate's; go back half way to that iterate (the path tie's force with the
+   displacements: both iterates meet the path's linear constraint, so every point between
+   does), the material put back to it, and evaluate again, while the residual stays above.
+   Anderson's history is kept, its last step halved with the correction. */
+static upfem_status upfem__line_search(upfem_model *m, upfem_tie *tie, double dt_sub, int it, int *done,
+                                       upfem_step_info *info, upfem_error *err)
+{
+    size_t nn = (size_t)m->n_nodes;
+    for (int h = 0; h < m->par.line_search && !*done && info->res_force > m->res_mark; h++) {
+        double cu = 0, cp = 0, grown = info->res_force;
+        for (size_t k = 0; k < 2 * nn; k++) {
+            m->u_trial[k] = m->u_mark[k] + 0.5 * (m->u_trial[k] - m->u_mark[k]);
+            cu = fmax(cu, fabs(m->u_trial[k] - m->u_mark[k]));
+        }
+        for (size_t k = 0; k < nn; k++) {
+            m->p_trial[k] = m->p_mark[k] + 0.5 * (m->p_trial[k] - m->p_mark[k]);
+            cp = fmax(cp, fabs(m->p_trial[k] - m->p_mark[k]));
+        }
+        if (tie) {
+            double back = 0.5 * (tie->force - m->force_mark);
+            tie->force -= back;
+            m->ext[tie->members[0]] -= back;
+        }
+        upfem__corrections(m, cu, cp, info);
+        if (m->mix_next >= 0) {
+            /* Anderson's last step, now half as long: its differences stay those of the
+               iterates actually taken */
+            double *s_prev = m->mix + 3 * (size_t)m->n_nodes + 1;
+            for (int i = 0; i <= m->n_eq; i++) s_prev[i] *= 0.5;
+        }
+        if (m->mat.restore) m->mat.restore(m->mat.user);
+        info->res_force = m->res_mark; /* what the material's next answer follows (inexact Newton) */
+        info->line_searches++;
+        upfem_status st = upfem__evaluate(m, dt_sub, it, done, info, err);
+        if (st) return st;
+        upfem__log(m, "step %d: iteration %d: force residual %.3e above the last iterate's %.3e: the correction halved, "
+                   "%.3e", m->step_count + 1, it, grown, m->res_mark, info->res_force);
+    }
+    return UPFEM_OK;
+}
+
 /* Newton iterations from the committed state to the fraction f1 of the step. The first
    solve is a predictor with the committed tangent and the prescribed increments; every
    later iteration evaluates the material at the trial state. */
@@ -2461,8 +2543,10 @@ static upfem_status upfem__substep(upfem_model *m, double f1, double dt_sub, int
                        err ? err->message : "material failed");
             upfem__halve_correction(m, info);
             info->backtracks++;
+            if (m->mark_valid && m->mat.restore) m->mat.restore(m->mat.user);
             st = upfem__evaluate(m, dt_sub, it, &done, info, err);
         }
+        if (!st && m->mark_valid) st = upfem__line_search(m, NULL, dt_sub, it, &done, info, err);
         if (st == UPFEM_ERR_MATERIAL && final_try && par->accept_unconverged && isfinite(best)) {
             /* a wild correction the material refused (a cell driven past what it can take):
                the try ends at its best iterate, as when it runs out of iterations */
@@ -2488,6 +2572,7 @@ static upfem_status upfem__substep(upfem_model *m, double f1, double dt_sub, int
                                "%d iterations: force residual %.3g (tol %.3g), flow residual %.3g (tol %.3g)%s",
                                it, rf, par->tol_force, rp, par->tol_flow, upfem__settling_note(info->unsettled, note));
         }
+        if (par->line_search > 0 && (st = upfem__mark(m, NULL, rf, err))) return st;
         double t2 = upfem__now();
         st = upfem__solve(m, err);
         info->time_solve += upfem__now() - t2;
@@ -2692,6 +2777,7 @@ static upfem_status upfem__arc_substep(upfem_model *m, int tie_id, double *arc, 
     for (int it = 1;; it++) {
         int done = 0;
         st = upfem__evaluate(m, dt_sub, it, &done, info, err);
+        if (!st && m->mark_valid) st = upfem__line_search(m, tie, dt_sub, it, &done, info, err);
         if (st) return st;
         if (done) return UPFEM_OK;
         if (it >= par->max_iterations)
@@ -2704,6 +2790,7 @@ static upfem_status upfem__arc_substep(upfem_model *m, int tie_id, double *arc, 
             return upfem__fail(err, UPFEM_ERR_NOT_CONVERGED,
                                "path sub-step: force residual %.3g, not halved in %d iterations (tol %.3g)",
                                info->res_force, it - mark_it, par->tol_force);
+        if (par->line_search > 0 && (st = upfem__mark(m, tie, info->res_force, err))) return st;
         double t2 = upfem__now();
         st = upfem__solve(m, err);
         if (!st) st = upfem__solve_unit(m, qt, m->path_b, err);

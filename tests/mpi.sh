@@ -4,7 +4,8 @@
 # and the snapshots for mpirun -np 1, 2, 3, 4 (oversubscribed), each with 1 and 2 threads;
 # a run killed under -np 3 and resumed (with -np 3, with -np 2, and with the plain build)
 # gives the same files; a bad flag and more ranks than Gauss points end every rank with
-# one message. Skipped (with a line saying so) when mpicc or mpirun is missing.
+# one message; the 2x4 scene with the line search (its cells put back) under -np 3 gives the
+# plain build's bytes. Skipped (with a line saying so) when mpicc or mpirun is missing.
 # Usage: bash tests/mpi.sh [BUILD]   (BUILD holds biaxial and mpi/biaxial; default build)
 # The last line is "N passed, N failed".
 set -u
@@ -81,6 +82,19 @@ for scene in SMALL LARGE; do
         done
     done
 done
+
+# ---- the line search: its cells put back point by point, on their owners ----
+L="$SMALL --line-search 2"
+if nice "$B/biaxial" $L --out "$T/L.plain" > /dev/null 2> "$T/err" &&
+    OMP_NUM_THREADS=2 nice "${MPIRUN[@]}" -np 3 "$B/mpi/biaxial" $L --threads 2 --out "$T/L.np3" > /dev/null 2> "$T/err"; then
+    if why=$(same "$T/L.plain" "$T/L.np3"); then
+        ok "2x4 --line-search 2: mpirun -np 3, 2 threads: the plain build's bytes"
+    else
+        bad "2x4 --line-search 2: mpirun -np 3, 2 threads: the plain build's bytes" "$why"
+    fi
+else
+    bad "2x4 --line-search 2: the plain build and mpirun -np 3 run" "$(tail -n 2 "$T/err")"
+fi
 
 # ---- a run killed under -np 3, resumed ----
 # 50 load steps: the kill at the 9th leaves 41 to go, so that it lands inside the run even when the

@@ -209,7 +209,7 @@ static int test_femdem_elastic_solution(void)
     l.porosity = rve_cell_porosity(&proto);
     l.H = (double *)calloc(8 * (size_t)l.n, sizeof(double));
     l.H_trial = l.H + 4 * l.n;
-    upfem_material mat = { fdt_linear_trial, fdt_linear_commit, &l, NULL, NULL, NULL };
+    upfem_material mat = { .trial = fdt_linear_trial, .commit = fdt_linear_commit, .user = &l };
     upfem_model m = { 0 };
     upfem_params par = sim.model.par;
     par.tol_force = 1e-10;
@@ -683,6 +683,10 @@ static int test_femdem_bad_input(void)
     CHECK(femdem_scene_check(&sc, &err) == FEMDEM_ERR_BAD_ARG && strstr(err.message, "path_jump"));
     NOTE("%s", err.message);
     femdem_scene_default(&sc);
+    sc.line_search = 31;
+    CHECK(femdem_scene_check(&sc, &err) == FEMDEM_ERR_BAD_ARG && strstr(err.message, "line_search = 31"));
+    NOTE("%s", err.message);
+    femdem_scene_default(&sc);
     sc.accept_within = 0.5;
     CHECK(femdem_scene_check(&sc, &err) == FEMDEM_ERR_BAD_ARG && strstr(err.message, "accept_within"));
     NOTE("%s", err.message);
@@ -1067,6 +1071,54 @@ static int test_femdem_quasi_static_answer(void)
     return 0;
 }
 
+/* The cells' mark and restore (the solver's line search): after a trial A, marked, a trial
+   B far past the cell's strength breaks bonds; restored, the next trial C must give the
+   bytes of A then C, as if B had not been made. Without the restore, C goes on from B's
+   cell, and its broken bonds show in C's answer. */
+static int marked_sequence(const rve_cell *proto, int with_b, int restore, double s[4], int *broken_by_b)
+{
+    femdem_rve_options o;
+    femdem_rve_options_default(&o);
+    femdem_cells fc;
+    CHECK(femdem_cells_init(&fc, 1, proto, NULL, &o, NULL) == FEMDEM_OK);
+    upfem_material mat = femdem_cells_material(&fc);
+    CHECK(mat.mark && mat.restore);
+    double A[4] = { 0, 0, 0, -2e-4 }, B[4] = { 2e-3, 0, 0, -6e-3 }, C[4] = { 0, 0, 0, -3e-4 }, D[16], por, t[4];
+    mat.begin(mat.user);
+    CHECK(mat.trial(mat.user, 1, A, 1.0, t, D, &por, NULL) == UPFEM_OK);
+    CHECK(mat.mark(mat.user, NULL) == UPFEM_OK);
+    int at_a = rve_cell_broken_bonds(fc.trial[0]);
+    *broken_by_b = 0;
+    if (with_b) {
+        CHECK(mat.trial(mat.user, 1, B, 1.0, t, D, &por, NULL) == UPFEM_OK);
+        *broken_by_b = rve_cell_broken_bonds(fc.trial[0]) - at_a;
+    }
+    if (restore) mat.restore(mat.user);
+    CHECK(mat.trial(mat.user, 1, C, 1.0, s, D, &por, NULL) == UPFEM_OK);
+    femdem_cells_free(&fc);
+    return 0;
+}
+
+static int test_femdem_mark_restore(void)
+{
+    const char *path = fdt_cell_file();
+    CHECK(path != NULL);
+    rve_cell proto = { 0 };
+    CHECK(rve_cell_load_file(&proto, path, NULL) == RVE_OK);
+    double plain[4], restored[4], kept[4];
+    int broken, broken2, none;
+    CHECK(marked_sequence(&proto, 0, 0, plain, &none) == 0);
+    CHECK(marked_sequence(&proto, 1, 1, restored, &broken) == 0);
+    CHECK(marked_sequence(&proto, 1, 0, kept, &broken2) == 0);
+    NOTE("trial B broke %d bonds; sigma_yy after C: %.9g MPa from A, %.9g restored after B, %.9g going on from B",
+         broken, -plain[3] / 1e6, -restored[3] / 1e6, -kept[3] / 1e6);
+    CHECK(broken > 0 && broken2 == broken);
+    CHECK(memcmp(plain, restored, sizeof plain) == 0);
+    CHECK(fabs(kept[3] - plain[3]) > 1e-3 * fabs(plain[3]));
+    rve_cell_free(&proto);
+    return 0;
+}
+
 /* Inexact Newton (rve.settle_loose): a trial after a large force residual settles its cell
    only loosely, and that answer must count as still settling; the next trial at the same
    increment after a small residual must settle it on (not reuse the loose answer), to the
@@ -1264,6 +1316,61 @@ static int test_femdem_post_peak_converges(void)
     CHECK(peak > 1 && peak < sim.n_steps);
     CHECK(rl->sigma1_eff < 0.95 * rp->sigma1_eff);
     femdem_sim_free(&sim);
+    return 0;
+}
+
+/* The line search (scene.line_search) on that scene, 2x2 elements, past its peak: the
+   halved corrections go back to the marked iterate's cells, every step converges, and the
+   bytes do not depend on the thread count (mark and restore work point by point). */
+static int fdt_line_search_run(const femdem_scene *sc, int threads, femdem_sim *sim, int *halvings)
+{
+#ifdef _OPENMP
+    omp_set_num_threads(threads);
+#else
+    (void)threads;
+#endif
+    femdem_error err;
+    *halvings = 0;
+    if (femdem_sim_init(sim, sc, &err)) { printf("    %s\n", err.message); return 1; }
+    while (sim->step < sim->n_steps) {
+        if (femdem_sim_step(sim, &err)) { printf("    %s\n", err.message); return 1; }
+        *halvings += sim->model.last.line_searches;
+    }
+    return 0;
+}
+
+static int test_femdem_line_search(void)
+{
+    femdem_scene sc;
+    CHECK(fdt_post_peak_scene(&sc) == 0);
+    sc.line_search = 4;
+    sc.ny = 2; /* 2x2 elements, through the peak (0.34 %) and its first halvings */
+    sc.final_strain = 0.004;
+    femdem_sim a, b;
+    int ha, hb;
+    CHECK(fdt_line_search_run(&sc, 1, &a, &ha) == 0);
+    CHECK(fdt_line_search_run(&sc, 2, &b, &hb) == 0);
+#ifdef _OPENMP
+    omp_set_num_threads(omp_get_num_procs());
+#endif
+    int converged = 0, its = 0, peak = femdem_sim_peak_step(&a);
+    for (int k = 1; k <= a.n_steps; k++) {
+        converged += a.records[k].converged;
+        its += a.records[k].newton_iters;
+        CHECK(a.records[k].sigma1_eff == b.records[k].sigma1_eff && a.records[k].p_mean == b.records[k].p_mean);
+        CHECK(a.records[k].newton_iters == b.records[k].newton_iters);
+    }
+    size_t nn = (size_t)a.mesh.n_nodes;
+    CHECK(memcmp(a.model.u, b.model.u, sizeof(double) * 2 * nn) == 0);
+    CHECK(memcmp(a.model.p, b.model.p, sizeof(double) * nn) == 0);
+    NOTE("line search 4: %d of %d load steps converged, %.2f iterations each, %d halvings (the same on 2 threads); "
+         "peak %.4g MPa at %.3f %%, %.4g MPa at %.2f %%; %lld DEM steps", converged, a.n_steps,
+         (double)its / a.n_steps, ha, a.records[peak].sigma1_eff / 1e6, 100 * a.records[peak].eps1,
+         a.records[a.n_steps].sigma1_eff / 1e6, 100 * a.records[a.n_steps].eps1, a.cells.total_dem_steps);
+    CHECK(converged == a.n_steps);
+    CHECK(ha > 0 && ha == hb);
+    femdem_sim_free(&a);
+    femdem_sim_free(&b);
     return 0;
 }
 
@@ -1479,11 +1586,13 @@ static const test_case femdem_tests[] = {
     { "femdem_packing_fits_sigma3", test_femdem_packing_fits_sigma3 },
     { "femdem_zero_increment", test_femdem_zero_increment },
     { "femdem_quasi_static_answer", test_femdem_quasi_static_answer },
+    { "femdem_mark_restore", test_femdem_mark_restore },
     { "femdem_loose_settling", test_femdem_loose_settling },
     { "femdem_accept_within", test_femdem_accept_within },
     { "femdem_liquefied_note", test_femdem_liquefied_note },
     { "femdem_resume_snapshots", test_femdem_resume_snapshots },
     { "femdem_post_peak_converges", test_femdem_post_peak_converges },
+    { "femdem_line_search", test_femdem_line_search },
     { "femdem_path_jump", test_femdem_path_jump },
     { "femdem_path_break", test_femdem_path_break },
     { "femdem_fd_tangent", test_femdem_fd_tangent },

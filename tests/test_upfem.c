@@ -511,7 +511,7 @@ static int test_upfem_step_cutting(void)
     par.max_cuts = 4;
     picky pk = { { 0 }, 1.1e-3, 0, 0, 0 };
     CHECK(upfem_elastic_init(&pk.el, 16, 1e9, 0.2, 0.3, NULL, NULL) == UPFEM_OK);
-    upfem_material mat = { picky_trial, picky_commit, &pk, NULL, NULL, NULL };
+    upfem_material mat = { .trial = picky_trial, .commit = picky_commit, .user = &pk };
     upfem_model m = { 0 };
     CHECK(upfem_model_init(&m, &mesh, &par, mat, NULL) == UPFEM_OK);
     int nodes[32];
@@ -655,7 +655,7 @@ static int softening_run(const softening_case *sc, int *failed_at, double d_out[
     par.path_after = sc->path_after;
     par.path_stall = sc->path_stall;
     par.relaxation = sc->relax;
-    upfem_material mat = { softening_trial, softening_commit, &sm, NULL, NULL, NULL };
+    upfem_material mat = { .trial = softening_trial, .commit = softening_commit, .user = &sm };
     upfem_model m = { 0 };
     int tie;
     CHECK(column_with_top_tie(&m, &mesh, 1, ROWS, &par, mat, &tie) == 0);
@@ -914,7 +914,7 @@ static int test_upfem_path_residual_scale(void)
     memset(eps, 0, sizeof eps);
     stiffening st = { 1e9, 4e4, eps, eps_t, 4 * NX }; /* the bottom row stiffens */
     upfem_model m = { 0 };
-    dc_watch w = { { stiffening_trial, stiffening_commit, &st, NULL, NULL, NULL }, &m, 0, 0, 0 };
+    dc_watch w = { { .trial = stiffening_trial, .commit = stiffening_commit, .user = &st }, &m, 0, 0, 0 };
     upfem_mesh mesh = { 0 };
     upfem_params par;
     upfem_params_default(&par);
@@ -924,7 +924,7 @@ static int test_upfem_path_residual_scale(void)
     par.max_cuts = 4;
     par.path_after = 1;
     par.relaxation = UPFEM_RELAX_NONE;
-    upfem_material mat = { dc_watch_trial, dc_watch_commit, &w, NULL, NULL, NULL };
+    upfem_material mat = { .trial = dc_watch_trial, .commit = dc_watch_commit, .user = &w };
     CHECK(column_with_top_tie(&m, &mesh, NX, NY, &par, mat, &w.tie) == 0);
     int substeps = 0, its = 0;
     for (int k = 1; k <= 6; k++) {
@@ -959,7 +959,7 @@ static int stiffening_run(upfem_relaxation relax, int *iterations, double *eps_t
     par.max_iterations = 200;
     par.max_cuts = 0;
     par.relaxation = relax;
-    upfem_material mat = { stiffening_trial, stiffening_commit, &st, NULL, NULL, NULL };
+    upfem_material mat = { .trial = stiffening_trial, .commit = stiffening_commit, .user = &st };
     upfem_model m = { 0 };
     int tie;
     CHECK(column_with_top_tie(&m, &mesh, 2, 2, &par, mat, &tie) == 0);
@@ -993,6 +993,133 @@ static int test_upfem_anderson(void)
          "(closed form %.10g)", sigma / 1e6, plain_its, mixed_its, plain, mixed, e);
     CHECK(fabs(plain - e) < 1e-8 * fabs(e) && fabs(mixed - e) < 1e-8 * fabs(e));
     CHECK(2 * mixed_its <= plain_its);
+    return 0;
+}
+
+/* The line search, and the material's mark and restore. The stiffening column's material,
+   linear here (b = 0), answers with 0.2 times its tangent, so that Newton's corrections are
+   2.5 times too long and swing ever wider (the error times -1.5 per iteration), and with a
+   scar: a trial whose axial strain swings back past +threshold (the load compresses) marks
+   its point for the rest of the try and shifts its axial stress by s0, as a warm-started
+   DEM cell keeps the bonds an overshooting trial broke. mark and restore keep the scars
+   and put them back. */
+typedef struct scarred {
+    stiffening st;
+    double threshold, s0;
+    int scar[16], scar_mark[16], scar_c[16];
+    int marks, restores;
+} scarred;
+
+static upfem_status scarred_trial(void *user, int n, const double *grad_du, double dt, double *stress,
+                                  double *tangent, double *porosity, upfem_error *err)
+{
+    scarred *sc = (scarred *)user;
+    upfem_status s = stiffening_trial(&sc->st, n, grad_du, dt, stress, tangent, porosity, err);
+    for (int g = 0; g < n; g++) {
+        for (int k = 0; k < 16; k++) tangent[16 * g + k] *= 0.2;
+        if (sc->st.eps_trial[4 * g + 3] > sc->threshold) sc->scar[g] = 1;
+        if (sc->scar[g]) stress[4 * g + 3] += sc->s0;
+    }
+    return s;
+}
+
+static upfem_status scarred_commit(void *user, int n, upfem_error *err)
+{
+    scarred *sc = (scarred *)user;
+    memcpy(sc->scar_c, sc->scar, sizeof sc->scar);
+    return stiffening_commit(&sc->st, n, err);
+}
+
+static void scarred_begin(void *user)
+{
+    scarred *sc = (scarred *)user;
+    memcpy(sc->scar, sc->scar_c, sizeof sc->scar);
+}
+
+static upfem_status scarred_mark(void *user, upfem_error *err)
+{
+    scarred *sc = (scarred *)user;
+    (void)err;
+    memcpy(sc->scar_mark, sc->scar, sizeof sc->scar);
+    sc->marks++;
+    return UPFEM_OK;
+}
+
+static void scarred_restore(void *user)
+{
+    scarred *sc = (scarred *)user;
+    memcpy(sc->scar, sc->scar_mark, sizeof sc->scar);
+    sc->restores++;
+}
+
+/* One force step of -2 MPa on the 2x2 column; *status of the step, the top's strain, the
+   line search's halvings, the points scarred at the end. */
+static int scarred_run(int line_search, int restore, upfem_status *status, double *eps_top, int *halvings,
+                       int *scarred_points, int *restores)
+{
+    enum { NP = 16 };
+    double eps[4 * NP], eps_t[4 * NP];
+    memset(eps, 0, sizeof eps);
+    scarred sc;
+    memset(&sc, 0, sizeof sc);
+    sc.st.E = 1e9;
+    sc.st.eps = eps;
+    sc.st.eps_trial = eps_t;
+    sc.threshold = 1e-3;
+    sc.s0 = 5e5;
+    upfem_params par;
+    upfem_params_default(&par);
+    par.dry = 1;
+    par.tol_force = 1e-10;
+    par.max_iterations = 200;
+    par.max_cuts = 0;
+    par.line_search = line_search;
+    upfem_material mat = { .trial = scarred_trial, .commit = scarred_commit, .user = &sc, .begin = scarred_begin };
+    if (restore) {
+        mat.mark = scarred_mark;
+        mat.restore = scarred_restore;
+    }
+    upfem_mesh mesh = { 0 };
+    upfem_model m = { 0 };
+    int tie;
+    CHECK(column_with_top_tie(&m, &mesh, 2, 2, &par, mat, &tie) == 0);
+    CHECK(upfem_model_set_tie_force(&m, tie, -2e6, NULL) == UPFEM_OK);
+    upfem_error err;
+    *status = upfem_model_step(&m, 1.0, &err);
+    if (*status) NOTE("line search %d, restore %d: %s", line_search, restore, err.message);
+    *eps_top = upfem_model_tie_value(&m, tie);
+    *halvings = m.last.line_searches;
+    *scarred_points = 0;
+    for (int g = 0; g < NP; g++) *scarred_points += sc.scar_c[g];
+    *restores = sc.restores;
+    upfem_model_free(&m);
+    upfem_mesh_free(&mesh);
+    return 0;
+}
+
+/* Without the line search the corrections swing out and the step fails. With it, each
+   swing past the previous iterate's residual is halved back and the step converges; with
+   mark and restore the halved trial no longer carries the scar its overshoot left, and
+   the answer is the closed form e = sigma / E; without them it keeps the scar and lands on
+   e = (sigma - s0) / E. */
+static int test_upfem_line_search(void)
+{
+    const double E = 1e9, sigma = -2e6, s0 = 5e5;
+    upfem_status st[3];
+    double e[3];
+    int halvings[3], scars[3], restores[3];
+    CHECK(scarred_run(0, 1, &st[0], &e[0], &halvings[0], &scars[0], &restores[0]) == 0);
+    CHECK(scarred_run(4, 0, &st[1], &e[1], &halvings[1], &scars[1], &restores[1]) == 0);
+    CHECK(scarred_run(4, 1, &st[2], &e[2], &halvings[2], &scars[2], &restores[2]) == 0);
+    NOTE("tangent 0.2 of the material's: no line search: %s; line search without restore: top strain %.10g, %d "
+         "halvings, %d points scarred (the scarred closed form %.10g); with mark and restore: %.10g, %d halvings, %d "
+         "restores, %d points scarred (closed form %.10g)", st[0] ? "fails" : "converges", e[1], halvings[1], scars[1],
+         (sigma - s0) / E, e[2], halvings[2], restores[2], scars[2], sigma / E);
+    CHECK(st[0] != UPFEM_OK);
+    CHECK(st[1] == UPFEM_OK && st[2] == UPFEM_OK);
+    CHECK(halvings[1] > 0 && halvings[2] > 0 && restores[2] == halvings[2]);
+    CHECK(scars[1] == 16 && fabs(e[1] - (sigma - s0) / E) < 1e-8 * fabs(sigma / E));
+    CHECK(scars[2] == 0 && fabs(e[2] - sigma / E) < 1e-8 * fabs(sigma / E));
     return 0;
 }
 
@@ -1083,6 +1210,10 @@ static int test_upfem_bad_input(void)
     upfem_params_default(&par);
     par.path_stall = -1;
     CHECK(upfem_params_check(&par, &err) == UPFEM_ERR_BAD_ARG && strstr(err.message, "path_stall"));
+    NOTE("%s", err.message);
+    upfem_params_default(&par);
+    par.line_search = -1;
+    CHECK(upfem_params_check(&par, &err) == UPFEM_ERR_BAD_ARG && strstr(err.message, "line_search"));
     NOTE("%s", err.message);
     for (int k = 0; k < 2; k++) {
         upfem_params_default(&par);
@@ -1254,7 +1385,7 @@ static int test_upfem_accept_unconverged(void)
         upfem_params par;
         jumpy j = { { 0 }, 1e-3 };
         upfem_model m = { 0 };
-        upfem_material mat = { jumpy_trial, jumpy_commit, &j, NULL, NULL, NULL };
+        upfem_material mat = { .trial = jumpy_trial, .commit = jumpy_commit, .user = &j };
         CHECK(jumpy_square(&m, &mesh, &par, 2, accept, 0, &j, mat) == 0);
         upfem_error err;
         upfem_status st = upfem_model_step(&m, 1.0, &err);
@@ -1287,7 +1418,7 @@ static int test_upfem_accept_within(void)
         upfem_params par;
         jumpy j = { { 0 }, 1e-3 };
         upfem_model m = { 0 };
-        upfem_material mat = { jumpy_trial, jumpy_commit, &j, NULL, NULL, NULL };
+        upfem_material mat = { .trial = jumpy_trial, .commit = jumpy_commit, .user = &j };
         /* pass 0: any residual, to learn the best iterate's; 1: a limit just above it; 2: just below */
         double within = pass == 0 ? 0 : pass == 1 ? 1.01 * best / 1e-8 : 0.99 * best / 1e-8;
         CHECK(jumpy_square(&m, &mesh, &par, 2, 1, within, &j, mat) == 0);
@@ -1364,7 +1495,7 @@ static int test_upfem_accept_material_failure(void)
         upfem_params par;
         fragile f = { { { 0 }, 1e-3 }, 4, 0, 0 };
         upfem_model m = { 0 };
-        upfem_material mat = { fragile_trial, fragile_commit, &f, fragile_begin, NULL, NULL };
+        upfem_material mat = { .trial = fragile_trial, .commit = fragile_commit, .user = &f, .begin = fragile_begin };
         CHECK(jumpy_square(&m, &mesh, &par, 1, accept, 0, &f.j, mat) == 0);
         f.refused = 0;
         upfem_error err;
@@ -1434,7 +1565,7 @@ static int test_upfem_singular_material(void)
         upfem_params_default(&par);
         par.dry = 1;
         CHECK(upfem_elastic_init(&h.el, 8, 1e9, 0.3, 0.0, NULL, NULL) == UPFEM_OK);
-        upfem_material mat = { hollow_trial, hollow_commit, &h, NULL, NULL, NULL };
+        upfem_material mat = { .trial = hollow_trial, .commit = hollow_commit, .user = &h };
         int tie;
         CHECK(upfem_mesh_rectangle(&mesh, 1.0, 1.0, 2, 1, NULL) == UPFEM_OK);
         CHECK(upfem_model_init(&m, &mesh, &par, mat, NULL) == UPFEM_OK);
@@ -1504,7 +1635,7 @@ static int test_upfem_singular_after_restore(void)
         memset(&m[k], 0, sizeof m[k]);
         CHECK(upfem_elastic_init(&h[k].el, 8, 1e9, 0.3, 0.0, NULL, NULL) == UPFEM_OK);
         h[k].lost = k == 2; /* before init, which asks the material for its first tangent */
-        upfem_material mat = { hollow_trial, hollow_commit, &h[k], NULL, NULL, NULL };
+        upfem_material mat = { .trial = hollow_trial, .commit = hollow_commit, .user = &h[k] };
         CHECK(upfem_model_init(&m[k], &mesh, &par, mat, NULL) == UPFEM_OK);
         int n = hold_bottom_find_top(&m[k], &mesh, 1.0, nodes, 16);
         CHECK(n > 0);
@@ -1569,7 +1700,7 @@ static int test_upfem_backtrack_refused_trial(void)
         par.relaxation = UPFEM_RELAX_ANDERSON;
         if (pass >= 2) par.tol_correction = 1e-6;
         CHECK(upfem_elastic_init(&pk.el, 4, 1e9, 0.0, 0.3, NULL, NULL) == UPFEM_OK);
-        upfem_material mat = { picky_trial, picky_commit, &pk, NULL, NULL, NULL };
+        upfem_material mat = { .trial = picky_trial, .commit = picky_commit, .user = &pk };
         CHECK(upfem_model_init(&m, &mesh, &par, mat, NULL) == UPFEM_OK);
         CHECK(square_under_force(&m, &mesh, -1.25e6) == 0);
         upfem_error err;
@@ -1647,7 +1778,7 @@ static int settling_run(int settle_after, int with_callbacks, upfem_status *st, 
     par.max_iterations = 8;
     settling s = { { 0 }, settle_after, 0, 0 };
     CHECK(upfem_elastic_init(&s.el, 4, 1e9, 0.0, 0.3, NULL, NULL) == UPFEM_OK);
-    upfem_material mat = { settling_trial, settling_commit, &s, NULL, NULL, NULL };
+    upfem_material mat = { .trial = settling_trial, .commit = settling_commit, .user = &s };
     if (with_callbacks) {
         mat.begin = settling_begin;
         mat.unsettled = settling_unsettled;
@@ -1922,6 +2053,7 @@ static const test_case upfem_tests[] = {
     { "upfem_path_past_target", test_upfem_path_past_target },
     { "upfem_path_residual_scale", test_upfem_path_residual_scale },
     { "upfem_anderson", test_upfem_anderson },
+    { "upfem_line_search", test_upfem_line_search },
     { "upfem_settling_material", test_upfem_settling_material },
     { "upfem_loads_in_place", test_upfem_loads_in_place },
     { "upfem_checkpoint", test_upfem_checkpoint },
