@@ -11,7 +11,8 @@
    setting's mean shift from the defaults' mean; a shift smaller than the spreads is not a
    knob effect that one run can show.
    Scene: the README's small post-peak scene, 2x4 elements, undrained, sigma3 = 40 MPa, a
-   120-disc cell (111 after the large discs go), dt 20 s, 2e-4 axial strain per load step.
+   120-disc cell (111 after the large discs go; --particles N for another recipe, n / 50 large), dt 20 s,
+   2e-4 axial strain per load step.
    Build: cc -O2 -std=c11 -ffp-contract=off -fopenmp -I. bench/spread.c -llapacke -lm -o build/bench_spread
    Run:   build/bench_spread                          (defaults only, 3 realisations to 0.6 %)
           build/bench_spread --only all --strain 0.01 --realisations 4   (every setting: about an
@@ -50,6 +51,10 @@ typedef struct result {
     int unconverged, steps;
 } result;
 
+/* Discs inserted per cell (--particles); the large ones follow the cell's default rule,
+   n / 50 (2 for the scene's own 120). */
+static int spread_particles = 120;
+
 /* The scene's defaults with its cell recipe (120 discs, 2 large ones). */
 static void spread_scene(femdem_scene *sc)
 {
@@ -59,8 +64,8 @@ static void spread_scene(femdem_scene *sc)
     sc->condition = FEMDEM_UNDRAINED;
     sc->sigma3 = 40e6;
     sc->dt = 20;
-    sc->cell.n_particles = 120;
-    sc->cell.n_large = 2;
+    sc->cell.n_particles = spread_particles;
+    sc->cell.n_large = -1;
 }
 
 /* One realisation: the weak factor and sigma3 given; packing NULL: the scene prepares it
@@ -127,11 +132,12 @@ int main(int argc, char **argv)
         { "--perturb", EX_DOUBLE, &perturb, "relative change of the varied number between realisations (default 1e-5)", 0, 0.1 },
         { "--vary", EX_STRING, &vary, "what the realisations change: weak (the weak points' cohesion factor, the default) or sigma3 (the confinement; one packing, prepared at 40 MPa, brought to each)", 0, 0 },
         { "--only", EX_STRING, &only, "settings, comma-separated, or all: defaults, tol2e-4 (with settle_tol 2e-5), settle5e-5, steps1.25e-6, plain (no relaxation), tight (no inexact Newton), iters60 (60 Newton iterations per try, the default before)", 0, 0 },
+        { "--particles", EX_INT, &spread_particles, "discs inserted per cell (default 120: 111 after the large ones go)", 20, 100000 },
         { "--path-jump", EX_DOUBLE, &path_jump, "every run with this path jump guard (femdem's path_jump; 0 = off, the default)", 0, 1e6 },
         { "--out", EX_STRING, &out, "folder for spread.csv", 0, 0 },
     };
     int rc = ex_parse(argc, argv, opts, (int)(sizeof opts / sizeof opts[0]),
-                      "usage: bench_spread [--strain S] [--realisations R] [--perturb X] [--vary weak|sigma3] [--only LIST] [--path-jump K] [--out DIR]");
+                      "usage: bench_spread [--strain S] [--realisations R] [--perturb X] [--vary weak|sigma3] [--only LIST] [--particles N] [--path-jump K] [--out DIR]");
     if (rc) return rc > 0 ? 0 : 2;
     int by_sigma3 = !strcmp(vary, "sigma3");
     if (!by_sigma3 && strcmp(vary, "weak")) {
@@ -166,8 +172,8 @@ int main(int argc, char **argv)
     fprintf(csv, "setting,weak_factor,sigma3,steps,unconverged,iterations,cell_steps,wall_s,peak_sigma1,peak_eps1");
     for (int i = 0; i < n_at; i++) fprintf(csv, ",sigma1_%.4g,p_%.4g", at[i], at[i]);
     fprintf(csv, "\n");
-    printf("bench_spread: 2x4 undrained 40 MPa, 111-disc cells, to %.2f %%; %d realisations per setting ("
-           "%s x (1 + k %.0e))%s\n", 100 * strain, n_real, by_sigma3 ? "sigma3 40 MPa" : "weak factor 0.8", perturb,
+    printf("bench_spread: 2x4 undrained 40 MPa, cells of %d inserted discs, to %.2f %%; %d realisations per setting ("
+           "%s x (1 + k %.0e))%s\n", spread_particles, 100 * strain, n_real, by_sigma3 ? "sigma3 40 MPa" : "weak factor 0.8", perturb,
            path_jump > 0 ? "; path jump guard on" : "");
     static result res[N_SETTINGS][MAX_REAL];
     double base_mean[MAX_AT];
