@@ -945,6 +945,16 @@ static int test_upfem_path_residual_scale(void)
     return 0;
 }
 
+/* The force-controlled column's Newton: dry, to 1e-10, 200 iterations, no cuts. */
+static void tight_column_params(upfem_params *par)
+{
+    upfem_params_default(par);
+    par->dry = 1;
+    par->tol_force = 1e-10;
+    par->max_iterations = 200;
+    par->max_cuts = 0;
+}
+
 static int stiffening_run(upfem_relaxation relax, int *iterations, double *eps_top)
 {
     enum { NP = 16 };
@@ -953,11 +963,7 @@ static int stiffening_run(upfem_relaxation relax, int *iterations, double *eps_t
     stiffening st = { 1e9, 4e4, eps, eps_t, 0 };
     upfem_mesh mesh = { 0 };
     upfem_params par;
-    upfem_params_default(&par);
-    par.dry = 1;
-    par.tol_force = 1e-10;
-    par.max_iterations = 200;
-    par.max_cuts = 0;
+    tight_column_params(&par);
     par.relaxation = relax;
     upfem_material mat = { .trial = stiffening_trial, .commit = stiffening_commit, .user = &st };
     upfem_model m = { 0 };
@@ -1068,11 +1074,7 @@ static int scarred_run(int line_search, int restore, upfem_status *status, doubl
     sc.threshold = 1e-3;
     sc.s0 = 5e5;
     upfem_params par;
-    upfem_params_default(&par);
-    par.dry = 1;
-    par.tol_force = 1e-10;
-    par.max_iterations = 200;
-    par.max_cuts = 0;
+    tight_column_params(&par);
     par.line_search = line_search;
     upfem_material mat = { .trial = scarred_trial, .commit = scarred_commit, .user = &sc, .begin = scarred_begin };
     if (restore) {
