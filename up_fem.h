@@ -399,8 +399,9 @@ typedef struct upfem_model {
     double *u_trial, *p_trial, *u_start, *p_start;
     double *stress_trial, *tangent_trial, *porosity_trial, *grad_du, *presc, *u_best, *p_best, *prev_corr;
     double *u_mark, *p_mark;/* params.line_search: the iterate to come back to */
-    double force_mark, res_mark; /* its path tie force and force residual */
-    bool mark_valid;        /* an iterate of this try is marked */
+    double force_mark, res_mark; /* its path tie force and force residual (every iteration
+                               marks its iterate before its solve, so from a try's second
+                               iteration on there is one) */
     double col_scale[2];    /* column scales of the last solve (u, p) */
     double row_scale[2];    /* row scales of the last solve (force, flow) */
     double *path_b;         /* n3: the response to a unit tie force (equations) */
@@ -2231,6 +2232,13 @@ static const char *upfem__settling_note(int unsettled, char note[64])
 
 static void upfem__path_probe(upfem_model *m);
 
+/* Anderson's record of the last step taken (scaled unknowns, the tie force last), in
+   m->mix after the last correction. */
+static double *upfem__mix_last_step(upfem_model *m)
+{
+    return m->mix + 3 * (size_t)m->n_nodes + 1;
+}
+
 /* Anderson mixing of the correction c (n_eq values, the solver's units) and, with
    extra != NULL, one more unknown (*extra, scaled by extra_scale to the solver's scaled
    units): the correction becomes f - (dX + dF) gamma, gamma the least-squares fit of f by
@@ -2245,7 +2253,7 @@ static void upfem__anderson(upfem_model *m, double *c, double *extra, double ext
     enum { M = UPFEM_ANDERSON_DEPTH };
     int n = m->n_eq, N = n + (extra ? 1 : 0);
     size_t L = 3 * (size_t)m->n_nodes + 1;
-    double *f_prev = m->mix, *s_prev = m->mix + L, *dF = m->mix + 2 * L, *dX = m->mix + (2 + M) * L;
+    double *f_prev = m->mix, *s_prev = upfem__mix_last_step(m), *dF = m->mix + 2 * L, *dX = m->mix + (2 + M) * L;
     double *f = m->refine; /* scratch: the scaled correction */
     for (int i = 0; i < n; i++) f[i] = c[i] / m->col_scale[m->eq_field[i]];
     if (extra) f[n] = *extra * extra_scale;
@@ -2333,7 +2341,6 @@ static void upfem__substep_begin(upfem_model *m, double f1)
     if (m->mat.begin) m->mat.begin(m->mat.user);
     m->mix_count = 0;
     m->mix_next = -1;
-    m->mark_valid = false;
     memcpy(m->u_trial, m->u, sizeof(double) * 2 * nn);
     memcpy(m->p_trial, m->p, sizeof(double) * nn);
     upfem__apply_prescribed(m, f1);
@@ -2470,7 +2477,6 @@ static upfem_status upfem__mark(upfem_model *m, const upfem_tie *tie, double res
     memcpy(m->p_mark, m->p_trial, sizeof(double) * nn);
     m->force_mark = tie ? tie->force : 0;
     m->res_mark = res_force;
-    m->mark_valid = true;
     return m->mat.mark ? m->mat.mark(m->mat.user, err) : UPFEM_OK;
 }
 
@@ -2502,7 +2508,7 @@ static upfem_status upfem__line_search(upfem_model *m, upfem_tie *tie, double dt
         if (m->mix_next >= 0) {
             /* Anderson's last step, now half as long: its differences stay those of the
                iterates actually taken */
-            double *s_prev = m->mix + 3 * (size_t)m->n_nodes + 1;
+            double *s_prev = upfem__mix_last_step(m);
             for (int i = 0; i <= m->n_eq; i++) s_prev[i] *= 0.5;
         }
         if (m->mat.restore) m->mat.restore(m->mat.user);
@@ -2537,16 +2543,17 @@ static upfem_status upfem__substep(upfem_model *m, double f1, double dt_sub, int
     info->iterations++;
     for (int it = 1;; it++) {
         int done = 0;
+        bool marked = par->line_search > 0 && it > 1; /* the last iterate, before its solve */
         st = upfem__evaluate(m, dt_sub, it, &done, info, err);
         for (int halved = 0; st == UPFEM_ERR_MATERIAL && halved < UPFEM__BACKTRACKS; halved++) {
             upfem__log(m, "step %d: iteration %d: %s; the correction halved", m->step_count + 1, it,
                        err ? err->message : "material failed");
             upfem__halve_correction(m, info);
             info->backtracks++;
-            if (m->mark_valid && m->mat.restore) m->mat.restore(m->mat.user);
+            if (marked && m->mat.restore) m->mat.restore(m->mat.user);
             st = upfem__evaluate(m, dt_sub, it, &done, info, err);
         }
-        if (!st && m->mark_valid) st = upfem__line_search(m, NULL, dt_sub, it, &done, info, err);
+        if (!st && marked) st = upfem__line_search(m, NULL, dt_sub, it, &done, info, err);
         if (st == UPFEM_ERR_MATERIAL && final_try && par->accept_unconverged && isfinite(best)) {
             /* a wild correction the material refused (a cell driven past what it can take):
                the try ends at its best iterate, as when it runs out of iterations */
@@ -2777,7 +2784,7 @@ static upfem_status upfem__arc_substep(upfem_model *m, int tie_id, double *arc, 
     for (int it = 1;; it++) {
         int done = 0;
         st = upfem__evaluate(m, dt_sub, it, &done, info, err);
-        if (!st && m->mark_valid) st = upfem__line_search(m, tie, dt_sub, it, &done, info, err);
+        if (!st && par->line_search > 0 && it > 1) st = upfem__line_search(m, tie, dt_sub, it, &done, info, err);
         if (st) return st;
         if (done) return UPFEM_OK;
         if (it >= par->max_iterations)

@@ -31,6 +31,15 @@ static const char *fdt_cell_file(void)
     return path[0] ? path : NULL;
 }
 
+/* The tests' cell (fdt_cell_file) loaded into *proto. */
+static int fdt_load_cell(rve_cell *proto)
+{
+    const char *path = fdt_cell_file();
+    CHECK(path != NULL);
+    CHECK(rve_cell_load_file(proto, path, NULL) == RVE_OK);
+    return 0;
+}
+
 static void fdt_scene(femdem_scene *sc, const char *cell)
 {
     femdem_scene_default(sc);
@@ -299,7 +308,9 @@ static int test_femdem_undrained_pressure(void)
     return 0;
 }
 
-static int fdt_run_steps(const femdem_scene *sc, int threads, int steps, femdem_sim *sim)
+/* The scene's first `steps` load steps (< 0: all) on that many threads; halvings (may be
+   NULL) sums the line search's. */
+static int fdt_run_steps(const femdem_scene *sc, int threads, int steps, femdem_sim *sim, int *halvings)
 {
 #ifdef _OPENMP
     omp_set_num_threads(threads);
@@ -307,9 +318,13 @@ static int fdt_run_steps(const femdem_scene *sc, int threads, int steps, femdem_
     (void)threads;
 #endif
     femdem_error err;
+    if (halvings) *halvings = 0;
     if (femdem_sim_init(sim, sc, &err)) { printf("    %s\n", err.message); return 1; }
-    for (int s = 0; s < steps; s++)
+    if (steps < 0) steps = sim->n_steps;
+    for (int s = 0; s < steps; s++) {
         if (femdem_sim_step(sim, &err)) { printf("    %s\n", err.message); return 1; }
+        if (halvings) *halvings += sim->model.last.line_searches;
+    }
     return 0;
 }
 
@@ -322,8 +337,8 @@ static int test_femdem_threads_identical(void)
     sc.condition = FEMDEM_UNDRAINED;
     sc.final_strain = 6e-4;
     femdem_sim a, b;
-    CHECK(fdt_run_steps(&sc, 1, 6, &a) == 0);
-    CHECK(fdt_run_steps(&sc, 2, 6, &b) == 0);
+    CHECK(fdt_run_steps(&sc, 1, 6, &a, NULL) == 0);
+    CHECK(fdt_run_steps(&sc, 2, 6, &b, NULL) == 0);
 #ifdef _OPENMP
     omp_set_num_threads(omp_get_num_procs());
 #endif
@@ -971,10 +986,8 @@ static int test_femdem_packing_fits_sigma3(void)
    with or without time, and no DEM step. A scene with no strain rate is refused. */
 static int test_femdem_zero_increment(void)
 {
-    const char *path = fdt_cell_file();
-    CHECK(path != NULL);
     rve_cell proto = { 0 };
-    CHECK(rve_cell_load_file(&proto, path, NULL) == RVE_OK);
+    CHECK(fdt_load_cell(&proto) == 0);
     for (int qs = 0; qs <= 1; qs++) {
     femdem_rve_options o;
     if (qs) femdem_rve_options_default(&o);
@@ -1048,10 +1061,8 @@ static int qs_answer(const rve_cell *proto, int quasi_static, double strain_per_
 
 static int test_femdem_quasi_static_answer(void)
 {
-    const char *path = fdt_cell_file();
-    CHECK(path != NULL);
     rve_cell proto = { 0 };
-    CHECK(rve_cell_load_file(&proto, path, NULL) == RVE_OK);
+    CHECK(fdt_load_cell(&proto) == 0);
     double gap[2], tol = 0;
     for (int qs = 0; qs <= 1; qs++) {
         double s10[4], s100[4], t;
@@ -1101,10 +1112,8 @@ static int marked_sequence(const rve_cell *proto, int with_b, int restore, doubl
 
 static int test_femdem_mark_restore(void)
 {
-    const char *path = fdt_cell_file();
-    CHECK(path != NULL);
     rve_cell proto = { 0 };
-    CHECK(rve_cell_load_file(&proto, path, NULL) == RVE_OK);
+    CHECK(fdt_load_cell(&proto) == 0);
     double plain[4], restored[4], kept[4];
     int broken, broken2, none;
     CHECK(marked_sequence(&proto, 0, 0, plain, &none) == 0);
@@ -1153,10 +1162,8 @@ static int loose_run(const rve_cell *proto, double settle_loose, const double re
 
 static int test_femdem_loose_settling(void)
 {
-    const char *path = fdt_cell_file();
-    CHECK(path != NULL);
     rve_cell proto = { 0 };
-    CHECK(rve_cell_load_file(&proto, path, NULL) == RVE_OK);
+    CHECK(fdt_load_cell(&proto) == 0);
     const double big_then_small[2] = { 0.5, 1e-3 };
     double s_ref[4], s[4], tol;
     long long steps_ref[2], steps[2];
@@ -1322,23 +1329,6 @@ static int test_femdem_post_peak_converges(void)
 /* The line search (scene.line_search) on that scene, 2x2 elements, past its peak: the
    halved corrections go back to the marked iterate's cells, every step converges, and the
    bytes do not depend on the thread count (mark and restore work point by point). */
-static int fdt_line_search_run(const femdem_scene *sc, int threads, femdem_sim *sim, int *halvings)
-{
-#ifdef _OPENMP
-    omp_set_num_threads(threads);
-#else
-    (void)threads;
-#endif
-    femdem_error err;
-    *halvings = 0;
-    if (femdem_sim_init(sim, sc, &err)) { printf("    %s\n", err.message); return 1; }
-    while (sim->step < sim->n_steps) {
-        if (femdem_sim_step(sim, &err)) { printf("    %s\n", err.message); return 1; }
-        *halvings += sim->model.last.line_searches;
-    }
-    return 0;
-}
-
 static int test_femdem_line_search(void)
 {
     femdem_scene sc;
@@ -1348,8 +1338,8 @@ static int test_femdem_line_search(void)
     sc.final_strain = 0.004;
     femdem_sim a, b;
     int ha, hb;
-    CHECK(fdt_line_search_run(&sc, 1, &a, &ha) == 0);
-    CHECK(fdt_line_search_run(&sc, 2, &b, &hb) == 0);
+    CHECK(fdt_run_steps(&sc, 1, -1, &a, &ha) == 0);
+    CHECK(fdt_run_steps(&sc, 2, -1, &b, &hb) == 0);
 #ifdef _OPENMP
     omp_set_num_threads(omp_get_num_procs());
 #endif
