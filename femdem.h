@@ -437,6 +437,14 @@ typedef struct femdem_scene {
     double path_arc;          /* the path's first sub-step, as a fraction of what the rest
                                  of the step would strain the failing points; default 0.25 */
     int path_max_substeps;    /* sub-steps before the path is given up; default 200 */
+    int path_easy;            /* the next sub-step's arc grows by path_grow after a sub-step
+                                 of at most path_easy iterations and shrinks by path_shrink
+                                 after one of more than path_hard (up_fem.h); defaults 5, 2,
+                                 12, 0.5 (3, 1.5, 6, 0.6 before: the README's "the path's
+                                 arc" measures both) */
+    double path_grow;
+    int path_hard;
+    double path_shrink;
     double path_jump;         /* a path sub-step whose platen moves more than this many
                                  times what the committed tangent gives for its arc is cut as
                                  a jump to another branch (up_fem.h; a step that can go on
@@ -512,7 +520,8 @@ typedef struct femdem_record {
     int path_unguarded;       /* 1: the path gave up at a jump, landing failed, and it went on
                                  with its jumps kept */
     double path_jump_max;     /* the largest committed sub-step's platen move over what the
-                                 committed tangent gives for its arc (0 without the path) */
+                                 committed tangent gives for its arc, of those that moved it
+                                 more than a tenth of the step's (0 without the path) */
 } femdem_record;
 
 /* A running scene. It points into itself: initialise it in place, never copy it. */
@@ -1922,6 +1931,10 @@ FEMDEM_API void femdem_scene_default(femdem_scene *sc)
     sc->path_after = 8;
     sc->path_arc = 0.25;
     sc->path_max_substeps = 200;
+    sc->path_easy = 5;
+    sc->path_grow = 2;
+    sc->path_hard = 12;
+    sc->path_shrink = 0.5;
     sc->path_stall = 0;
     sc->path_jump = 0;
     sc->line_search = 0;
@@ -1980,6 +1993,11 @@ FEMDEM_API femdem_status femdem_scene_check(const femdem_scene *sc, femdem_error
     FEMDEM__REQ(sc->path_arc > 0 && sc->path_arc <= 1, "path_arc = %g: must be in (0, 1]", sc->path_arc);
     FEMDEM__REQ(sc->path_max_substeps >= 1 && sc->path_max_substeps <= 100000,
                 "path_max_substeps = %d: must be in [1, 100000]", sc->path_max_substeps);
+    FEMDEM__REQ(sc->path_easy >= 0 && sc->path_hard >= sc->path_easy && sc->path_hard <= 10000,
+                "path_easy = %d, path_hard = %d: need 0 <= path_easy <= path_hard <= 10000", sc->path_easy, sc->path_hard);
+    FEMDEM__REQ(isfinite(sc->path_grow) && sc->path_grow >= 1 && sc->path_grow <= 100,
+                "path_grow = %g: must be in [1, 100]", sc->path_grow);
+    FEMDEM__REQ(sc->path_shrink > 0 && sc->path_shrink <= 1, "path_shrink = %g: must be in (0, 1]", sc->path_shrink);
     FEMDEM__REQ(sc->path_stall >= 0 && sc->path_stall <= 10000, "path_stall = %d: must be in [0, 10000] (0 = never)",
                 sc->path_stall);
     FEMDEM__REQ(sc->path_jump == 0 || (isfinite(sc->path_jump) && sc->path_jump >= 1),
@@ -2276,6 +2294,10 @@ static femdem_status femdem__sim_model(femdem_sim *sim, femdem_error *err)
     par.path_after = sc->path_after;
     par.path_arc = sc->path_arc;
     par.path_max_substeps = sc->path_max_substeps;
+    par.path_easy = sc->path_easy;
+    par.path_grow = sc->path_grow;
+    par.path_hard = sc->path_hard;
+    par.path_shrink = sc->path_shrink;
     par.path_stall = sc->path_stall;
     par.path_jump = sc->path_jump;
     par.line_search = sc->line_search;
@@ -2589,6 +2611,10 @@ static uint64_t femdem__scene_key(const femdem_scene *sc)
     /* knobs added since, in the key only when set: images written before them resume */
     if (sc->path_jump != 0) h = femdem__fnv(h, &sc->path_jump, sizeof sc->path_jump);
     if (sc->line_search != 0) h = femdem__fnv(h, &sc->line_search, sizeof sc->line_search);
+    /* the path's arc rule, in the key unless it is the one images had before it was a knob */
+    double arc_rule[] = { (double)sc->path_easy, sc->path_grow, (double)sc->path_hard, sc->path_shrink };
+    if (!(arc_rule[0] == 3 && arc_rule[1] == 1.5 && arc_rule[2] == 6 && arc_rule[3] == 0.6))
+        h = femdem__fnv(h, arc_rule, sizeof arc_rule);
     return h;
 }
 

@@ -81,8 +81,9 @@
      root where the path turns back by more than 90 degrees, and Newton then cycles
      between loading and unloading of the softening part). The first arc is
      params.path_arc times the control strain the committed tangent gives for the rest
-     of the step; it grows by 1.5 after a sub-step of at most 3 iterations, shrinks by
-     0.6 after one of more than 6, and halves on a failure (max_iterations per sub-step,
+     of the step; it grows by params.path_grow (2) after a sub-step of at most
+     params.path_easy (5) iterations, shrinks by params.path_shrink (0.5) after one of more
+     than params.path_hard (12), and halves on a failure (max_iterations per sub-step,
      or params.path_stall iterations in which the force residual did not halve; up to
      max_cuts + 3 failures in a row); a sub-step that would carry the tie past the target
      is shortened to it. Once the tie has come back and the
@@ -97,8 +98,8 @@
      params.path_jump = K > 0, a converged sub-step whose tie moved more than K times what
      the committed tangent gives for its arc (and more than a tenth of the step's own
      increment) is a jump to another branch, not a piece of the path, and is cut like a
-     failure (step_info.path_jumps; path_jump_max is the largest committed sub-step's ratio,
-     also with the guard off); a path that cannot go on without a jump gives up as above
+     failure (step_info.path_jumps; path_jump_max is the largest ratio of the committed
+     sub-steps that moved the tie that far, also with the guard off); a path that cannot go on without a jump gives up as above
      and the step lands under displacement control. If that fails too, the jump was the
      only way on (a break in the path, not a branch beside it): the path goes on once more
      from where it stopped, its jumps kept (step_info.path_unguarded). A landing that fails
@@ -300,6 +301,15 @@ typedef struct upfem_params {
     double path_arc;        /* first sub-step's control strain, fraction of the rest of the
                                step's, (0, 1]; default 0.25 */
     int path_max_substeps;  /* path sub-steps per step, >= 1; default 200 */
+    int path_easy;          /* the next path sub-step's arc grows by path_grow after one of at
+                               most this many iterations; default 5 */
+    double path_grow;       /* >= 1; default 2 */
+    int path_hard;          /* ... and shrinks by path_shrink after one of more than this
+                               many, >= path_easy; default 12. After the peak of a bonded
+                               granular body the path is a saw-tooth of small snap-backs: an
+                               arc that spans several of them costs more iterations, but far
+                               fewer sub-steps (README, "the path's arc") */
+    double path_shrink;     /* in (0, 1]; default 0.5 */
     double path_jump;       /* a path sub-step whose tie moves more than this many times
                                what the committed tangent gives for its arc is cut as a jump
                                off the path (PATH FOLLOWING); 0 = never (default), else >= 1 */
@@ -338,7 +348,9 @@ typedef struct upfem_step_info {
     int path_unguarded;     /* 1: the path gave up at a jump, displacement control failed
                                from there, and the path went on with its jumps kept */
     double path_jump_max;   /* the largest tie move of a committed path sub-step over what
-                               the committed tangent gives for its arc (0 without the path) */
+                               the committed tangent gives for its arc, of the sub-steps that
+                               moved it more than a tenth of the step's increment (those the
+                               guard judges; 0 without the path) */
     int backtracks;         /* refused trials asked again with the correction halved */
     int line_searches;      /* corrections halved because the force residual grew
                                (params.line_search) */
@@ -966,6 +978,10 @@ UPFEM_API void upfem_params_default(upfem_params *par)
     par->path_tie = 0;
     par->path_arc = 0.25;
     par->path_max_substeps = 200;
+    par->path_easy = 5;
+    par->path_grow = 2;
+    par->path_hard = 12;
+    par->path_shrink = 0.5;
 }
 
 UPFEM_API upfem_status upfem_params_check(const upfem_params *par, upfem_error *err)
@@ -1008,6 +1024,12 @@ UPFEM_API upfem_status upfem_params_check(const upfem_params *par, upfem_error *
     UPFEM__REQ(par->path_arc > 0 && par->path_arc <= 1, "path_arc", par->path_arc, "must be in (0, 1]");
     UPFEM__REQ(par->path_max_substeps >= 1 && par->path_max_substeps <= 100000, "path_max_substeps",
                 par->path_max_substeps, "must be in [1, 100000]");
+    UPFEM__REQ(par->path_easy >= 0 && par->path_easy <= 10000, "path_easy", par->path_easy, "must be in [0, 10000]");
+    UPFEM__REQ(par->path_hard >= par->path_easy && par->path_hard <= 10000, "path_hard", par->path_hard,
+                "must be in [path_easy, 10000]");
+    UPFEM__REQ(isfinite(par->path_grow) && par->path_grow >= 1 && par->path_grow <= 100, "path_grow", par->path_grow,
+                "must be in [1, 100]");
+    UPFEM__REQ(par->path_shrink > 0 && par->path_shrink <= 1, "path_shrink", par->path_shrink, "must be in (0, 1]");
     UPFEM__REQ(par->path_stall >= 0 && par->path_stall <= 10000, "path_stall", par->path_stall,
                 "must be in [0, 10000] (0 = never)");
     UPFEM__REQ(par->path_jump == 0 || (isfinite(par->path_jump) && par->path_jump >= 1), "path_jump", par->path_jump,
@@ -2825,7 +2847,7 @@ static void upfem__path_travel(upfem_step_info *info, int *heading, double delta
    model at the last committed sub-step and the tie prescribed again; *gave_up_on_jump says
    whether the last sub-step tried was cut as a jump. */
 static upfem_status upfem__path_run(upfem_model *m, double dt, double jump_limit, double *dt_used,
-                                    upfem_step_info *info, bool *gave_up_on_jump, upfem_error *err)
+                                    upfem_step_info *info, int *heading, bool *gave_up_on_jump, upfem_error *err)
 {
     const upfem_params *par = &m->par;
     upfem_tie *tie = &m->ties[par->path_tie];
@@ -2844,7 +2866,7 @@ static upfem_status upfem__path_run(upfem_model *m, double dt, double jump_limit
     if (st) return st;
     double arc = -par->path_arc, furthest = d, advance = 0, span = fabs(target - d), t_left = dt;
     *dt_used = 0;
-    int fails = 0, n = 0, landed_from = -1, heading = 0;
+    int fails = 0, n = 0, landed_from = -1;
     upfem_error sub;
     *gave_up_on_jump = false;
     while (n < par->path_max_substeps) {
@@ -2860,7 +2882,7 @@ static upfem_status upfem__path_run(upfem_model *m, double dt, double jump_limit
             st = upfem__substep(m, 1.0, t_left, 0, upfem__path_try_iterations(par), 0, info, &sub);
             if (!st) st = upfem__commit(m, 1.0, &sub);
             if (!st) {
-                upfem__path_travel(info, &heading, upfem__dof_value(m->u, tie->members[0]) - d);
+                upfem__path_travel(info, heading, upfem__dof_value(m->u, tie->members[0]) - d);
                 m->time += t_left;
                 *dt_used += t_left;
                 info->substeps++;
@@ -2914,13 +2936,13 @@ static upfem_status upfem__path_run(upfem_model *m, double dt, double jump_limit
         }
         if (!st) st = upfem__commit(m, 1.0, &sub);
         if (st == UPFEM_OK) {
-            if (jump > info->path_jump_max) info->path_jump_max = jump;
+            if (jump > info->path_jump_max && moved > 0.1 * span) info->path_jump_max = jump;
             tie->force_committed = tie->force;
             m->time += dt_sub;
             t_left -= dt_sub;
             *dt_used += dt_sub;
             double d_new = upfem__dof_value(m->u, tie->members[0]);
-            upfem__path_travel(info, &heading, d_new - d);
+            upfem__path_travel(info, heading, d_new - d);
             advance = dir * (d_new - d);
             d = d_new;
             if (dir * (d - furthest) > 0) furthest = d;
@@ -2932,7 +2954,7 @@ static upfem_status upfem__path_run(upfem_model *m, double dt, double jump_limit
             its = info->iterations - its;
             upfem__log(m, "step %d: path sub-step %d: tie at %.6g (target %.6g), force %.6g, control strain %.3g, %d iterations",
                        m->step_count + 1, n, d, target, tie->force, used, its);
-            arc = its <= 3 ? 1.5 * used : its > 6 ? 0.6 * used : used;
+            arc = its <= par->path_easy ? par->path_grow * used : its > par->path_hard ? par->path_shrink * used : used;
             continue;
         }
         if (st != UPFEM_ERR_NOT_CONVERGED && st != UPFEM_ERR_MATERIAL) return upfem__fail(err, st, "%s", sub.message);
@@ -2956,10 +2978,10 @@ static upfem_status upfem__path_run(upfem_model *m, double dt, double jump_limit
    12-element top), and a converged sub-step as many times further from equilibrium than
    its landing may be. */
 static upfem_status upfem__path(upfem_model *m, double dt, double jump_limit, double *dt_used, upfem_step_info *info,
-                                bool *gave_up_on_jump, upfem_error *err)
+                                int *heading, bool *gave_up_on_jump, upfem_error *err)
 {
     m->ref_skip = m->ties[m->par.path_tie].members[0];
-    upfem_status st = upfem__path_run(m, dt, jump_limit, dt_used, info, gave_up_on_jump, err);
+    upfem_status st = upfem__path_run(m, dt, jump_limit, dt_used, info, heading, gave_up_on_jump, err);
     m->ref_skip = -1;
     return st;
 }
@@ -2987,6 +3009,7 @@ UPFEM_API upfem_status upfem_model_step(upfem_model *m, double dt, upfem_error *
     double f0 = 0, width = 1;
     double path_f = 2, path_t_left = 0; /* after a path that gave up: where, and the time left */
     bool path_jumped = false;           /* ... and whether it gave up at a jump it was denied */
+    int path_heading = 0;               /* the path's tie's last heading (upfem__path_travel) */
     st = UPFEM_OK;
     upfem_error sub_err;
     while (f0 < 1) {
@@ -3003,6 +3026,11 @@ UPFEM_API upfem_status upfem_model_step(upfem_model *m, double dt, upfem_error *
         st = upfem__substep(m, frac, dt_sub, !path && info.cuts >= m->par.max_cuts, limit, path, &info, &sub_err);
         if (st == UPFEM_OK) st = upfem__commit(m, f1, &sub_err);
         if (st == UPFEM_OK) {
+            /* after a path that gave up, the tie's way on to the target is its landing */
+            if (f0 >= path_f) {
+                const int dof = m->ties[m->par.path_tie].members[0];
+                upfem__path_travel(&info, &path_heading, upfem__dof_value(m->u, dof) - upfem__dof_value(m->u_start, dof));
+            }
             m->time += dt_sub;
             info.substeps++;
             f0 = f1;
@@ -3015,7 +3043,7 @@ UPFEM_API upfem_status upfem_model_step(upfem_model *m, double dt, upfem_error *
             path = false;
             upfem__log(m, "step %d: following the path (%s)", m->step_count + 1, sub_err.message);
             double used = 0;
-            st = upfem__path(m, dt * (1 - f0), m->par.path_jump, &used, &info, &path_jumped, &sub_err);
+            st = upfem__path(m, dt * (1 - f0), m->par.path_jump, &used, &info, &path_heading, &path_jumped, &sub_err);
             if (st == UPFEM_OK) {
                 f0 = 1;
                 break;
@@ -3037,7 +3065,8 @@ UPFEM_API upfem_status upfem_model_step(upfem_model *m, double dt, upfem_error *
                 upfem__log(m, "step %d: the path again, its jumps kept (%s)", m->step_count + 1, sub_err.message);
                 double used = 0;
                 bool unused;
-                st = upfem__path(m, path_t_left * (1 - f0) / (1 - path_f), 0.0, &used, &info, &unused, &sub_err);
+                st = upfem__path(m, path_t_left * (1 - f0) / (1 - path_f), 0.0, &used, &info, &path_heading, &unused,
+                                 &sub_err);
                 if (st == UPFEM_OK) f0 = 1;
             }
             break;

@@ -416,6 +416,9 @@ static int test_femdem_resume_snapshots(void)
          "the uninterrupted run's bytes");
     femdem_sim_free(&a);
     femdem_sim_free(&b);
+    char cmd[300];
+    snprintf(cmd, sizeof cmd, "rm -rf '%s' '%s'", dir_a, dir_b);
+    CHECK(system(cmd) == 0);
     return 0;
 }
 
@@ -696,6 +699,14 @@ static int test_femdem_bad_input(void)
     femdem_scene_default(&sc);
     sc.path_jump = 0.5;
     CHECK(femdem_scene_check(&sc, &err) == FEMDEM_ERR_BAD_ARG && strstr(err.message, "path_jump"));
+    NOTE("%s", err.message);
+    femdem_scene_default(&sc);
+    sc.path_hard = 2;
+    CHECK(femdem_scene_check(&sc, &err) == FEMDEM_ERR_BAD_ARG && strstr(err.message, "path_hard"));
+    NOTE("%s", err.message);
+    femdem_scene_default(&sc);
+    sc.path_shrink = 1.5;
+    CHECK(femdem_scene_check(&sc, &err) == FEMDEM_ERR_BAD_ARG && strstr(err.message, "path_shrink"));
     NOTE("%s", err.message);
     femdem_scene_default(&sc);
     sc.line_search = 31;
@@ -1368,6 +1379,7 @@ static int test_femdem_line_search(void)
 typedef struct fdt_path_counts {
     int steps, converged, jumps, unguarded;
     double jump_max;
+    double jump_max_guarded; /* over the steps whose path kept its guard throughout */
     int records_off; /* steps whose record (steps.csv's row) disagrees with the step's info */
 } fdt_path_counts;
 
@@ -1380,6 +1392,7 @@ static femdem_status fdt_run_path(const femdem_scene *sc, fdt_path_counts *c, fe
     while (sim.step < sim.n_steps && !(st = femdem_sim_step(&sim, err))) {
         const upfem_step_info *in = &sim.model.last;
         c->jump_max = fmax(c->jump_max, in->path_jump_max);
+        if (!in->path_unguarded) c->jump_max_guarded = fmax(c->jump_max_guarded, in->path_jump_max);
         c->jumps += in->path_jumps;
         c->unguarded += in->path_unguarded;
         c->converged += in->converged;
@@ -1394,7 +1407,8 @@ static femdem_status fdt_run_path(const femdem_scene *sc, fdt_path_counts *c, fe
 
 /* path_jump: the 2x4 post-peak scene without the guard has a path sub-step whose platen
    moved many times its tangent's share (a jump to another branch); with the guard set below
-   that, such sub-steps are cut (path_jumps > 0) and no committed one moves more. */
+   that, such sub-steps are cut (path_jumps > 0) and no committed one moves more, but in a
+   step whose path had to go on with its jumps kept (path_unguarded). */
 static int test_femdem_path_jump(void)
 {
     double k = 0;
@@ -1411,11 +1425,13 @@ static int test_femdem_path_jump(void)
     }
     NOTE("without the guard: the largest committed path sub-step moved the platen %.3g times its tangent's share, "
          "%d of %d steps converged; path_jump %.3g: %d sub-steps cut as jumps, the largest committed %.3g, "
-         "%d of %d converged", c[0].jump_max, c[0].converged, c[0].steps, k, c[1].jumps, c[1].jump_max,
-         c[1].converged, c[1].steps);
+         "%d of %d converged; %d steps went on unguarded, the largest committed in the others %.3g", c[0].jump_max,
+         c[0].converged, c[0].steps, k, c[1].jumps, c[1].jump_max, c[1].converged, c[1].steps, c[1].unguarded,
+         c[1].jump_max_guarded);
     CHECK(c[0].jumps == 0);
     CHECK(c[0].jump_max > 2); /* the scene has a jump to cut */
-    CHECK(c[1].jumps >= 1 && c[1].jump_max <= k);
+    CHECK(c[1].jumps >= 1 && c[1].jump_max_guarded <= k);
+    CHECK(c[1].unguarded > 0 || c[1].jump_max <= k);
     CHECK(c[0].records_off == 0 && c[1].records_off == 0); /* steps.csv says what the steps did */
     return 0;
 }
@@ -1424,7 +1440,7 @@ static int test_femdem_path_jump(void)
    the jump was the only way on (a break in the path), and the path goes on once more with
    its jumps kept (path_unguarded). On the 2x4 post-peak scene with no more Newton
    iterations after the give-up than the path's tries (8) and no residual accepted above the
-   tolerance, the landing fails in step 17; every step must still converge. */
+   tolerance, a landing fails in at least one step; every step must still converge. */
 static int test_femdem_path_break(void)
 {
     femdem_scene sc;

@@ -632,6 +632,9 @@ typedef struct softening_case {
     int secant, path_stall;
     double jitter_above;
     double jump_at, jump_ds; /* softening.jump_at, jump_ds (0: none) */
+    const upfem_params *arc_rule; /* NULL: the defaults' path arc rule, else its path_easy .. path_shrink */
+    upfem_log_fn log;        /* the model's log (NULL: none) */
+    void *log_user;
 } softening_case;
 
 /* The softening column of 5 rows, loaded by its top tie in steps of 1e-4 m to 1.5e-3 m.
@@ -655,6 +658,14 @@ static int softening_run(const softening_case *sc, int *failed_at, double d_out[
     par.path_after = sc->path_after;
     par.path_stall = sc->path_stall;
     par.relaxation = sc->relax;
+    if (sc->arc_rule) {
+        par.path_easy = sc->arc_rule->path_easy;
+        par.path_grow = sc->arc_rule->path_grow;
+        par.path_hard = sc->arc_rule->path_hard;
+        par.path_shrink = sc->arc_rule->path_shrink;
+    }
+    par.log = sc->log;
+    par.log_user = sc->log_user;
     upfem_material mat = { .trial = softening_trial, .commit = softening_commit, .user = &sm };
     upfem_model m = { 0 };
     int tie;
@@ -689,7 +700,7 @@ static int path_snap_back(const softening_case *sc, int *iterations, int *cuts)
     upfem_step_info info[16];
     int failed, secant = sc->secant;
     if (!secant && !(sc->jitter_above > 0)) {
-        softening_case fixed = { 0, UPFEM_RELAX_NONE, 0, 0, 0, 0, 0 };
+        softening_case fixed = { .path_after = 0, .relax = UPFEM_RELAX_NONE };
         CHECK(softening_run(&fixed, &failed, d, s, k, info) == 0);
         CHECK(failed == 10);
     }
@@ -744,9 +755,89 @@ static int path_snap_back(const softening_case *sc, int *iterations, int *cuts)
 
 static int test_upfem_path_snap_back(void)
 {
-    softening_case sc = { 6, UPFEM_RELAX_NONE, 0, 0, 0, 0, 0 };
+    softening_case sc = { .path_after = 6, .relax = UPFEM_RELAX_NONE };
     int its;
     return path_snap_back(&sc, &its, NULL);
+}
+
+/* The path's committed sub-steps as the model's log gives them: the control strain of each
+   (printed to 3 digits) and its iterations, and whether a cut came between it and the last. */
+typedef struct arc_log {
+    int n, step[400], its[400], after_cut[400];
+    double arc[400];
+    int cut_pending;
+} arc_log;
+
+static void arc_log_line(void *user, const char *message)
+{
+    arc_log *a = (arc_log *)user;
+    int step, sub, its;
+    double arc;
+    const char *c = strstr(message, "control strain ");
+    if (strstr(message, " cut to arc ")) a->cut_pending = 1;
+    if (a->n < 400 && c && sscanf(message, "step %d: path sub-step %d:", &step, &sub) == 2 &&
+        sscanf(c, "control strain %lf, %d iterations", &arc, &its) == 2) {
+        a->step[a->n] = step;
+        a->arc[a->n] = arc;
+        a->its[a->n] = its;
+        a->after_cut[a->n] = a->cut_pending;
+        a->cut_pending = 0;
+        a->n++;
+    }
+}
+
+/* The path's arc rule (params.path_easy, path_grow, path_hard, path_shrink): after a
+   committed sub-step of k iterations the next one's arc is grow x (k <= easy), shrink x
+   (k > hard) or the same, unless a cut came between or it was shortened to the target
+   (then smaller). Checked on the snap-back column's log, plain and with the softening row
+   handing over its secant (more iterations a sub-step), for the defaults and the rule
+   before it was a knob (1.5 / 0.6 at 3 / 6), and plain for two rules that send this
+   column's sub-steps through every branch; every run must stay on the closed form. */
+static int test_upfem_path_arc_rule(void)
+{
+    /* easy, grow, hard, shrink: the defaults, the rule before, and two that take the
+       column's sub-steps of 1 to 4 iterations through every branch */
+    const double rule[4][4] = { { 5, 2, 12, 0.5 }, { 3, 1.5, 6, 0.6 }, { 1, 3, 1, 0.25 }, { 1, 3, 3, 0.25 } };
+    /* rule, secant; the last run's path gives up once and the step lands by displacement
+       control from there, whose travel counts as the path's landing (path_snap_back checks
+       travel >= the step + twice the retreat) */
+    const int runs[7][2] = { { 0, 0 }, { 1, 0 }, { 2, 0 }, { 3, 0 }, { 0, 1 }, { 1, 1 }, { 3, 1 } };
+    int substeps[7], kinds[3] = { 0, 0, 0 };
+    for (int run = 0; run < 7; run++) {
+        const double *q = rule[runs[run][0]];
+        upfem_params par;
+        upfem_params_default(&par);
+        par.path_easy = (int)q[0];
+        par.path_grow = q[1];
+        par.path_hard = (int)q[2];
+        par.path_shrink = q[3];
+        arc_log a;
+        memset(&a, 0, sizeof a);
+        softening_case sc = { .path_after = 6, .relax = UPFEM_RELAX_NONE, .secant = runs[run][1], .arc_rule = &par,
+                              .log = arc_log_line, .log_user = &a };
+        int its, by_rule[3] = { 0, 0, 0 }, smaller = 0;
+        CHECK(path_snap_back(&sc, &its, NULL) == 0);
+        for (int k = 1; k < a.n; k++) {
+            if (a.step[k] != a.step[k - 1] || a.after_cut[k]) continue;
+            int kind = a.its[k - 1] <= par.path_easy ? 0 : a.its[k - 1] > par.path_hard ? 2 : 1;
+            double factor = kind == 0 ? par.path_grow : kind == 2 ? par.path_shrink : 1.0;
+            double ratio = a.arc[k] / (factor * a.arc[k - 1]);
+            CHECK(ratio <= 1.011); /* 3 printed digits on both arcs */
+            if (ratio >= 0.989) by_rule[kind]++;
+            else smaller++;
+        }
+        substeps[run] = a.n;
+        if (runs[run][0] >= 2)
+            for (int k = 0; k < 3; k++) kinds[k] += by_rule[k];
+        NOTE("%s, rule %g / %g / %g / %g: %d sub-steps, %d iterations; next arcs by the rule: %d grown, %d kept, %d "
+             "shrunk; %d shortened",
+             runs[run][1] ? "secant" : "plain", q[0], q[1], q[2], q[3], a.n, its, by_rule[0], by_rule[1], by_rule[2],
+             smaller);
+        CHECK(by_rule[0] >= 1);
+    }
+    CHECK(kinds[0] >= 2 && kinds[1] >= 1 && kinds[2] >= 1);
+    CHECK(substeps[0] != substeps[1] && substeps[4] != substeps[5]);
+    return 0;
 }
 
 /* The same snap-back with Anderson-mixed corrections: a mixed correction is an affine
@@ -755,10 +846,11 @@ static int test_upfem_path_snap_back(void)
 static int test_upfem_path_snap_back_anderson(void)
 {
     int its_plain, its_mixed;
-    softening_case exact = { 6, UPFEM_RELAX_ANDERSON, 0, 0, 0, 0, 0 };
+    softening_case exact = { .path_after = 6, .relax = UPFEM_RELAX_ANDERSON };
     CHECK(path_snap_back(&exact, &its_mixed, NULL) == 0);
     /* the softening row handing over its secant, blind to the softening */
-    softening_case plain = { 6, UPFEM_RELAX_NONE, 1, 0, 0, 0, 0 }, mixed = { 6, UPFEM_RELAX_ANDERSON, 1, 0, 0, 0, 0 };
+    softening_case plain = { .path_after = 6, .relax = UPFEM_RELAX_NONE, .secant = 1 },
+                   mixed = { .path_after = 6, .relax = UPFEM_RELAX_ANDERSON, .secant = 1 };
     CHECK(path_snap_back(&plain, &its_plain, NULL) == 0);
     CHECK(path_snap_back(&mixed, &its_mixed, NULL) == 0);
     NOTE("secant tangent in the softening row: %d iterations with plain corrections, %d with Anderson", its_plain,
@@ -775,7 +867,8 @@ static int test_upfem_path_snap_back_anderson(void)
 static int test_upfem_path_stall(void)
 {
     int its_limit, its_stall, cuts_limit, cuts_stall;
-    softening_case at_limit = { 6, UPFEM_RELAX_NONE, 0, 0, 1.5e-4, 0, 0 }, stall = { 6, UPFEM_RELAX_NONE, 0, 4, 1.5e-4, 0, 0 };
+    softening_case at_limit = { .path_after = 6, .relax = UPFEM_RELAX_NONE, .jitter_above = 1.5e-4 },
+                   stall = { .path_after = 6, .relax = UPFEM_RELAX_NONE, .path_stall = 4, .jitter_above = 1.5e-4 };
     CHECK(path_snap_back(&at_limit, &its_limit, &cuts_limit) == 0);
     CHECK(path_snap_back(&stall, &its_stall, &cuts_stall) == 0);
     NOTE("jittering weak row: %d iterations and %d cuts cut at max_iterations, %d and %d with path_stall 4", its_limit,
@@ -794,7 +887,8 @@ static int test_upfem_path_stall(void)
    the kappa it broke at, d = s (0.8 / E + 0.2 kappa / s(kappa)). */
 static int test_upfem_path_past_target(void)
 {
-    const softening_case sc = { 6, UPFEM_RELAX_NONE, 0, 0, 1.5e-4, 4.2e-3, 2.5e5 };
+    const softening_case sc = { .path_after = 6, .relax = UPFEM_RELAX_NONE, .jitter_above = 1.5e-4, .jump_at = 4.2e-3,
+                                .jump_ds = 2.5e5 };
     int failed;
     double d[16], s[16], k[16];
     upfem_step_info info[16];
@@ -1221,6 +1315,18 @@ static int test_upfem_bad_input(void)
         upfem_params_default(&par);
         par.path_jump = k ? NAN : 0.5;
         CHECK(upfem_params_check(&par, &err) == UPFEM_ERR_BAD_ARG && strstr(err.message, "path_jump"));
+        NOTE("%s", err.message);
+    }
+    /* the path's arc rule: a hard sub-step must not count as easy, growth >= 1, shrink in (0, 1] */
+    for (int k = 0; k < 5; k++) {
+        upfem_params_default(&par);
+        const char *name = k == 0 ? "path_hard" : k < 3 ? "path_grow" : "path_shrink";
+        if (k == 0) par.path_hard = par.path_easy - 1;
+        if (k == 1) par.path_grow = 0.5;
+        if (k == 2) par.path_grow = NAN;
+        if (k == 3) par.path_shrink = 0;
+        if (k == 4) par.path_shrink = NAN;
+        CHECK(upfem_params_check(&par, &err) == UPFEM_ERR_BAD_ARG && strstr(err.message, name));
         NOTE("%s", err.message);
     }
     /* a pressure condition in a dry model, and a non-corner pressure */
@@ -2052,6 +2158,7 @@ static const test_case upfem_tests[] = {
     { "upfem_path_snap_back", test_upfem_path_snap_back },
     { "upfem_path_snap_back_anderson", test_upfem_path_snap_back_anderson },
     { "upfem_path_stall", test_upfem_path_stall },
+    { "upfem_path_arc_rule", test_upfem_path_arc_rule },
     { "upfem_path_past_target", test_upfem_path_past_target },
     { "upfem_path_residual_scale", test_upfem_path_residual_scale },
     { "upfem_anderson", test_upfem_anderson },
