@@ -99,13 +99,14 @@
      the committed tangent gives for its arc (and more than a tenth of the step's own
      increment) is a jump to another branch, not a piece of the path, and is cut like a
      failure (step_info.path_jumps; path_jump_max is the largest ratio of the committed
-     sub-steps that moved the tie that far, also with the guard off); a path that cannot go on without a jump gives up as above
-     and the step lands under displacement control. If that fails too, the jump was the
-     only way on (a break in the path, not a branch beside it): the path goes on once more
-     from where it stopped, its jumps kept (step_info.path_unguarded). A landing that fails
-     while the tie is past the target (a sub-step jumped over it) ends the path at once:
-     going on would take the tie further off, so the step lands from there under
-     displacement control with its full iterations and cuts. step_info reports
+     sub-steps that moved the tie that far, also with the guard off); a path that cannot
+     go on without a jump gives up as above and the step lands under displacement control.
+     If that fails too, the jump was the only way on (a break in the path, not a branch
+     beside it): the path goes on once more from where it stopped, its jumps kept
+     (step_info.path_unguarded). A landing that fails while the tie is past the target (a
+     sub-step jumped over it) ends the path at once: going on would take the tie further
+     off, so the step lands from there under displacement control with its full iterations
+     and cuts. step_info reports
      path_substeps, path_retreat (the furthest the tie went back), path_travel (how far
      the tie moved along the path, back and forth, landing included) and path_turns (how
      often it turned): a step whose path travels many of its own increments is a
@@ -342,7 +343,8 @@ typedef struct upfem_step_info {
     int path_substeps;      /* path sub-steps committed (PATH FOLLOWING) */
     double path_retreat;    /* furthest the path tie went back behind its furthest value (m) */
     double path_travel;     /* the tie's travel along the path, back and forth, its landing
-                               included (m; 0 without the path) */
+                               included (after a path that gave up, the displacement-
+                               controlled way on to the target; m; 0 without the path) */
     int path_turns;         /* times the tie turned on the path (0 without the path) */
     int path_jumps;         /* path sub-steps cut as jumps (params.path_jump) */
     int path_unguarded;     /* 1: the path gave up at a jump, displacement control failed
