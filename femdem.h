@@ -450,6 +450,9 @@ typedef struct femdem_scene {
                                  a jump to another branch (up_fem.h; a step that can go on
                                  neither without the jump nor by displacement control keeps
                                  it); 0 = never (default) */
+    int path_hopeless;        /* a path sub-step whose force residual has not come within 10
+                                 times tol_force in this many iterations is cut (up_fem.h);
+                                 0 = only at max_iterations (default) */
     int path_stall;           /* a path sub-step whose force residual has not halved within
                                  this many iterations is cut (up_fem.h); 0 = only at
                                  max_iterations. Default 0: on the cells' snap a sub-step
@@ -1936,6 +1939,7 @@ FEMDEM_API void femdem_scene_default(femdem_scene *sc)
     sc->path_hard = 12;
     sc->path_shrink = 0.5;
     sc->path_stall = 0;
+    sc->path_hopeless = 0;
     sc->path_jump = 0;
     sc->line_search = 0;
     sc->checkpoint_every = 10;
@@ -1998,6 +2002,8 @@ FEMDEM_API femdem_status femdem_scene_check(const femdem_scene *sc, femdem_error
     FEMDEM__REQ(isfinite(sc->path_grow) && sc->path_grow >= 1 && sc->path_grow <= 100,
                 "path_grow = %g: must be in [1, 100]", sc->path_grow);
     FEMDEM__REQ(sc->path_shrink > 0 && sc->path_shrink <= 1, "path_shrink = %g: must be in (0, 1]", sc->path_shrink);
+    FEMDEM__REQ(sc->path_hopeless >= 0 && sc->path_hopeless <= 10000,
+                "path_hopeless = %d: must be in [0, 10000] (0 = never)", sc->path_hopeless);
     FEMDEM__REQ(sc->path_stall >= 0 && sc->path_stall <= 10000, "path_stall = %d: must be in [0, 10000] (0 = never)",
                 sc->path_stall);
     FEMDEM__REQ(sc->path_jump == 0 || (isfinite(sc->path_jump) && sc->path_jump >= 1),
@@ -2299,6 +2305,7 @@ static femdem_status femdem__sim_model(femdem_sim *sim, femdem_error *err)
     par.path_hard = sc->path_hard;
     par.path_shrink = sc->path_shrink;
     par.path_stall = sc->path_stall;
+    par.path_hopeless = sc->path_hopeless;
     par.path_jump = sc->path_jump;
     par.line_search = sc->line_search;
     if (sc->log) {
@@ -2611,6 +2618,7 @@ static uint64_t femdem__scene_key(const femdem_scene *sc)
     /* knobs added since, in the key only when set: images written before them resume */
     if (sc->path_jump != 0) h = femdem__fnv(h, &sc->path_jump, sizeof sc->path_jump);
     if (sc->line_search != 0) h = femdem__fnv(h, &sc->line_search, sizeof sc->line_search);
+    if (sc->path_hopeless != 0) h = femdem__fnv(h, &sc->path_hopeless, sizeof sc->path_hopeless);
     /* the path's arc rule, in the key unless it is the one images had before it was a knob */
     double arc_rule[] = { (double)sc->path_easy, sc->path_grow, (double)sc->path_hard, sc->path_shrink };
     if (!(arc_rule[0] == 3 && arc_rule[1] == 1.5 && arc_rule[2] == 6 && arc_rule[3] == 0.6))

@@ -314,6 +314,9 @@ typedef struct upfem_params {
     double path_jump;       /* a path sub-step whose tie moves more than this many times
                                what the committed tangent gives for its arc is cut as a jump
                                off the path (PATH FOLLOWING); 0 = never (default), else >= 1 */
+    int path_hopeless;      /* a path sub-step whose force residual has not come within 10
+                               times tol_force in this many iterations is cut (as at
+                               max_iterations); 0 = never (default) */
     int path_stall;         /* a path sub-step whose force residual has not halved within
                                this many iterations is given up and cut (as at
                                max_iterations); 0 = never (default) */
@@ -1032,6 +1035,8 @@ UPFEM_API upfem_status upfem_params_check(const upfem_params *par, upfem_error *
     UPFEM__REQ(isfinite(par->path_grow) && par->path_grow >= 1 && par->path_grow <= 100, "path_grow", par->path_grow,
                 "must be in [1, 100]");
     UPFEM__REQ(par->path_shrink > 0 && par->path_shrink <= 1, "path_shrink", par->path_shrink, "must be in (0, 1]");
+    UPFEM__REQ(par->path_hopeless >= 0 && par->path_hopeless <= 10000, "path_hopeless", par->path_hopeless,
+                "must be in [0, 10000] (0 = never)");
     UPFEM__REQ(par->path_stall >= 0 && par->path_stall <= 10000, "path_stall", par->path_stall,
                 "must be in [0, 10000] (0 = never)");
     UPFEM__REQ(par->path_jump == 0 || (isfinite(par->path_jump) && par->path_jump >= 1), "path_jump", par->path_jump,
@@ -2805,6 +2810,7 @@ static upfem_status upfem__arc_substep(upfem_model *m, int tie_id, double *arc, 
     info->iterations++;
     double mark = INFINITY; /* the force residual when it last halved, and the iteration */
     int mark_it = 1;
+    double best = INFINITY; /* the lowest force residual of the sub-step (params.path_hopeless) */
     for (int it = 1;; it++) {
         int done = 0;
         st = upfem__evaluate(m, dt_sub, it, &done, info, err);
@@ -2814,6 +2820,12 @@ static upfem_status upfem__arc_substep(upfem_model *m, int tie_id, double *arc, 
         if (it >= par->max_iterations)
             return upfem__fail(err, UPFEM_ERR_NOT_CONVERGED, "path sub-step: %d iterations, force residual %.3g (tol %.3g)",
                                it, info->res_force, par->tol_force);
+        best = fmin(best, info->res_force);
+        if (par->path_hopeless > 0 && it >= par->path_hopeless && best > 10 * par->tol_force)
+            return upfem__fail(err, UPFEM_ERR_NOT_CONVERGED,
+                               "path sub-step: force residual %.3g, never within 10 times the tolerance %.3g in %d "
+                               "iterations (best %.3g)",
+                               info->res_force, par->tol_force, it, best);
         if (info->res_force <= 0.5 * mark) {
             mark = info->res_force;
             mark_it = it;

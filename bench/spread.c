@@ -32,6 +32,7 @@ typedef struct setting {
     int tight;                /* 1: every trial settles to settle_tol (no inexact Newton) */
     int max_iterations;       /* Newton iterations per try (0: the default) */
     int line_search;          /* halvings of a correction that raised the residual (0: none) */
+    int path_hopeless;        /* path sub-steps cut after this many iterations never within 10 x tol (0: none) */
 } setting;
 
 static const setting settings[] = {
@@ -43,6 +44,7 @@ static const setting settings[] = {
     { .name = "tight", .tight = 1 },
     { .name = "iters60", .max_iterations = 60 },
     { .name = "line4", .line_search = 4 },
+    { .name = "hopeless30", .path_hopeless = 30 },
 };
 enum { N_SETTINGS = sizeof settings / sizeof settings[0], MAX_REAL = 16, MAX_AT = 12 };
 
@@ -88,6 +90,7 @@ static int run_one(const setting *st, double weak_factor, double sigma3, const r
     if (st->tight) sc.rve.settle_loose = 0;
     if (st->max_iterations > 0) sc.max_iterations = st->max_iterations;
     if (st->line_search > 0) sc.line_search = st->line_search;
+    if (st->path_hopeless > 0) sc.path_hopeless = st->path_hopeless;
     sc.path_jump = path_jump;
     sc.checkpoint_every = 0;
     double w0 = ex_now();
@@ -134,7 +137,7 @@ int main(int argc, char **argv)
         { "--realisations", EX_INT, &n_real, "runs per setting (default 3)", 1, MAX_REAL },
         { "--perturb", EX_DOUBLE, &perturb, "relative change of the varied number between realisations (default 1e-5)", 0, 0.1 },
         { "--vary", EX_STRING, &vary, "what the realisations change: weak (the weak points' cohesion factor, the default) or sigma3 (the confinement; one packing, prepared at 40 MPa, brought to each)", 0, 0 },
-        { "--only", EX_STRING, &only, "settings, comma-separated, or all: defaults, tol2e-4 (with settle_tol 2e-5), settle5e-5, steps1.25e-6, plain (no relaxation), tight (no inexact Newton), iters60 (60 Newton iterations per try, the default before), line4 (the line search, 4 halvings)", 0, 0 },
+        { "--only", EX_STRING, &only, "settings, comma-separated, or all: defaults, tol2e-4 (with settle_tol 2e-5), settle5e-5, steps1.25e-6, plain (no relaxation), tight (no inexact Newton), iters60 (60 Newton iterations per try, the default before), line4 (the line search, 4 halvings), hopeless30 (path sub-steps cut after 30 iterations never within 10 x tol)", 0, 0 },
         { "--particles", EX_INT, &spread_particles, "discs inserted per cell (default 120: 111 after the large ones go)", 20, 100000 },
         { "--path-jump", EX_DOUBLE, &path_jump, "every run with this path jump guard (femdem's path_jump; 0 = off, the default)", 0, 1e6 },
         { "--out", EX_STRING, &out, "folder for spread.csv", 0, 0 },

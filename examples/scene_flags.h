@@ -216,6 +216,7 @@ static inline int scene_parse(int argc, char **argv, args *a, const scene_progra
         { "--path-arc", EX_DOUBLE, &sc->path_arc, "the path's first sub-step, fraction of the rest of the step", 1e-6, 1 },
         { "--path-jump", EX_DOUBLE, &sc->path_jump, "a path sub-step whose platen moves more than this many times its tangent's share is cut as a jump (0 = never)", 0, 1e6 },
         { "--line-search", EX_INT, &sc->line_search, "halvings of a correction after which the force residual grew, each from the last iterate's cells (0 = never)", 0, 30 },
+        { "--path-hopeless", EX_INT, &sc->path_hopeless, "iterations after which a path sub-step whose force residual never came within 10 times the tolerance is cut (0 = never)", 0, 10000 },
         { "--path-stall", EX_INT, &sc->path_stall, "iterations without the force residual halving before a path sub-step is cut (0 = never)", 0, 10000 },
         { "--path-max", EX_INT, &sc->path_max_substeps, "path sub-steps per load step before giving up", 1, 100000 },
         { "--path-easy", EX_INT, &sc->path_easy, "a path sub-step of at most this many iterations grows the next one's arc by path-grow", 0, 10000 },

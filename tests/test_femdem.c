@@ -697,6 +697,10 @@ static int test_femdem_bad_input(void)
     CHECK(femdem_scene_check(&sc, &err) == FEMDEM_ERR_BAD_ARG && strstr(err.message, "path_stall"));
     NOTE("%s", err.message);
     femdem_scene_default(&sc);
+    sc.path_hopeless = 10001;
+    CHECK(femdem_scene_check(&sc, &err) == FEMDEM_ERR_BAD_ARG && strstr(err.message, "path_hopeless"));
+    NOTE("%s", err.message);
+    femdem_scene_default(&sc);
     sc.path_jump = 0.5;
     CHECK(femdem_scene_check(&sc, &err) == FEMDEM_ERR_BAD_ARG && strstr(err.message, "path_jump"));
     NOTE("%s", err.message);

@@ -629,7 +629,7 @@ static upfem_status softening_commit(void *user, int n, upfem_error *err)
 typedef struct softening_case {
     int path_after;
     upfem_relaxation relax;
-    int secant, path_stall;
+    int secant, path_stall, path_hopeless;
     double jitter_above;
     double jump_at, jump_ds; /* softening.jump_at, jump_ds (0: none) */
     const upfem_params *arc_rule; /* NULL: the defaults' path arc rule, else its path_easy .. path_shrink */
@@ -657,6 +657,7 @@ static int softening_run(const softening_case *sc, int *failed_at, double d_out[
     par.max_cuts = 4;
     par.path_after = sc->path_after;
     par.path_stall = sc->path_stall;
+    par.path_hopeless = sc->path_hopeless;
     par.relaxation = sc->relax;
     if (sc->arc_rule) {
         par.path_easy = sc->arc_rule->path_easy;
@@ -863,18 +864,22 @@ static int test_upfem_path_snap_back_anderson(void)
    strain has moved by more than 1.5e-4 within a sub-step: a large path sub-step cannot
    converge and wanders until it is cut, a small one converges. With path_stall the
    wandering sub-step is cut once its residual has not halved for that many iterations
-   instead of at max_iterations; every committed state must still lie on the closed form. */
+   instead of at max_iterations, with path_hopeless once it has not come within 10 times the
+   tolerance in that many; every committed state must still lie on the closed form. */
 static int test_upfem_path_stall(void)
 {
-    int its_limit, its_stall, cuts_limit, cuts_stall;
+    int its_limit, its_stall, its_hopeless, cuts_limit, cuts_stall, cuts_hopeless;
     softening_case at_limit = { .path_after = 6, .relax = UPFEM_RELAX_NONE, .jitter_above = 1.5e-4 },
                    stall = { .path_after = 6, .relax = UPFEM_RELAX_NONE, .path_stall = 4, .jitter_above = 1.5e-4 };
     CHECK(path_snap_back(&at_limit, &its_limit, &cuts_limit) == 0);
     CHECK(path_snap_back(&stall, &its_stall, &cuts_stall) == 0);
-    NOTE("jittering weak row: %d iterations and %d cuts cut at max_iterations, %d and %d with path_stall 4", its_limit,
-         cuts_limit, its_stall, cuts_stall);
-    CHECK(cuts_limit >= 1 && cuts_stall >= 1);
-    CHECK(its_stall < its_limit);
+    softening_case hopeless = { .path_after = 6, .relax = UPFEM_RELAX_NONE, .path_hopeless = 10, .jitter_above = 1.5e-4 };
+    CHECK(path_snap_back(&hopeless, &its_hopeless, &cuts_hopeless) == 0);
+    NOTE("jittering weak row: %d iterations and %d cuts cut at max_iterations, %d and %d with path_stall 4, %d and %d "
+         "with path_hopeless 10",
+         its_limit, cuts_limit, its_stall, cuts_stall, its_hopeless, cuts_hopeless);
+    CHECK(cuts_limit >= 1 && cuts_stall >= 1 && cuts_hopeless >= 1);
+    CHECK(its_stall < its_limit && its_hopeless < its_limit);
     return 0;
 }
 
@@ -1306,6 +1311,10 @@ static int test_upfem_bad_input(void)
     upfem_params_default(&par);
     par.path_stall = -1;
     CHECK(upfem_params_check(&par, &err) == UPFEM_ERR_BAD_ARG && strstr(err.message, "path_stall"));
+    NOTE("%s", err.message);
+    upfem_params_default(&par);
+    par.path_hopeless = -1;
+    CHECK(upfem_params_check(&par, &err) == UPFEM_ERR_BAD_ARG && strstr(err.message, "path_hopeless"));
     NOTE("%s", err.message);
     upfem_params_default(&par);
     par.line_search = -1;
