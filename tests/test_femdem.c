@@ -666,6 +666,15 @@ static int test_femdem_resume_at_step0(void)
     return 0;
 }
 
+/* sc is refused by femdem_scene_check with a message that names `name`. */
+static int fdt_refused(const femdem_scene *sc, const char *name)
+{
+    femdem_error err;
+    CHECK(femdem_scene_check(sc, &err) == FEMDEM_ERR_BAD_ARG && strstr(err.message, name));
+    NOTE("%s", err.message);
+    return 0;
+}
+
 static int test_femdem_bad_input(void)
 {
     femdem_scene sc, keep;
@@ -694,32 +703,25 @@ static int test_femdem_bad_input(void)
     NOTE("%s", err.message);
     femdem_scene_default(&sc);
     sc.path_stall = -1;
-    CHECK(femdem_scene_check(&sc, &err) == FEMDEM_ERR_BAD_ARG && strstr(err.message, "path_stall"));
-    NOTE("%s", err.message);
+    CHECK(fdt_refused(&sc, "path_stall") == 0);
     femdem_scene_default(&sc);
     sc.path_hopeless = 10001;
-    CHECK(femdem_scene_check(&sc, &err) == FEMDEM_ERR_BAD_ARG && strstr(err.message, "path_hopeless"));
-    NOTE("%s", err.message);
+    CHECK(fdt_refused(&sc, "path_hopeless") == 0);
     femdem_scene_default(&sc);
     sc.path_jump = 0.5;
-    CHECK(femdem_scene_check(&sc, &err) == FEMDEM_ERR_BAD_ARG && strstr(err.message, "path_jump"));
-    NOTE("%s", err.message);
+    CHECK(fdt_refused(&sc, "path_jump") == 0);
     femdem_scene_default(&sc);
     sc.path_hard = 2;
-    CHECK(femdem_scene_check(&sc, &err) == FEMDEM_ERR_BAD_ARG && strstr(err.message, "path_hard"));
-    NOTE("%s", err.message);
+    CHECK(fdt_refused(&sc, "path_hard") == 0);
     femdem_scene_default(&sc);
     sc.path_shrink = 1.5;
-    CHECK(femdem_scene_check(&sc, &err) == FEMDEM_ERR_BAD_ARG && strstr(err.message, "path_shrink"));
-    NOTE("%s", err.message);
+    CHECK(fdt_refused(&sc, "path_shrink") == 0);
     femdem_scene_default(&sc);
     sc.line_search = 31;
-    CHECK(femdem_scene_check(&sc, &err) == FEMDEM_ERR_BAD_ARG && strstr(err.message, "line_search = 31"));
-    NOTE("%s", err.message);
+    CHECK(fdt_refused(&sc, "line_search = 31") == 0);
     femdem_scene_default(&sc);
     sc.accept_within = 0.5;
-    CHECK(femdem_scene_check(&sc, &err) == FEMDEM_ERR_BAD_ARG && strstr(err.message, "accept_within"));
-    NOTE("%s", err.message);
+    CHECK(fdt_refused(&sc, "accept_within") == 0);
     femdem_scene_default(&sc);
     sc.cell_file = "/nonexistent/cell.rve";
     CHECK(femdem_sim_init(&sim, &sc, &err) == FEMDEM_ERR_CELL);

@@ -1268,6 +1268,15 @@ static int test_upfem_checkpoint(void)
     return 0;
 }
 
+/* par is refused by upfem_params_check with a message that names `name`. */
+static int params_refused(const upfem_params *par, const char *name)
+{
+    upfem_error err;
+    CHECK(upfem_params_check(par, &err) == UPFEM_ERR_BAD_ARG && strstr(err.message, name));
+    NOTE("%s", err.message);
+    return 0;
+}
+
 static int test_upfem_bad_input(void)
 {
     upfem_error err;
@@ -1310,34 +1319,35 @@ static int test_upfem_bad_input(void)
     CHECK(upfem_params_check(&par, &err) == UPFEM_ERR_BAD_ARG);
     upfem_params_default(&par);
     par.path_stall = -1;
-    CHECK(upfem_params_check(&par, &err) == UPFEM_ERR_BAD_ARG && strstr(err.message, "path_stall"));
-    NOTE("%s", err.message);
+    CHECK(params_refused(&par, "path_stall") == 0);
     upfem_params_default(&par);
     par.path_hopeless = -1;
-    CHECK(upfem_params_check(&par, &err) == UPFEM_ERR_BAD_ARG && strstr(err.message, "path_hopeless"));
-    NOTE("%s", err.message);
+    CHECK(params_refused(&par, "path_hopeless") == 0);
     upfem_params_default(&par);
     par.line_search = -1;
-    CHECK(upfem_params_check(&par, &err) == UPFEM_ERR_BAD_ARG && strstr(err.message, "line_search"));
-    NOTE("%s", err.message);
-    for (int k = 0; k < 2; k++) {
-        upfem_params_default(&par);
-        par.path_jump = k ? NAN : 0.5;
-        CHECK(upfem_params_check(&par, &err) == UPFEM_ERR_BAD_ARG && strstr(err.message, "path_jump"));
-        NOTE("%s", err.message);
-    }
+    CHECK(params_refused(&par, "line_search") == 0);
+    upfem_params_default(&par);
+    par.path_jump = 0.5;
+    CHECK(params_refused(&par, "path_jump") == 0);
+    upfem_params_default(&par);
+    par.path_jump = NAN;
+    CHECK(params_refused(&par, "path_jump") == 0);
     /* the path's arc rule: a hard sub-step must not count as easy, growth >= 1, shrink in (0, 1] */
-    for (int k = 0; k < 5; k++) {
-        upfem_params_default(&par);
-        const char *name = k == 0 ? "path_hard" : k < 3 ? "path_grow" : "path_shrink";
-        if (k == 0) par.path_hard = par.path_easy - 1;
-        if (k == 1) par.path_grow = 0.5;
-        if (k == 2) par.path_grow = NAN;
-        if (k == 3) par.path_shrink = 0;
-        if (k == 4) par.path_shrink = NAN;
-        CHECK(upfem_params_check(&par, &err) == UPFEM_ERR_BAD_ARG && strstr(err.message, name));
-        NOTE("%s", err.message);
-    }
+    upfem_params_default(&par);
+    par.path_hard = par.path_easy - 1;
+    CHECK(params_refused(&par, "path_hard") == 0);
+    upfem_params_default(&par);
+    par.path_grow = 0.5;
+    CHECK(params_refused(&par, "path_grow") == 0);
+    upfem_params_default(&par);
+    par.path_grow = NAN;
+    CHECK(params_refused(&par, "path_grow") == 0);
+    upfem_params_default(&par);
+    par.path_shrink = 0;
+    CHECK(params_refused(&par, "path_shrink") == 0);
+    upfem_params_default(&par);
+    par.path_shrink = NAN;
+    CHECK(params_refused(&par, "path_shrink") == 0);
     /* a pressure condition in a dry model, and a non-corner pressure */
     upfem_params_default(&par);
     par.dry = 1;
