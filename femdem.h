@@ -575,6 +575,8 @@ FEMDEM_API void femdem_scene_default(femdem_scene *sc);
 /* The reference implementation's rule on a scene: femdem_rve_options_reference, 10
    Newton iterations, Aitken relaxation. */
 FEMDEM_API void femdem_scene_reference_rule(femdem_scene *sc);
+/* FEMDEM_ERR_BAD_ARG with a message naming the first bad field; the solver's knobs get
+   upfem_params_check's bounds. */
 FEMDEM_API femdem_status femdem_scene_check(const femdem_scene *sc, femdem_error *err);
 /* Builds, in *sim, the mesh, the model, the boundary conditions and the cells from the
    scene (copied): the packing is scene->packing, or loaded from scene->cell_file, or
@@ -1932,16 +1934,19 @@ FEMDEM_API void femdem_scene_default(femdem_scene *sc)
     sc->accept_within = 10;
     sc->relaxation = UPFEM_RELAX_ANDERSON;
     sc->path_after = 8;
-    sc->path_arc = 0.25;
-    sc->path_max_substeps = 200;
-    sc->path_easy = 5;
-    sc->path_grow = 2;
-    sc->path_hard = 12;
-    sc->path_shrink = 0.5;
-    sc->path_stall = 0;
-    sc->path_hopeless = 0;
-    sc->path_jump = 0;
-    sc->line_search = 0;
+    /* the path's arc, its rule and its cuts, and the line search: the model's defaults */
+    upfem_params par;
+    upfem_params_default(&par);
+    sc->path_arc = par.path_arc;
+    sc->path_max_substeps = par.path_max_substeps;
+    sc->path_easy = par.path_easy;
+    sc->path_grow = par.path_grow;
+    sc->path_hard = par.path_hard;
+    sc->path_shrink = par.path_shrink;
+    sc->path_stall = par.path_stall;
+    sc->path_hopeless = par.path_hopeless;
+    sc->path_jump = par.path_jump;
+    sc->line_search = par.line_search;
     sc->checkpoint_every = 10;
     sc->n_history = 2;
     sc->history_points[0] = -1;
@@ -1955,6 +1960,34 @@ FEMDEM_API void femdem_scene_reference_rule(femdem_scene *sc)
     sc->relaxation = UPFEM_RELAX_AITKEN;
     sc->path_after = 0;
     sc->accept_within = 0;
+}
+
+/* The model's parameters a scene sets; the others keep the model's defaults (the
+   permeability's law and the log need the sim, and are set by its init). */
+static void femdem__model_params(const femdem_scene *sc, upfem_params *par)
+{
+    upfem_params_default(par);
+    par->dry = sc->condition == FEMDEM_DRY;
+    par->fluid_bulk_modulus = sc->fluid_bulk_modulus;
+    par->fluid_viscosity = sc->fluid_viscosity;
+    par->tol_force = sc->tol_force;
+    par->tol_flow = sc->tol_flow;
+    par->max_iterations = sc->max_iterations;
+    par->max_cuts = sc->max_cuts;
+    par->accept_unconverged = sc->accept_unconverged;
+    par->accept_within = sc->accept_within;
+    par->relaxation = sc->relaxation;
+    par->path_after = sc->path_after;
+    par->path_arc = sc->path_arc;
+    par->path_max_substeps = sc->path_max_substeps;
+    par->path_easy = sc->path_easy;
+    par->path_grow = sc->path_grow;
+    par->path_hard = sc->path_hard;
+    par->path_shrink = sc->path_shrink;
+    par->path_stall = sc->path_stall;
+    par->path_hopeless = sc->path_hopeless;
+    par->path_jump = sc->path_jump;
+    par->line_search = sc->line_search;
 }
 
 FEMDEM_API femdem_status femdem_scene_check(const femdem_scene *sc, femdem_error *err)
@@ -1978,38 +2011,8 @@ FEMDEM_API femdem_status femdem_scene_check(const femdem_scene *sc, femdem_error
     for (int k = 0; k < 4; k++)
         FEMDEM__REQ(sc->weak_at[k] >= 0 && sc->weak_at[k] <= 1, "weak_at[%d] = %g: a fraction of the specimen, in [0, 1]", k,
                     sc->weak_at[k]);
-    FEMDEM__REQ(sc->fluid_bulk_modulus > 0 && !isnan(sc->fluid_bulk_modulus), "fluid_bulk_modulus = %g Pa: must be > 0",
-                sc->fluid_bulk_modulus);
-    FEMDEM__REQ(isfinite(sc->fluid_viscosity) && sc->fluid_viscosity > 0, "fluid_viscosity = %g Pa s: must be > 0",
-                sc->fluid_viscosity);
     FEMDEM__REQ(isfinite(sc->grain_diameter) && sc->grain_diameter > 0, "grain_diameter = %g m: must be > 0", sc->grain_diameter);
     FEMDEM__REQ(isfinite(sc->tortuosity) && sc->tortuosity > 0, "tortuosity = %g: must be > 0", sc->tortuosity);
-    FEMDEM__REQ(isfinite(sc->tol_force) && sc->tol_force > 0 && isfinite(sc->tol_flow) && sc->tol_flow > 0,
-                "tol_force = %g, tol_flow = %g: must be > 0", sc->tol_force, sc->tol_flow);
-    FEMDEM__REQ(sc->max_iterations >= 1 && sc->max_cuts >= 0 && sc->max_cuts <= 30, "max_iterations = %d, max_cuts = %d",
-                sc->max_iterations, sc->max_cuts);
-    FEMDEM__REQ(sc->accept_within == 0 || (isfinite(sc->accept_within) && sc->accept_within >= 1),
-                "accept_within = %g: 0 (any residual) or finite and >= 1", sc->accept_within);
-    FEMDEM__REQ(sc->relaxation == UPFEM_RELAX_NONE || sc->relaxation == UPFEM_RELAX_AITKEN ||
-                    sc->relaxation == UPFEM_RELAX_ANDERSON,
-                "relaxation = %d: UPFEM_RELAX_NONE, UPFEM_RELAX_AITKEN or UPFEM_RELAX_ANDERSON", (int)sc->relaxation);
-    FEMDEM__REQ(sc->path_after >= 0 && sc->path_after <= 10000, "path_after = %d: must be in [0, 10000]", sc->path_after);
-    FEMDEM__REQ(sc->path_arc > 0 && sc->path_arc <= 1, "path_arc = %g: must be in (0, 1]", sc->path_arc);
-    FEMDEM__REQ(sc->path_max_substeps >= 1 && sc->path_max_substeps <= 100000,
-                "path_max_substeps = %d: must be in [1, 100000]", sc->path_max_substeps);
-    FEMDEM__REQ(sc->path_easy >= 0 && sc->path_hard >= sc->path_easy && sc->path_hard <= 10000,
-                "path_easy = %d, path_hard = %d: need 0 <= path_easy <= path_hard <= 10000", sc->path_easy, sc->path_hard);
-    FEMDEM__REQ(isfinite(sc->path_grow) && sc->path_grow >= 1 && sc->path_grow <= 100,
-                "path_grow = %g: must be in [1, 100]", sc->path_grow);
-    FEMDEM__REQ(sc->path_shrink > 0 && sc->path_shrink <= 1, "path_shrink = %g: must be in (0, 1]", sc->path_shrink);
-    FEMDEM__REQ(sc->path_hopeless >= 0 && sc->path_hopeless <= 10000,
-                "path_hopeless = %d: must be in [0, 10000] (0 = never)", sc->path_hopeless);
-    FEMDEM__REQ(sc->path_stall >= 0 && sc->path_stall <= 10000, "path_stall = %d: must be in [0, 10000] (0 = never)",
-                sc->path_stall);
-    FEMDEM__REQ(sc->path_jump == 0 || (isfinite(sc->path_jump) && sc->path_jump >= 1),
-                "path_jump = %g: must be 0 (never) or finite and >= 1", sc->path_jump);
-    FEMDEM__REQ(sc->line_search >= 0 && sc->line_search <= 30, "line_search = %d: must be in [0, 30] (0 = never)",
-                sc->line_search);
     FEMDEM__REQ(sc->n_snapshots >= 0 && sc->n_snapshots <= FEMDEM_MAX_SNAPSHOTS, "n_snapshots = %d: in [0, %d]", sc->n_snapshots,
                 FEMDEM_MAX_SNAPSHOTS);
     for (int k = 0; k < sc->n_snapshots; k++)
@@ -2032,6 +2035,15 @@ FEMDEM_API femdem_status femdem_scene_check(const femdem_scene *sc, femdem_error
     rve_error re;
     if (!sc->cell_file && !sc->packing && rve_params_check(&sc->cell, &re))
         return femdem__fail(err, FEMDEM_ERR_BAD_ARG, "cell: %s", re.message);
+    /* the solver's knobs are checked where they are used; its message names the scene's
+       field, which has the params' name */
+    upfem_params par;
+    femdem__model_params(sc, &par);
+    upfem_error ue;
+    if (upfem_params_check(&par, &ue)) {
+        const char *what = strncmp(ue.message, "params.", 7) ? ue.message : ue.message + 7;
+        return femdem__fail(err, FEMDEM_ERR_BAD_ARG, "%s", what);
+    }
 #undef FEMDEM__REQ
     return FEMDEM_OK;
 }
@@ -2282,32 +2294,11 @@ static femdem_status femdem__sim_model(femdem_sim *sim, femdem_error *err)
 {
     const femdem_scene *sc = &sim->scene;
     upfem_params par;
-    upfem_params_default(&par);
-    par.dry = sc->condition == FEMDEM_DRY;
-    par.fluid_bulk_modulus = sc->fluid_bulk_modulus;
-    par.fluid_viscosity = sc->fluid_viscosity;
+    femdem__model_params(sc, &par);
     sim->kc[0] = sc->grain_diameter;
     sim->kc[1] = sc->tortuosity;
     par.permeability_fn = upfem_kozeny_carman_fn;
     par.permeability_user = sim->kc;
-    par.tol_force = sc->tol_force;
-    par.tol_flow = sc->tol_flow;
-    par.max_iterations = sc->max_iterations;
-    par.max_cuts = sc->max_cuts;
-    par.accept_unconverged = sc->accept_unconverged;
-    par.accept_within = sc->accept_within;
-    par.relaxation = sc->relaxation;
-    par.path_after = sc->path_after;
-    par.path_arc = sc->path_arc;
-    par.path_max_substeps = sc->path_max_substeps;
-    par.path_easy = sc->path_easy;
-    par.path_grow = sc->path_grow;
-    par.path_hard = sc->path_hard;
-    par.path_shrink = sc->path_shrink;
-    par.path_stall = sc->path_stall;
-    par.path_hopeless = sc->path_hopeless;
-    par.path_jump = sc->path_jump;
-    par.line_search = sc->line_search;
     if (sc->log) {
         par.log = femdem__model_log;
         par.log_user = sim;

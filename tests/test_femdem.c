@@ -722,6 +722,13 @@ static int test_femdem_bad_input(void)
     femdem_scene_default(&sc);
     sc.accept_within = 0.5;
     CHECK(fdt_refused(&sc, "accept_within") == 0);
+    /* the solver's bounds hold for the scene: refused before a sim is made */
+    femdem_scene_default(&sc);
+    sc.max_iterations = 10001;
+    CHECK(fdt_refused(&sc, "max_iterations = 10001") == 0);
+    femdem_scene_default(&sc);
+    sc.fluid_bulk_modulus = NAN;
+    CHECK(fdt_refused(&sc, "fluid_bulk_modulus") == 0);
     femdem_scene_default(&sc);
     sc.cell_file = "/nonexistent/cell.rve";
     CHECK(femdem_sim_init(&sim, &sc, &err) == FEMDEM_ERR_CELL);
