@@ -58,6 +58,8 @@ typedef struct result {
 /* Discs inserted per cell (--particles); the large ones follow the cell's default rule,
    n / 50 (2 for the scene's own 120). */
 static int spread_particles = 120;
+/* Every run's path jump guard and first arc (--path-jump, --path-arc; 0 = the scene's). */
+static double spread_path_jump = 0, spread_path_arc = 0;
 
 /* The scene's defaults with its cell recipe (120 discs, 2 large ones). */
 static void spread_scene(femdem_scene *sc)
@@ -70,12 +72,14 @@ static void spread_scene(femdem_scene *sc)
     sc->dt = 20;
     sc->cell.n_particles = spread_particles;
     sc->cell.n_large = -1;
+    sc->path_jump = spread_path_jump;
+    if (spread_path_arc > 0) sc->path_arc = spread_path_arc;
 }
 
 /* One realisation: the weak factor and sigma3 given; packing NULL: the scene prepares it
    at sigma3, else that packing (prepared at 40 MPa) is brought to sigma3. */
 static int run_one(const setting *st, double weak_factor, double sigma3, const rve_cell *packing, double final_strain,
-                   double path_jump, int n_at, const double *at, result *r)
+                   int n_at, const double *at, result *r)
 {
     femdem_scene sc;
     spread_scene(&sc);
@@ -91,7 +95,6 @@ static int run_one(const setting *st, double weak_factor, double sigma3, const r
     if (st->max_iterations > 0) sc.max_iterations = st->max_iterations;
     if (st->line_search > 0) sc.line_search = st->line_search;
     if (st->path_hopeless > 0) sc.path_hopeless = st->path_hopeless;
-    sc.path_jump = path_jump;
     sc.checkpoint_every = 0;
     double w0 = ex_now();
     femdem_sim sim;
@@ -130,7 +133,7 @@ static int run_one(const setting *st, double weak_factor, double sigma3, const r
 int main(int argc, char **argv)
 {
     int n_real = 3;
-    double strain = 0.006, perturb = 1e-5, path_jump = 0;
+    double strain = 0.006, perturb = 1e-5;
     const char *only = "defaults", *out = "build/spread", *vary = "weak";
     ex_option opts[] = {
         { "--strain", EX_DOUBLE, &strain, "final axial strain, a multiple of 2e-4 (default 0.006)", 4e-4, 0.05 },
@@ -139,11 +142,12 @@ int main(int argc, char **argv)
         { "--vary", EX_STRING, &vary, "what the realisations change: weak (the weak points' cohesion factor, the default) or sigma3 (the confinement; one packing, prepared at 40 MPa, brought to each)", 0, 0 },
         { "--only", EX_STRING, &only, "settings, comma-separated, or all: defaults, tol2e-4 (with settle_tol 2e-5), settle5e-5, steps1.25e-6, plain (no relaxation), tight (no inexact Newton), iters60 (60 Newton iterations per try, the default before), line4 (the line search, 4 halvings), hopeless30 (path sub-steps cut after 30 iterations never within 10 x tol)", 0, 0 },
         { "--particles", EX_INT, &spread_particles, "discs inserted per cell (default 120: 111 after the large ones go)", 20, 100000 },
-        { "--path-jump", EX_DOUBLE, &path_jump, "every run with this path jump guard (femdem's path_jump; 0 = off, the default)", 0, 1e6 },
+        { "--path-jump", EX_DOUBLE, &spread_path_jump, "every run with this path jump guard (femdem's path_jump; 0 = off, the default)", 0, 1e6 },
+        { "--path-arc", EX_DOUBLE, &spread_path_arc, "every run with this first arc of the path (femdem's path_arc; 0 = the scene's, 0.25)", 0, 1 },
         { "--out", EX_STRING, &out, "folder for spread.csv", 0, 0 },
     };
     int rc = ex_parse(argc, argv, opts, (int)(sizeof opts / sizeof opts[0]),
-                      "usage: bench_spread [--strain S] [--realisations R] [--perturb X] [--vary weak|sigma3] [--only LIST] [--particles N] [--path-jump K] [--out DIR]");
+                      "usage: bench_spread [--strain S] [--realisations R] [--perturb X] [--vary weak|sigma3] [--only LIST] [--particles N] [--path-jump K] [--path-arc A] [--out DIR]");
     if (rc) return rc > 0 ? 0 : 2;
     int by_sigma3 = !strcmp(vary, "sigma3");
     if (!by_sigma3 && strcmp(vary, "weak")) {
@@ -180,7 +184,8 @@ int main(int argc, char **argv)
     fprintf(csv, "\n");
     printf("bench_spread: 2x4 undrained 40 MPa, cells of %d inserted discs, to %.2f %%; %d realisations per setting ("
            "%s x (1 + k %.0e))%s\n", spread_particles, 100 * strain, n_real, by_sigma3 ? "sigma3 40 MPa" : "weak factor 0.8", perturb,
-           path_jump > 0 ? "; path jump guard on" : "");
+           spread_path_jump > 0 ? "; path jump guard on" : "");
+    if (spread_path_arc > 0) printf("bench_spread: every run with path_arc %g\n", spread_path_arc);
     static result res[N_SETTINGS][MAX_REAL];
     double base_mean[MAX_AT];
     int have_base = 0;
@@ -198,7 +203,7 @@ int main(int argc, char **argv)
             double wf = base.weak_factor * (by_sigma3 ? 1 : 1 + k * perturb);
             double s3 = base.sigma3 * (by_sigma3 ? 1 + k * perturb : 1);
             result *r = &res[s][k];
-            if (run_one(&settings[s], wf, s3, by_sigma3 ? &packing : NULL, strain, path_jump, n_at, at, r)) return 1;
+            if (run_one(&settings[s], wf, s3, by_sigma3 ? &packing : NULL, strain, n_at, at, r)) return 1;
             fprintf(csv, "%s,%.10g,%.10g,%d,%d,%.3f,%lld,%.1f,%.6g,%.4g", settings[s].name, wf, s3, r->steps, r->unconverged,
                     r->iterations, r->cell_steps, r->wall, r->peak, r->peak_eps);
             for (int i = 0; i < n_at; i++) fprintf(csv, ",%.6g,%.6g", r->s1[i], r->p[i]);
