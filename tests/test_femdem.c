@@ -701,34 +701,24 @@ static int test_femdem_bad_input(void)
     sc.rve.strain_per_step = 0;
     CHECK(femdem_scene_check(&sc, &err) == FEMDEM_ERR_BAD_ARG);
     NOTE("%s", err.message);
-    femdem_scene_default(&sc);
-    sc.path_stall = -1;
-    CHECK(fdt_refused(&sc, "path_stall") == 0);
-    femdem_scene_default(&sc);
-    sc.path_hopeless = 10001;
-    CHECK(fdt_refused(&sc, "path_hopeless") == 0);
-    femdem_scene_default(&sc);
-    sc.path_jump = 0.5;
-    CHECK(fdt_refused(&sc, "path_jump") == 0);
-    femdem_scene_default(&sc);
-    sc.path_hard = 2;
-    CHECK(fdt_refused(&sc, "path_hard") == 0);
-    femdem_scene_default(&sc);
-    sc.path_shrink = 1.5;
-    CHECK(fdt_refused(&sc, "path_shrink") == 0);
-    femdem_scene_default(&sc);
-    sc.line_search = 31;
-    CHECK(fdt_refused(&sc, "line_search = 31") == 0);
-    femdem_scene_default(&sc);
-    sc.accept_within = 0.5;
-    CHECK(fdt_refused(&sc, "accept_within") == 0);
+    /* one bad field on the defaults, refused with a message that names it */
+#define FDT_REFUSED(field, value, name)                                                           \
+    do {                                                                                         \
+        femdem_scene_default(&sc);                                                               \
+        sc.field = value;                                                                        \
+        CHECK(fdt_refused(&sc, name) == 0);                                                      \
+    } while (0)
+    FDT_REFUSED(path_stall, -1, "path_stall");
+    FDT_REFUSED(path_hopeless, 10001, "path_hopeless");
+    FDT_REFUSED(path_jump, 0.5, "path_jump");
+    FDT_REFUSED(path_hard, 2, "path_hard");
+    FDT_REFUSED(path_shrink, 1.5, "path_shrink");
+    FDT_REFUSED(line_search, 31, "line_search = 31");
+    FDT_REFUSED(accept_within, 0.5, "accept_within");
     /* the solver's bounds hold for the scene: refused before a sim is made */
-    femdem_scene_default(&sc);
-    sc.max_iterations = 10001;
-    CHECK(fdt_refused(&sc, "max_iterations = 10001") == 0);
-    femdem_scene_default(&sc);
-    sc.fluid_bulk_modulus = NAN;
-    CHECK(fdt_refused(&sc, "fluid_bulk_modulus") == 0);
+    FDT_REFUSED(max_iterations, 10001, "max_iterations = 10001");
+    FDT_REFUSED(fluid_bulk_modulus, NAN, "fluid_bulk_modulus");
+#undef FDT_REFUSED
     femdem_scene_default(&sc);
     sc.cell_file = "/nonexistent/cell.rve";
     CHECK(femdem_sim_init(&sim, &sc, &err) == FEMDEM_ERR_CELL);

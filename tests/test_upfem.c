@@ -1317,37 +1317,25 @@ static int test_upfem_bad_input(void)
     upfem_params_default(&par);
     par.permeability = -1;
     CHECK(upfem_params_check(&par, &err) == UPFEM_ERR_BAD_ARG);
-    upfem_params_default(&par);
-    par.path_stall = -1;
-    CHECK(params_refused(&par, "path_stall") == 0);
-    upfem_params_default(&par);
-    par.path_hopeless = -1;
-    CHECK(params_refused(&par, "path_hopeless") == 0);
-    upfem_params_default(&par);
-    par.line_search = -1;
-    CHECK(params_refused(&par, "line_search") == 0);
-    upfem_params_default(&par);
-    par.path_jump = 0.5;
-    CHECK(params_refused(&par, "path_jump") == 0);
-    upfem_params_default(&par);
-    par.path_jump = NAN;
-    CHECK(params_refused(&par, "path_jump") == 0);
+    /* one bad field on the defaults, refused with a message that names it */
+#define PARAMS_REFUSED(field, value)                                                              \
+    do {                                                                                         \
+        upfem_params_default(&par);                                                              \
+        par.field = value;                                                                       \
+        CHECK(params_refused(&par, #field) == 0);                                                \
+    } while (0)
+    PARAMS_REFUSED(path_stall, -1);
+    PARAMS_REFUSED(path_hopeless, -1);
+    PARAMS_REFUSED(line_search, -1);
+    PARAMS_REFUSED(path_jump, 0.5);
+    PARAMS_REFUSED(path_jump, NAN);
     /* the path's arc rule: a hard sub-step must not count as easy, growth >= 1, shrink in (0, 1] */
-    upfem_params_default(&par);
-    par.path_hard = par.path_easy - 1;
-    CHECK(params_refused(&par, "path_hard") == 0);
-    upfem_params_default(&par);
-    par.path_grow = 0.5;
-    CHECK(params_refused(&par, "path_grow") == 0);
-    upfem_params_default(&par);
-    par.path_grow = NAN;
-    CHECK(params_refused(&par, "path_grow") == 0);
-    upfem_params_default(&par);
-    par.path_shrink = 0;
-    CHECK(params_refused(&par, "path_shrink") == 0);
-    upfem_params_default(&par);
-    par.path_shrink = NAN;
-    CHECK(params_refused(&par, "path_shrink") == 0);
+    PARAMS_REFUSED(path_hard, par.path_easy - 1);
+    PARAMS_REFUSED(path_grow, 0.5);
+    PARAMS_REFUSED(path_grow, NAN);
+    PARAMS_REFUSED(path_shrink, 0);
+    PARAMS_REFUSED(path_shrink, NAN);
+#undef PARAMS_REFUSED
     /* a pressure condition in a dry model, and a non-corner pressure */
     upfem_params_default(&par);
     par.dry = 1;
