@@ -322,8 +322,6 @@ typedef struct femdem_cells {
     long long n_capped;       /* answers that hit settle_max */
     long long n_failing;      /* answers that broke bonds (against the committed cell) */
     long long n_failing_settle; /* their DEM steps of settling */
-    long long n_refused;        /* trials refused before any cell ran: a point's increment
-                                   past what its cell takes */
     long long n_relaxed;      /* relaxed tangents computed after the packing's */
     /* the solver's line search (material.mark and restore), quasi-static cells only */
     rve_cell *marked;         /* n_points cells: the trial cells at the mark, each allocated
@@ -1664,32 +1662,6 @@ static upfem_status femdem__report(const femdem_cells *fc, const char *stage, up
     return UPFEM_OK;
 }
 
-/* Whether point g's cell would refuse the trial increment dH before running a DEM step
-   (the cells take increments with every |component| < 1): the increment it would apply,
-   the whole dH from the committed cell or, going on from its last answer, the difference;
-   a reused answer and a cell carried by the elastic shortcut apply none. */
-static bool femdem__increment_refused(const femdem_cells *fc, int g, const double dH[4])
-{
-    double inc[4], moved = 0;
-    bool first = true;
-    if (fc->opt.quasi_static) {
-        const double *H = fc->qs_H + 4 * (size_t)g;
-        first = fc->qs_state[g] != 1;
-        for (int k = 0; k < 4; k++) {
-            inc[k] = dH[k] - H[k];
-            moved = fmax(moved, fabs(inc[k]));
-        }
-        if (!first && !fc->opt.warm_start) first = moved > fc->opt.reuse_strain;
-        if (!first && moved <= fc->opt.reuse_strain && !fc->qs_moving[g] && fc->qs_tol[g] <= fc->qs_tol_now)
-            return false;
-    } else if (fc->opt.elastic_shortcut && fc->elastic[g] == FEMDEM__ON_SHORTCUT)
-        return false;
-    const double *a = first ? dH : inc;
-    for (int k = 0; k < 4; k++)
-        if (!(isfinite(a[k]) && fabs(a[k]) < 1.0)) return true;
-    return false;
-}
-
 static upfem_status femdem__cells_trial(void *user, int n, const double *grad_du, double dt, double *stress,
                                         double *tangent, double *porosity, upfem_error *err)
 {
@@ -1699,39 +1671,6 @@ static upfem_status femdem__cells_trial(void *user, int n, const double *grad_du
             err->code = UPFEM_ERR_MATERIAL;
             snprintf(err->message, sizeof err->message, "cells: %d points, asked for %d", fc->n_points, n);
         }
-        return UPFEM_ERR_MATERIAL;
-    }
-    /* A point whose cell refuses its increment fails the trial whatever the others answer:
-       the trial is refused before any cell runs (the others' DEM, increments of up to 1 at
-       strain_per_step a DEM step, can cost hundreds of millions of cell-steps). Each rank
-       looks at its own points; all take the lowest. */
-    int refused = fc->n_points;
-    for (int g = fc->point_begin; g < fc->point_end && refused == fc->n_points; g++)
-        if (femdem__increment_refused(fc, g, grad_du + 4 * g)) refused = g;
-#ifdef FEMDEM_MPI
-    if (fc->rank_points) MPI_Allreduce(MPI_IN_PLACE, &refused, 1, MPI_INT, MPI_MIN, FEMDEM_MPI_COMM);
-#endif
-    if (refused < fc->n_points) {
-        const double *dH = grad_du + 4 * refused;
-        double m = 0;
-        for (int k = 0; k < 4; k++) {
-            double a = fabs(dH[k]);
-            if (!isfinite(a)) {
-                m = a;
-                break;
-            }
-            m = fmax(m, a);
-        }
-        if (err) {
-            err->code = UPFEM_ERR_MATERIAL;
-            snprintf(err->message, sizeof err->message,
-                     "Gauss point %d (element %d): its trial increment (largest |dH| %g from the committed cell) is "
-                     "past what a cell takes (|dH| < 1): refused before any cell ran",
-                     refused, refused / 4, m);
-        }
-        fc->n_trials++;
-        fc->n_refused++;
-        fc->trial_valid = false;
         return UPFEM_ERR_MATERIAL;
     }
     double t0 = femdem__now();
