@@ -84,8 +84,9 @@
      of the step; it grows by params.path_grow (2) after a sub-step of at most
      params.path_easy (5) iterations, shrinks by params.path_shrink (0.5) after one of more
      than params.path_hard (12), and halves on a failure (max_iterations per sub-step,
-     or params.path_stall iterations in which the force residual did not halve; up to
-     max_cuts + 3 failures in a row); a sub-step that would carry the tie past the target
+     params.path_stall iterations in which the force residual did not halve, or
+     params.path_hopeless iterations in which it never came within 10 times the
+     tolerance; up to max_cuts + 3 failures in a row); a sub-step that would carry the tie past the target
      is shortened to it. Once the tie has come back and the
      target lies within 1.5 sub-steps' advance, a displacement-controlled sub-step (of
      path_after iterations, once from each sub-step's state) lands on it. Time runs with the tie's furthest advance, as on a test
