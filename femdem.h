@@ -592,7 +592,8 @@ FEMDEM_API femdem_status femdem_sim_init(femdem_sim *sim, const femdem_scene *sc
    path_travel on). A damaged or foreign image, or another version, is FEMDEM_ERR_BAD_FILE. */
 FEMDEM_API femdem_status femdem_sim_resume(femdem_sim *sim, const femdem_scene *sc, const void *image, size_t size,
                                            femdem_error *err);
-/* One load step (dt, strain_rate * dt of axial strain) and its record. Writes nothing. */
+/* One load step (dt, strain_rate * dt of axial strain; a last step short of a whole one:
+   what is left to final_strain, in its share of dt) and its record. Writes nothing. */
 FEMDEM_API femdem_status femdem_sim_step(femdem_sim *sim, femdem_error *err);
 /* Steps until final_strain; with scene.out_dir, femdem_sim_write_step at the start and
    after each step. */
@@ -2522,11 +2523,18 @@ FEMDEM_API femdem_status femdem_sim_step(femdem_sim *sim, femdem_error *err)
     if (sim->step >= sim->n_steps) return femdem__fail(err, FEMDEM_ERR_BAD_ARG, "the scene is complete (%d steps)", sim->n_steps);
     const femdem_scene *sc = &sim->scene;
     int k = sim->step + 1;
-    double eps = k == sim->n_steps ? sc->final_strain : k * sc->strain_rate * sc->dt;
+    double eps = k * sc->strain_rate * sc->dt, dt = sc->dt;
+    /* a short last step ends on final_strain; a whole one (final_strain a whole number of
+       steps up to rounding, as n_steps counts them) is computed as every other step, so that
+       a run's steps are those of a longer run to the bit */
+    double whole = sc->final_strain / (sc->strain_rate * sc->dt);
+    if (k == sim->n_steps && !(fabs(whole - sim->n_steps) <= 1e-9)) {
+        eps = sc->final_strain;
+        dt = sc->final_strain / sc->strain_rate - (k - 1) * sc->dt;
+    }
     upfem_error ue;
     if (upfem_model_set_tie_displacement(&sim->model, sim->tie, -eps * sc->height, &ue))
         return femdem__fail(err, FEMDEM_ERR_SOLVER, "%s", ue.message);
-    double dt = k == sim->n_steps ? (sc->final_strain / sc->strain_rate - (k - 1) * sc->dt) : sc->dt;
     if (upfem_model_step(&sim->model, dt, &ue)) {
         femdem_status fs = femdem__fail(err, ue.code == UPFEM_ERR_MATERIAL ? FEMDEM_ERR_CELL : FEMDEM_ERR_SOLVER,
                                         "load step %d (eps1 = %.4f %%): %s", k, 100 * eps, ue.message);

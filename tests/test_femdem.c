@@ -357,6 +357,46 @@ static int test_femdem_threads_identical(void)
     return 0;
 }
 
+/* A run's steps are those of a longer run to the bit: 3e-4 and 6e-4 are whole numbers of
+   1e-4 steps, but 3 x 1e-5 x 10 is not 3e-4 in binary (nor 30 s less 20 s is 10 s), and a
+   last step computed from final_strain ended a last bit away (after a peak, where a last bit
+   can move a step, another answer). A short last step still ends on final_strain. */
+static int test_femdem_prefix_run(void)
+{
+    const char *cell = fdt_cell_file();
+    CHECK(cell != NULL);
+    femdem_scene sc;
+    fdt_scene(&sc, cell);
+    sc.condition = FEMDEM_DRAINED;
+    CHECK(3 * sc.strain_rate * sc.dt != 3e-4);
+    femdem_sim a, b, c;
+    sc.final_strain = 3e-4;
+    CHECK(fdt_run_steps(&sc, 1, -1, &a, NULL) == 0);
+    sc.final_strain = 6e-4;
+    CHECK(fdt_run_steps(&sc, 1, 3, &b, NULL) == 0);
+    CHECK(a.n_steps == 3 && b.n_steps == 6);
+    size_t nn = (size_t)a.mesh.n_nodes;
+    CHECK(memcmp(a.model.u, b.model.u, sizeof(double) * 2 * nn) == 0);
+    CHECK(memcmp(a.model.p, b.model.p, sizeof(double) * nn) == 0);
+    CHECK(memcmp(a.model.stress, b.model.stress, sizeof(double) * 4 * (size_t)a.model.n_points) == 0);
+    CHECK(a.model.time == b.model.time);
+    for (int k = 0; k <= 3; k++) CHECK(a.records[k].sigma1_eff == b.records[k].sigma1_eff && a.records[k].eps1 == b.records[k].eps1);
+    CHECK(fabs(a.records[3].eps1 - 3e-4) <= 1e-15);
+    /* 2.5e-4: two whole steps and a half one, ending on the strain in half the time step */
+    sc.final_strain = 2.5e-4;
+    CHECK(fdt_run_steps(&sc, 1, -1, &c, NULL) == 0);
+    CHECK(c.n_steps == 3);
+    CHECK(fabs(c.records[3].eps1 - 2.5e-4) <= 1e-15);
+    CHECK(fabs(c.model.time - 25.0) <= 1e-12);
+    NOTE("the 3-step run and the first 3 steps of the 6-step run: identical bytes (sigma1' = %.9g Pa, t = %.17g s); "
+         "the 2.5-step run ends at eps1 = %.17g after %.17g s",
+         a.records[3].sigma1_eff, a.model.time, c.records[3].eps1, c.model.time);
+    femdem_sim_free(&a);
+    femdem_sim_free(&b);
+    femdem_sim_free(&c);
+    return 0;
+}
+
 /* Snapshots asked for by a resume at strains the checkpoint's run passed without them are
    left out (their fields are gone); those still ahead are the uninterrupted run's bytes. */
 static int fdt_same_file(const char *a, const char *b)
@@ -1586,6 +1626,7 @@ static const test_case femdem_tests[] = {
     { "femdem_elastic_solution", test_femdem_elastic_solution },
     { "femdem_undrained_pressure", test_femdem_undrained_pressure },
     { "femdem_threads_identical", test_femdem_threads_identical },
+    { "femdem_prefix_run", test_femdem_prefix_run },
     { "femdem_resume", test_femdem_resume },
     { "femdem_resume_at_step0", test_femdem_resume_at_step0 },
     { "femdem_blowup_reported", test_femdem_blowup_reported },
