@@ -322,6 +322,8 @@ typedef struct femdem_cells {
     long long n_capped;       /* answers that hit settle_max */
     long long n_failing;      /* answers that broke bonds (against the committed cell) */
     long long n_failing_settle; /* their DEM steps of settling */
+    long long n_refused;        /* trials refused before any cell ran: a point's increment
+                                   past what its cell takes */
     long long n_relaxed;      /* relaxed tangents computed after the packing's */
     /* the solver's line search (material.mark and restore), quasi-static cells only */
     rve_cell *marked;         /* n_points cells: the trial cells at the mark, each allocated
@@ -1663,6 +1665,43 @@ static upfem_status femdem__report(const femdem_cells *fc, const char *stage, up
     return UPFEM_OK;
 }
 
+/* Whether point g's cell would refuse the trial increment dH before running a DEM step
+   (the cells take increments with every |component| < 1): the increment it would apply,
+   the whole dH from the committed cell or, going on from its last answer, the difference;
+   a reused answer and a cell carried by the elastic shortcut apply none. *largest: that
+   increment's largest |component| (not finite when one is not); *from_answer: whether it is
+   the difference. */
+static bool femdem__increment_refused(const femdem_cells *fc, int g, const double dH[4], double *largest,
+                                      bool *from_answer)
+{
+    double inc[4], moved = 0;
+    bool first = true;
+    *largest = 0;
+    *from_answer = false;
+    if (fc->opt.quasi_static) {
+        const double *H = fc->qs_H + 4 * (size_t)g;
+        first = fc->qs_state[g] != 1;
+        for (int k = 0; k < 4; k++) {
+            inc[k] = dH[k] - H[k];
+            moved = fmax(moved, fabs(inc[k]));
+        }
+        if (!first && !fc->opt.warm_start) first = moved > fc->opt.reuse_strain;
+        if (!first && moved <= fc->opt.reuse_strain && !fc->qs_moving[g] && fc->qs_tol[g] <= fc->qs_tol_now)
+            return false;
+    } else if (fc->opt.elastic_shortcut && fc->elastic[g] == FEMDEM__ON_SHORTCUT)
+        return false;
+    const double *a = first ? dH : inc;
+    *from_answer = !first;
+    for (int k = 0; k < 4; k++) {
+        if (!isfinite(a[k])) {
+            *largest = fabs(a[k]);
+            return true;
+        }
+        *largest = fmax(*largest, fabs(a[k]));
+    }
+    return !(*largest < 1.0);
+}
+
 static upfem_status femdem__cells_trial(void *user, int n, const double *grad_du, double dt, double *stress,
                                         double *tangent, double *porosity, upfem_error *err)
 {
@@ -1672,6 +1711,43 @@ static upfem_status femdem__cells_trial(void *user, int n, const double *grad_du
             err->code = UPFEM_ERR_MATERIAL;
             snprintf(err->message, sizeof err->message, "cells: %d points, asked for %d", fc->n_points, n);
         }
+        return UPFEM_ERR_MATERIAL;
+    }
+    /* A point whose cell refuses its increment fails the trial whatever the others answer:
+       the trial is refused before any cell runs (the others' DEM, increments of up to 1 at
+       strain_per_step a DEM step, can cost hundreds of millions of cell-steps). Each rank
+       looks at its own points; all take the lowest. */
+    int refused = fc->n_points;
+    double largest;
+    bool from_answer;
+    for (int g = fc->point_begin; g < fc->point_end && refused == fc->n_points; g++)
+        if (femdem__increment_refused(fc, g, grad_du + 4 * g, &largest, &from_answer)) refused = g;
+#ifdef FEMDEM_MPI
+    if (fc->rank_points) MPI_Allreduce(MPI_IN_PLACE, &refused, 1, MPI_INT, MPI_MIN, FEMDEM_MPI_COMM);
+#endif
+    if (refused < fc->n_points) {
+        /* the owner's words (qs_H and qs_tol are whole on the owner only) */
+        double word[2] = { 0, 0 };
+        if (refused >= fc->point_begin && refused < fc->point_end) {
+            femdem__increment_refused(fc, refused, grad_du + 4 * refused, &largest, &from_answer);
+            word[0] = largest;
+            word[1] = from_answer;
+        }
+#ifdef FEMDEM_MPI
+        if (fc->rank_points) MPI_Bcast(word, 2, MPI_DOUBLE, femdem__owner(fc, refused), FEMDEM_MPI_COMM);
+#endif
+        largest = word[0];
+        from_answer = word[1] != 0;
+        if (err) {
+            err->code = UPFEM_ERR_MATERIAL;
+            snprintf(err->message, sizeof err->message,
+                     "Gauss point %d (element %d): its cell's increment (largest |dH| %g, %s) is past what a cell takes "
+                     "(|dH| < 1): the trial refused before any cell ran",
+                     refused, refused / 4, largest, from_answer ? "from its last answer" : "from the committed cell");
+        }
+        fc->n_trials++;
+        fc->n_refused++;
+        fc->trial_valid = false;
         return UPFEM_ERR_MATERIAL;
     }
     double t0 = femdem__now();

@@ -1087,6 +1087,62 @@ static int test_femdem_zero_increment(void)
     return 0;
 }
 
+/* A trial in which one point's increment is past what a cell takes (|dH| >= 1) is refused
+   before any cell runs: no DEM step for the other point, and the cells as before it (the
+   next trial answers as on cells that never saw it). */
+static int test_femdem_refused_increment(void)
+{
+    rve_cell proto = { 0 };
+    CHECK(fdt_load_cell(&proto) == 0);
+    femdem_rve_options o;
+    femdem_rve_options_default(&o);
+    femdem_cells fc, fresh;
+    CHECK(femdem_cells_init(&fc, 2, &proto, NULL, &o, NULL) == FEMDEM_OK);
+    CHECK(femdem_cells_init(&fresh, 2, &proto, NULL, &o, NULL) == FEMDEM_OK);
+    upfem_material mat = femdem_cells_material(&fc), mat_fresh = femdem_cells_material(&fresh);
+    double small[8] = { -1e-4, 0, 0, 3e-5, -1e-4, 0, 0, 3e-5 }, wild[8];
+    memcpy(wild, small, sizeof wild);
+    wild[4] = -1.5;
+    double s[8], D[32], por[2], s_fresh[8], D_fresh[32], por_fresh[2];
+    upfem_error err;
+    mat.begin(mat.user);
+    CHECK(mat.trial(mat.user, 2, small, 10.0, s, D, por, &err) == UPFEM_OK);
+    long long before = fc.total_dem_steps;
+    CHECK(mat.trial(mat.user, 2, wild, 10.0, s, D, por, &err) == UPFEM_ERR_MATERIAL);
+    CHECK(strstr(err.message, "Gauss point 1") != NULL && fc.n_refused == 1);
+    CHECK(strstr(err.message, "from its last answer") != NULL);
+    CHECK(fc.total_dem_steps == before);
+    NOTE("%s", err.message);
+    /* the trial after it goes on from the answer before it, as on cells that never saw it */
+    small[0] = small[4] = -1.2e-4;
+    CHECK(mat.trial(mat.user, 2, small, 10.0, s, D, por, &err) == UPFEM_OK);
+    mat_fresh.begin(mat_fresh.user);
+    double first[8] = { -1e-4, 0, 0, 3e-5, -1e-4, 0, 0, 3e-5 };
+    CHECK(mat_fresh.trial(mat_fresh.user, 2, first, 10.0, s_fresh, D_fresh, por_fresh, &err) == UPFEM_OK);
+    long long fresh_before = fresh.total_dem_steps;
+    CHECK(mat_fresh.trial(mat_fresh.user, 2, small, 10.0, s_fresh, D_fresh, por_fresh, &err) == UPFEM_OK);
+    CHECK(memcmp(s, s_fresh, sizeof s) == 0 && memcmp(por, por_fresh, sizeof por) == 0);
+    CHECK(fc.total_dem_steps - before == fresh.total_dem_steps - fresh_before && fc.total_dem_steps > before);
+    /* a NaN increment is refused alike */
+    wild[4] = -1e-4;
+    wild[1] = NAN;
+    CHECK(mat.trial(mat.user, 2, wild, 10.0, s, D, por, &err) == UPFEM_ERR_MATERIAL);
+    CHECK(strstr(err.message, "Gauss point 0") != NULL && fc.n_refused == 2);
+    NOTE("%s", err.message);
+    /* a try's first trial applies the whole increment, from the committed cell */
+    mat.begin(mat.user);
+    wild[1] = 0;
+    wild[7] = 2.0;
+    CHECK(mat.trial(mat.user, 2, wild, 10.0, s, D, por, &err) == UPFEM_ERR_MATERIAL);
+    CHECK(strstr(err.message, "Gauss point 1") != NULL && strstr(err.message, "|dH| 2, from the committed cell") != NULL);
+    CHECK(fc.n_refused == 3 && fc.total_dem_steps == before + (fresh.total_dem_steps - fresh_before));
+    NOTE("%s", err.message);
+    femdem_cells_free(&fc);
+    femdem_cells_free(&fresh);
+    rve_cell_free(&proto);
+    return 0;
+}
+
 /* The answer of a quasi-static cell does not depend on how many DEM steps its increment
    was spread over (beyond the rest check's tolerance), while the reference rule's
    dynamic answer does: one increment of 2e-4 axial compression with 10 and with 100 DEM
@@ -1635,6 +1691,7 @@ static const test_case femdem_tests[] = {
     { "femdem_confinement_extremes", test_femdem_confinement_extremes },
     { "femdem_packing_fits_sigma3", test_femdem_packing_fits_sigma3 },
     { "femdem_zero_increment", test_femdem_zero_increment },
+    { "femdem_refused_increment", test_femdem_refused_increment },
     { "femdem_quasi_static_answer", test_femdem_quasi_static_answer },
     { "femdem_mark_restore", test_femdem_mark_restore },
     { "femdem_loose_settling", test_femdem_loose_settling },
