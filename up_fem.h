@@ -995,20 +995,20 @@ UPFEM_API upfem_status upfem_params_check(const upfem_params *par, upfem_error *
     if (!par) return upfem__fail(err, UPFEM_ERR_BAD_ARG, "params is NULL");
 #define UPFEM__REQ(cond, name, val, what)                                                     \
     if (!(cond)) return upfem__fail(err, UPFEM_ERR_BAD_ARG, "params.%s = %g: %s", name, (double)(val), what)
-    UPFEM__REQ(isfinite(par->thickness) && par->thickness > 0, "thickness", par->thickness, "must be finite and > 0");
+    UPFEM__REQ(isfinite(par->thickness) && par->thickness > 0, "thickness", par->thickness, "must be finite and > 0 (m)");
     UPFEM__REQ(par->biot_alpha >= 0 && par->biot_alpha <= 1, "biot_alpha", par->biot_alpha, "must be in [0, 1]");
     UPFEM__REQ(par->fluid_bulk_modulus > 0 && !isnan(par->fluid_bulk_modulus), "fluid_bulk_modulus",
-                par->fluid_bulk_modulus, "must be > 0 (INFINITY = incompressible fluid)");
+                par->fluid_bulk_modulus, "must be > 0 (Pa; INFINITY = incompressible fluid)");
     UPFEM__REQ(isfinite(par->fluid_viscosity) && par->fluid_viscosity > 0, "fluid_viscosity",
-                par->fluid_viscosity, "must be finite and > 0");
+                par->fluid_viscosity, "must be finite and > 0 (Pa s)");
     UPFEM__REQ(isfinite(par->permeability) && par->permeability >= 0, "permeability", par->permeability,
                 "must be finite and >= 0 (m^2)");
     UPFEM__REQ(isfinite(par->gravity[0]) && isfinite(par->gravity[1]), "gravity",
-                isfinite(par->gravity[0]) ? par->gravity[1] : par->gravity[0], "must be finite");
+                isfinite(par->gravity[0]) ? par->gravity[1] : par->gravity[0], "must be finite (m/s^2)");
     UPFEM__REQ(isfinite(par->solid_density) && par->solid_density >= 0, "solid_density", par->solid_density,
-                "must be finite and >= 0");
+                "must be finite and >= 0 (kg/m^3)");
     UPFEM__REQ(isfinite(par->fluid_density) && par->fluid_density >= 0, "fluid_density", par->fluid_density,
-                "must be finite and >= 0");
+                "must be finite and >= 0 (kg/m^3)");
     UPFEM__REQ(par->theta >= 0.5 && par->theta <= 1, "theta", par->theta, "must be in [0.5, 1]");
     UPFEM__REQ(par->solver == UPFEM_SOLVER_BANDED || par->solver == UPFEM_SOLVER_DENSE, "solver",
                 par->solver, "must be UPFEM_SOLVER_BANDED or UPFEM_SOLVER_DENSE");

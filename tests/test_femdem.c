@@ -757,7 +757,8 @@ static int test_femdem_bad_input(void)
     FDT_REFUSED(accept_within, 0.5, "accept_within");
     /* the solver's bounds hold for the scene: refused before a sim is made */
     FDT_REFUSED(max_iterations, 10001, "max_iterations = 10001");
-    FDT_REFUSED(fluid_bulk_modulus, NAN, "fluid_bulk_modulus");
+    FDT_REFUSED(fluid_bulk_modulus, NAN, "fluid_bulk_modulus = nan: must be > 0 (Pa");
+    FDT_REFUSED(fluid_viscosity, -1, "fluid_viscosity = -1: must be finite and > 0 (Pa s)");
 #undef FDT_REFUSED
     femdem_scene_default(&sc);
     sc.cell_file = "/nonexistent/cell.rve";
