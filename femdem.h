@@ -1254,13 +1254,17 @@ static rve_status femdem__run_cell(rve_cell *cell, const double dH[4], int steps
 /* Forward-difference tangent D[4 i + k] = d sigma_i / d dH_k of the run from `from` by dH
    (stress s of that run), each column from a rerun in the work cell. */
 static rve_status femdem__fd_tangent(const rve_cell *from, const double dH[4], const double s[4], int steps,
-                                     const femdem_rve_options *opt, rve_cell *work, double D[16], rve_error *re)
+                                     const femdem_rve_options *opt, rve_cell *work, double D[16], long long *cost,
+                                     rve_error *re)
 {
     for (int k = 0; k < 4; k++) {
         double d[4] = { dH[0], dH[1], dH[2], dH[3] }, sk[4];
         d[k] += opt->fd_step;
         rve_status st = rve_cell_copy(work, from, re);
-        if (!st) st = femdem__run_cell(work, d, steps, opt, re);
+        if (st) return st;
+        long long at = work->s.steps;
+        st = femdem__run_cell(work, d, steps, opt, re);
+        *cost += work->s.steps - at;
         if (st) return st;
         rve_cell_stress(work, sk);
         for (int i = 0; i < 4; i++) D[4 * i + k] = (sk[i] - s[i]) / opt->fd_step;
@@ -1328,16 +1332,16 @@ static rve_status femdem__trial_dem(femdem_cells *fc, int g, const double dH[4],
     const femdem_rve_options *opt = &fc->opt;
     rve_status st = rve_cell_copy(fc->trial[g], fc->committed[g], re);
     int steps = still ? 0 : femdem_rve_steps(opt, dH);
+    long long at = fc->trial[g]->s.steps; /* the steps run, read off the cell's clock */
     if (!st && !still) st = femdem__run_cell(fc->trial[g], dH, steps, opt, re);
-    *cost = still ? 0 : steps + opt->relax_steps;
+    *cost = fc->trial[g]->s.steps - at;
     fc->ran[g] = still ? FEMDEM__STILL : FEMDEM__RAN;
     if (!st) {
         rve_cell_stress(fc->trial[g], s);
         *porosity = rve_cell_porosity(fc->trial[g]);
     }
     if (!st && !still && opt->tangent == FEMDEM_TANGENT_FD) {
-        st = femdem__fd_tangent(fc->committed[g], dH, s, steps, opt, work, Dfd, re);
-        *cost += 4 * (steps + opt->relax_steps);
+        st = femdem__fd_tangent(fc->committed[g], dH, s, steps, opt, work, Dfd, cost, re);
     }
     return st;
 }
@@ -1412,15 +1416,19 @@ static rve_status femdem__qs_run(femdem_cells *fc, int g, const double inc[4], r
 {
     long long *count = fc->qs_count[g];
     int steps = femdem_rve_steps(&fc->opt, inc);
+    /* the steps run, read off the cell's clock: an increment the cell refuses runs none, a
+       run that fails stops where it failed */
+    long long at = fc->trial[g]->s.steps;
     rve_status st = fc->qs_modes ? rve_cell_deform_predicted(fc->trial[g], inc, steps, fc->qs_modes, re)
                                  : rve_cell_deform(fc->trial[g], inc, steps, re);
-    count[0] += steps;
+    count[0] += fc->trial[g]->s.steps - at;
     if (st) return st;
     rve_settle rule = femdem__qs_rule(fc, fc->qs_tol_now, fc->opt.settle_max);
     int settle_steps = 0;
     bool settled = false;
+    at = fc->trial[g]->s.steps;
     st = rve_cell_settle(fc->trial[g], &rule, &settle_steps, &settled, re);
-    count[1] += settle_steps;
+    count[1] += fc->trial[g]->s.steps - at;
     count[2]++;
     fc->qs_moving[g] = !settled;
     fc->qs_tol[g] = fc->qs_tol_now;
@@ -1813,9 +1821,11 @@ static rve_status femdem__shortcut_commit(femdem_cells *fc, int g, rve_error *re
         femdem__carry(fc, g, dH, pred, NULL);
         int steps = femdem_rve_steps(opt, P);
         rve_status st = rve_cell_copy(t, c, re);
-        if (!st) st = femdem__run_cell(t, P, steps, opt, re);
         if (st) return st;
-        counts[3] += steps + opt->relax_steps;
+        long long at = t->s.steps;
+        st = femdem__run_cell(t, P, steps, opt, re);
+        counts[3] += t->s.steps - at;
+        if (st) return st;
         fc->ran[g] = FEMDEM__RAN;
     } else if (el == FEMDEM__CANDIDATE) {
         for (int i = 0; i < 4; i++) {

@@ -2428,11 +2428,10 @@ static upfem_status upfem__evaluate(upfem_model *m, double dt_sub, int it, int *
     if (m->mat.residual) m->mat.residual(m->mat.user, it > 1 ? info->res_force : -1.0);
     upfem_status st = m->mat.trial(m->mat.user, m->n_points, m->grad_du, dt_sub, m->stress_trial, m->tangent_trial,
                                    m->porosity_trial, err);
-    if (st) return st;
-    st = upfem__check_material_output(m, m->stress_trial, m->tangent_trial, m->porosity_trial, err);
-    if (st) return st;
+    if (!st) st = upfem__check_material_output(m, m->stress_trial, m->tangent_trial, m->porosity_trial, err);
     double t1 = upfem__now();
-    info->time_material += t1 - t0;
+    info->time_material += t1 - t0; /* a refused trial's time too */
+    if (st) return st;
     upfem__assemble(m, dt_sub, m->stress_trial, m->tangent_trial, NULL, 1);
     info->time_assembly += upfem__now() - t1;
     double rf, rp;
@@ -2459,9 +2458,11 @@ static upfem_status upfem__accept_best(upfem_model *m, double dt_sub, upfem_step
     memcpy(m->p_trial, m->p_best, sizeof(double) * nn);
     upfem__grad_du(m);
     if (m->mat.residual) m->mat.residual(m->mat.user, -1.0);
+    double t0 = upfem__now();
     upfem_status st = m->mat.trial(m->mat.user, m->n_points, m->grad_du, dt_sub, m->stress_trial, m->tangent_trial,
                                    m->porosity_trial, err);
     if (!st) st = upfem__check_material_output(m, m->stress_trial, m->tangent_trial, m->porosity_trial, err);
+    info->time_material += upfem__now() - t0;
     if (st) return st;
     upfem__assemble(m, dt_sub, m->stress_trial, m->tangent_trial, NULL, 0);
     upfem__residual_norms(m, &info->res_force, &info->res_flow);

@@ -1144,6 +1144,35 @@ static int test_femdem_refused_increment(void)
     return 0;
 }
 
+/* The DEM steps a trial counts are the steps its cells ran: a cell driven past its overlap
+   limit stops there, far short of the steps its increment was given (before, the whole of
+   them was counted, and a failed trial looked hundreds of times dearer than it was). */
+static int test_femdem_failed_trial_steps(void)
+{
+    rve_cell proto = { 0 };
+    CHECK(fdt_load_cell(&proto) == 0);
+    femdem_rve_options o;
+    femdem_rve_options_default(&o);
+    femdem_cells fc;
+    CHECK(femdem_cells_init(&fc, 2, &proto, NULL, &o, NULL) == FEMDEM_OK);
+    upfem_material mat = femdem_cells_material(&fc);
+    double dH[8] = { -1e-4, 0, 0, 3e-5, -0.9, 0, 0, -0.9 }, s[8], D[32], por[2];
+    int given = femdem_rve_steps(&o, dH + 4);
+    upfem_error err;
+    mat.begin(mat.user);
+    long long before = fc.total_dem_steps;
+    CHECK(mat.trial(mat.user, 2, dH, 10.0, s, D, por, &err) == UPFEM_ERR_MATERIAL);
+    CHECK(strstr(err.message, "Gauss point 1") != NULL && strstr(err.message, "overlap") != NULL);
+    long long ran1 = fc.trial[1]->s.steps - fc.committed[1]->s.steps, ran0 = fc.trial[0]->s.steps - fc.committed[0]->s.steps;
+    CHECK(ran1 > 0 && ran1 < given / 5);
+    CHECK(fc.dem_steps[1] == ran1 && fc.dem_steps[0] == ran0 && fc.total_dem_steps - before == ran0 + ran1);
+    NOTE("the failing cell ran %lld of the %d DEM steps its increment was given (%s); the other one %lld", ran1, given,
+         err.message, ran0);
+    femdem_cells_free(&fc);
+    rve_cell_free(&proto);
+    return 0;
+}
+
 /* The answer of a quasi-static cell does not depend on how many DEM steps its increment
    was spread over (beyond the rest check's tolerance), while the reference rule's
    dynamic answer does: one increment of 2e-4 axial compression with 10 and with 100 DEM
@@ -1693,6 +1722,7 @@ static const test_case femdem_tests[] = {
     { "femdem_packing_fits_sigma3", test_femdem_packing_fits_sigma3 },
     { "femdem_zero_increment", test_femdem_zero_increment },
     { "femdem_refused_increment", test_femdem_refused_increment },
+    { "femdem_failed_trial_steps", test_femdem_failed_trial_steps },
     { "femdem_quasi_static_answer", test_femdem_quasi_static_answer },
     { "femdem_mark_restore", test_femdem_mark_restore },
     { "femdem_loose_settling", test_femdem_loose_settling },

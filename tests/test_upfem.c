@@ -454,7 +454,15 @@ typedef struct picky {
     int calls;
     double tangent_scale;
     int refused;
+    double refuse_wait; /* s spent in each refused trial (the step's time_material counts it) */
 } picky;
+
+static double picky_now(void)
+{
+    struct timespec ts;
+    clock_gettime(CLOCK_MONOTONIC, &ts);
+    return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
+}
 
 static upfem_status picky_trial(void *user, int n, const double *grad_du, double dt, double *stress, double *tangent,
                                 double *porosity, upfem_error *err)
@@ -465,6 +473,8 @@ static upfem_status picky_trial(void *user, int n, const double *grad_du, double
         for (int k = 0; k < 4; k++)
             if (fabs(grad_du[4 * g + k]) > pk->limit) {
                 pk->refused++;
+                for (double t0 = pk->refuse_wait > 0 ? picky_now() : 0; pk->refuse_wait > 0 && picky_now() - t0 < pk->refuse_wait;)
+                    continue;
                 if (err) { err->code = UPFEM_ERR_MATERIAL; snprintf(err->message, sizeof err->message, "point %d: increment too large", g); }
                 return UPFEM_ERR_MATERIAL;
             }
@@ -509,7 +519,7 @@ static int test_upfem_step_cutting(void)
     upfem_params_default(&par);
     par.dry = 1;
     par.max_cuts = 4;
-    picky pk = { { 0 }, 1.1e-3, 0, 0, 0 };
+    picky pk = { { 0 }, 1.1e-3, 0, 0, 0, 0 };
     CHECK(upfem_elastic_init(&pk.el, 16, 1e9, 0.2, 0.3, NULL, NULL) == UPFEM_OK);
     upfem_material mat = { .trial = picky_trial, .commit = picky_commit, .user = &pk };
     upfem_model m = { 0 };
@@ -1808,7 +1818,7 @@ static int test_upfem_backtrack_refused_trial(void)
         upfem_mesh mesh = { 0 };
         upfem_params par;
         upfem_model m = { 0 };
-        picky pk = { { 0 }, pass % 2 == 0 ? INFINITY : 1.5 * largest, 0, 0.5, 0 };
+        picky pk = { { 0 }, pass % 2 == 0 ? INFINITY : 1.5 * largest, 0, 0.5, 0, 0.01 };
         CHECK(upfem_mesh_rectangle(&mesh, 1.0, 1.0, 1, 1, NULL) == UPFEM_OK);
         upfem_params_default(&par);
         par.dry = 1;
@@ -1837,6 +1847,7 @@ static int test_upfem_backtrack_refused_trial(void)
             CHECK(largest > 0);
         } else {
             CHECK(pk.refused >= 1 && m.last.backtracks == pk.refused);
+            CHECK(m.last.time_material >= pk.refuse_wait * pk.refused); /* the refused trials' time too */
             for (int k = 0; k < 2 * m.n_nodes; k++) CHECK_NEAR(m.u[k], u_unbounded[k], 1e-6 * fabs(u_unbounded[k]) + 1e-15);
         }
         upfem_model_free(&m);
