@@ -1722,9 +1722,9 @@ static upfem_status femdem__cells_trial(void *user, int n, const double *grad_du
         return UPFEM_ERR_MATERIAL;
     }
     /* A point whose cell refuses its increment fails the trial whatever the others answer:
-       the trial is refused before any cell runs (the others' DEM, increments of up to 1 at
-       strain_per_step a DEM step, can cost hundreds of millions of cell-steps). Each rank
-       looks at its own points; all take the lowest. */
+       the trial is refused before any cell runs (the others would run until they answer
+       or fail too: millions of cell-steps for a trial that cannot succeed). Each rank looks
+       at its own points; all take the lowest. */
     int refused = fc->n_points;
     double largest;
     bool from_answer;
