@@ -1239,15 +1239,19 @@ FEMDEM_API femdem_status femdem_cells_init(femdem_cells *fc, int n_points, const
     return FEMDEM_OK;
 }
 
-/* Runs cell by dH in `steps` DEM steps, then the options' relaxation. */
+/* Runs cell by dH in `steps` DEM steps, then the options' relaxation; adds the steps run
+   to *ran (read off the cell's clock: a refused increment runs none, a run that fails
+   stops where it failed). */
 static rve_status femdem__run_cell(rve_cell *cell, const double dH[4], int steps, const femdem_rve_options *opt,
-                                   rve_error *re)
+                                   long long *ran, rve_error *re)
 {
+    long long at = cell->s.steps;
     rve_status st = rve_cell_deform(cell, dH, steps, re);
     if (!st && opt->relax_steps > 0) {
         const double zero[4] = { 0, 0, 0, 0 };
         st = rve_cell_deform(cell, zero, opt->relax_steps, re);
     }
+    *ran += cell->s.steps - at;
     return st;
 }
 
@@ -1261,10 +1265,7 @@ static rve_status femdem__fd_tangent(const rve_cell *from, const double dH[4], c
         double d[4] = { dH[0], dH[1], dH[2], dH[3] }, sk[4];
         d[k] += opt->fd_step;
         rve_status st = rve_cell_copy(work, from, re);
-        if (st) return st;
-        long long at = work->s.steps;
-        st = femdem__run_cell(work, d, steps, opt, re);
-        *cost += work->s.steps - at;
+        if (!st) st = femdem__run_cell(work, d, steps, opt, cost, re);
         if (st) return st;
         rve_cell_stress(work, sk);
         for (int i = 0; i < 4; i++) D[4 * i + k] = (sk[i] - s[i]) / opt->fd_step;
@@ -1332,9 +1333,8 @@ static rve_status femdem__trial_dem(femdem_cells *fc, int g, const double dH[4],
     const femdem_rve_options *opt = &fc->opt;
     rve_status st = rve_cell_copy(fc->trial[g], fc->committed[g], re);
     int steps = still ? 0 : femdem_rve_steps(opt, dH);
-    long long at = fc->trial[g]->s.steps; /* the steps run, read off the cell's clock */
-    if (!st && !still) st = femdem__run_cell(fc->trial[g], dH, steps, opt, re);
-    *cost = fc->trial[g]->s.steps - at;
+    *cost = 0;
+    if (!st && !still) st = femdem__run_cell(fc->trial[g], dH, steps, opt, cost, re);
     fc->ran[g] = still ? FEMDEM__STILL : FEMDEM__RAN;
     if (!st) {
         rve_cell_stress(fc->trial[g], s);
@@ -1467,6 +1467,26 @@ static void femdem__qs_tangent(femdem_cells *fc, int g, const double dH[4], cons
     femdem__secant_update(D, dH, ds, hh);
 }
 
+/* What point g's quasi-static trial by dH does: run from the committed cell (the whole dH),
+   go on from the trial cell's last answer (inc = dH less that answer's increment), or
+   reuse that answer. The trial and the refusal before it (femdem__increment_refused) ask
+   this one rule. */
+enum { FEMDEM__QS_FROM_COMMITTED, FEMDEM__QS_FROM_ANSWER, FEMDEM__QS_REUSE };
+static int femdem__qs_plan(const femdem_cells *fc, int g, const double dH[4], double inc[4])
+{
+    if (fc->qs_state[g] != 1) return FEMDEM__QS_FROM_COMMITTED;
+    const double *H = fc->qs_H + 4 * (size_t)g;
+    double moved = 0;
+    for (int k = 0; k < 4; k++) {
+        inc[k] = dH[k] - H[k];
+        moved = fmax(moved, fabs(inc[k]));
+    }
+    /* cold trials start again from the committed cell; one still settling goes on */
+    if (!fc->opt.warm_start && moved > fc->opt.reuse_strain) return FEMDEM__QS_FROM_COMMITTED;
+    if (moved <= fc->opt.reuse_strain && !fc->qs_moving[g] && fc->qs_tol[g] <= fc->qs_tol_now) return FEMDEM__QS_REUSE;
+    return FEMDEM__QS_FROM_ANSWER;
+}
+
 /* One point's quasi-static trial (see femdem_rve_options). Writes only the point's slots. */
 static void femdem__qs_point_trial(femdem_cells *fc, int g, const double dH[4], double s[4], double D[16],
                                    double *porosity)
@@ -1480,16 +1500,9 @@ static void femdem__qs_point_trial(femdem_cells *fc, int g, const double dH[4], 
     rve_error re;
     re.message[0] = 0;
     rve_status st;
-    bool first = fc->qs_state[g] != 1;
-    double inc[4] = { 0, 0, 0, 0 }, moved = 0; /* since the trial cell's last answer */
-    if (!first) {
-        for (int k = 0; k < 4; k++) {
-            inc[k] = dH[k] - H[k];
-            moved = fmax(moved, fabs(inc[k]));
-        }
-        /* cold trials start again from the committed cell; one still settling goes on */
-        if (!fc->opt.warm_start) first = moved > fc->opt.reuse_strain;
-    }
+    double inc[4] = { 0, 0, 0, 0 }; /* since the trial cell's last answer */
+    int plan = femdem__qs_plan(fc, g, dH, inc);
+    bool first = plan == FEMDEM__QS_FROM_COMMITTED;
     if (first) {
         if (dH[0] == 0 && dH[1] == 0 && dH[2] == 0 && dH[3] == 0) {
             /* no deformation: the committed cell at rest is the answer, nothing to commit */
@@ -1505,7 +1518,7 @@ static void femdem__qs_point_trial(femdem_cells *fc, int g, const double dH[4], 
         st = rve_cell_copy(fc->trial[g], fc->committed[g], &re);
         if (!st) st = femdem__qs_run(fc, g, dH, &re);
     } else {
-        if (moved <= fc->opt.reuse_strain && !fc->qs_moving[g] && fc->qs_tol[g] <= fc->qs_tol_now) {
+        if (plan == FEMDEM__QS_REUSE) {
             memcpy(s, answer, sizeof(double) * 4);
             *porosity = answer[4];
             memcpy(D, Dg, sizeof(double) * 16);
@@ -1682,20 +1695,14 @@ static upfem_status femdem__report(const femdem_cells *fc, const char *stage, up
 static bool femdem__increment_refused(const femdem_cells *fc, int g, const double dH[4], double *largest,
                                       bool *from_answer)
 {
-    double inc[4], moved = 0;
+    double inc[4];
     bool first = true;
     *largest = 0;
     *from_answer = false;
     if (fc->opt.quasi_static) {
-        const double *H = fc->qs_H + 4 * (size_t)g;
-        first = fc->qs_state[g] != 1;
-        for (int k = 0; k < 4; k++) {
-            inc[k] = dH[k] - H[k];
-            moved = fmax(moved, fabs(inc[k]));
-        }
-        if (!first && !fc->opt.warm_start) first = moved > fc->opt.reuse_strain;
-        if (!first && moved <= fc->opt.reuse_strain && !fc->qs_moving[g] && fc->qs_tol[g] <= fc->qs_tol_now)
-            return false;
+        int plan = femdem__qs_plan(fc, g, dH, inc);
+        if (plan == FEMDEM__QS_REUSE) return false;
+        first = plan == FEMDEM__QS_FROM_COMMITTED;
     } else if (fc->opt.elastic_shortcut && fc->elastic[g] == FEMDEM__ON_SHORTCUT)
         return false;
     const double *a = first ? dH : inc;
@@ -1726,26 +1733,24 @@ static upfem_status femdem__cells_trial(void *user, int n, const double *grad_du
        or fail too: millions of cell-steps for a trial that cannot succeed). Each rank looks
        at its own points; all take the lowest. */
     int refused = fc->n_points;
-    double largest;
-    bool from_answer;
+    double largest = 0;
+    bool from_answer = false;
     for (int g = fc->point_begin; g < fc->point_end && refused == fc->n_points; g++)
         if (femdem__increment_refused(fc, g, grad_du + 4 * g, &largest, &from_answer)) refused = g;
 #ifdef FEMDEM_MPI
     if (fc->rank_points) MPI_Allreduce(MPI_IN_PLACE, &refused, 1, MPI_INT, MPI_MIN, FEMDEM_MPI_COMM);
 #endif
     if (refused < fc->n_points) {
-        /* the owner's words (qs_H and qs_tol are whole on the owner only) */
-        double word[2] = { 0, 0 };
-        if (refused >= fc->point_begin && refused < fc->point_end) {
-            femdem__increment_refused(fc, refused, grad_du + 4 * refused, &largest, &from_answer);
-            word[0] = largest;
-            word[1] = from_answer;
-        }
 #ifdef FEMDEM_MPI
-        if (fc->rank_points) MPI_Bcast(word, 2, MPI_DOUBLE, femdem__owner(fc, refused), FEMDEM_MPI_COMM);
+        /* the owner's words (qs_H and qs_tol are whole on the owner only): its lowest
+           refused point is the lowest of all */
+        if (fc->rank_points) {
+            double word[2] = { largest, from_answer };
+            MPI_Bcast(word, 2, MPI_DOUBLE, femdem__owner(fc, refused), FEMDEM_MPI_COMM);
+            largest = word[0];
+            from_answer = word[1] != 0;
+        }
 #endif
-        largest = word[0];
-        from_answer = word[1] != 0;
         if (err) {
             err->code = UPFEM_ERR_MATERIAL;
             snprintf(err->message, sizeof err->message,
@@ -1821,10 +1826,7 @@ static rve_status femdem__shortcut_commit(femdem_cells *fc, int g, rve_error *re
         femdem__carry(fc, g, dH, pred, NULL);
         int steps = femdem_rve_steps(opt, P);
         rve_status st = rve_cell_copy(t, c, re);
-        if (st) return st;
-        long long at = t->s.steps;
-        st = femdem__run_cell(t, P, steps, opt, re);
-        counts[3] += t->s.steps - at;
+        if (!st) st = femdem__run_cell(t, P, steps, opt, &counts[3], re);
         if (st) return st;
         fc->ran[g] = FEMDEM__RAN;
     } else if (el == FEMDEM__CANDIDATE) {
