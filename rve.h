@@ -471,8 +471,9 @@ RVE_API void rve_settle_default(rve_settle *s);
    smallest value over the window's steps and its start) of every stress component is at
    most s->tol, or until another window would pass s->max_steps. Runs at least one window.
    steps (may be NULL): DEM steps run; settled: whether the criterion was met. Allocates
-   nothing. Returns RVE_OK, RVE_ERR_BAD_ARG (cell unchanged, the bad field named) or the
-   error of a step that blew up (the cell is then left at that step, as rve_cell_deform). */
+   nothing. Returns RVE_OK, RVE_ERR_BAD_ARG (cell unchanged, the bad field named, the outputs
+   untouched) or the error of a step that blew up (the cell is then left at that step, as
+   rve_cell_deform; *steps counts the steps run, that one included, *settled is false). */
 RVE_API rve_status rve_cell_settle(rve_cell *cell, const rve_settle *s, int *steps, bool *settled, rve_error *err);
 
 /* What rve_cell_tangent_relaxed kept. */
@@ -2738,6 +2739,7 @@ RVE_API rve_status rve_cell_settle(rve_cell *cell, const rve_settle *s, int *ste
     RVE__REQ(s->max_steps >= s->window, "settle.max_steps = %d: must be >= settle.window = %d", s->max_steps, s->window);
     rve__drive dv;
     memset(&dv, 0, sizeof dv);
+    const long long start = cell->s.steps;
     int done = 0;
     bool rest = false;
     while (!rest && s->max_steps - done >= s->window) {
@@ -2745,7 +2747,12 @@ RVE_API rve_status rve_cell_settle(rve_cell *cell, const rve_settle *s, int *ste
         rve_cell_stress(cell, lo);
         memcpy(hi, lo, sizeof hi);
         for (int k = 0; k < s->window; k++) {
-            if ((st = rve__run(cell, &dv, 1, err))) return st;
+            if ((st = rve__run(cell, &dv, 1, err))) {
+                /* the steps it ran count for a caller's cost, also when one blew up */
+                if (steps) *steps = (int)(cell->s.steps - start);
+                if (settled) *settled = false;
+                return st;
+            }
             rve_cell_stress(cell, sg);
             for (int a = 0; a < 4; a++) {
                 lo[a] = sg[a] < lo[a] ? sg[a] : lo[a];

@@ -1531,8 +1531,11 @@ static int test_rve_settle(void)
     rve_error e;
     CHECK(rve_cell_copy(&b, &c, NULL) == RVE_OK);
     b.vx[0] = 1e4;
+    n = -1;
+    ok = true;
     CHECK(rve_cell_settle(&b, &s, &n, &ok, &e) == RVE_ERR_DIVERGED);
-    NOTE("blow-up: %s", e.message);
+    NOTE("blow-up: %s (after %d steps)", e.message, n);
+    CHECK(n >= 1 && n == b.s.steps - c.s.steps && !ok);
     rve_cell_free(&a);
     rve_cell_free(&b);
     rve_cell_free(&c);
