@@ -451,7 +451,8 @@ typedef struct femdem_scene {
                                  times what the committed tangent gives for its arc is cut as
                                  a jump to another branch (up_fem.h; a step that can go on
                                  neither without the jump nor by displacement control keeps
-                                 it); 0 = never (default) */
+                                 it); 0 = never (default). One that jumps over the platen's
+                                 target is refused whatever this is (up_fem.h) */
     int path_hopeless;        /* a path sub-step whose force residual has not come within 10
                                  times tol_force in this many iterations is cut (up_fem.h);
                                  0 = only at max_iterations (default) */
@@ -521,7 +522,7 @@ typedef struct femdem_record {
                                  axial strain (a step's own increment when it never turned) */
     int path_turns;           /* how often the platen turned on the path */
     /* from here on version 8 lacks */
-    int path_jumps;           /* path sub-steps cut as jumps (scene path_jump) */
+    int path_jumps;           /* path sub-steps cut as jumps (scene path_jump) or refused for a jump over the target */
     int path_unguarded;       /* 1: the path gave up at a jump, landing failed, and it went on
                                  with its jumps kept */
     double path_jump_max;     /* the largest committed sub-step's platen move over what the

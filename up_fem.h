@@ -104,10 +104,14 @@
      go on without a jump gives up as above and the step lands under displacement control.
      If that fails too, the jump was the only way on (a break in the path, not a branch
      beside it): the path goes on once more from where it stopped, its jumps kept
-     (step_info.path_unguarded). A landing that fails while the tie is past the target (a
-     sub-step jumped over it) ends the path at once: going on would take the tie further
-     off, so the step lands from there under displacement control with its full iterations
-     and cuts. step_info reports
+     (step_info.path_unguarded). A sub-step that carries the tie past the target by more
+     than a tenth of the step's increment even after its shortening jumped over it: with
+     or without path_jump it is not committed (a path_jumps count) and the path gives up
+     as at a jump, so the step first lands from the sub-step before it, as a machine holds
+     its platen at the target through the break, then goes on with its jumps kept. A
+     landing that fails while the tie is past the target (a kept jump) ends the path at
+     once: going on would take the tie further off, so the step lands from there under
+     displacement control with its full iterations and cuts of its own. step_info reports
      path_substeps, path_retreat (the furthest the tie went back), path_travel (how far
      the tie moved along the path, back and forth, landing included) and path_turns (how
      often it turned): a step whose path travels many of its own increments is a
@@ -350,7 +354,8 @@ typedef struct upfem_step_info {
                                included (after a path that gave up, the displacement-
                                controlled way on to the target; m; 0 without the path) */
     int path_turns;         /* times the tie turned on the path (0 without the path) */
-    int path_jumps;         /* path sub-steps cut as jumps (params.path_jump) */
+    int path_jumps;         /* path sub-steps cut as jumps (params.path_jump) or not
+                               committed because they jumped over the target */
     int path_unguarded;     /* 1: the path gave up at a jump, displacement control failed
                                from there, and the path went on with its jumps kept */
     double path_jump_max;   /* the largest tie move of a committed path sub-step over what
@@ -2859,7 +2864,8 @@ static void upfem__path_travel(upfem_step_info *info, int *heading, double delta
 
 /* Follow the path from the committed state until the prescribed tie par.path_tie lands on
    its target, committing each sub-step; a converged sub-step that moves the tie more than
-   jump_limit (> 0) times its tangent's share is cut. UPFEM_ERR_NOT_CONVERGED: given up, the
+   jump_limit (> 0) times its tangent's share is cut, and one that jumps over the target
+   (jump_limit >= 0) gives the path up; jump_limit < 0 keeps every jump. UPFEM_ERR_NOT_CONVERGED: given up, the
    model at the last committed sub-step and the tie prescribed again; *gave_up_on_jump says
    whether the last sub-step tried was cut as a jump. */
 static upfem_status upfem__path_run(upfem_model *m, double dt, double jump_limit, double *dt_used,
@@ -2943,6 +2949,19 @@ static upfem_status upfem__path_run(upfem_model *m, double dt, double jump_limit
         double moved = fabs(upfem__dof_value(m->u_trial, tie->members[0]) - d), share = fabs(used) * m->path_tie_per_arc;
         double jump = share > 0 ? moved / share : 0;
         *gave_up_on_jump = false;
+        double over = dir * (upfem__dof_value(m->u_trial, tie->members[0]) - target);
+        if (!st && jump_limit >= 0 && dir * (target - d) > 0 && over > 0.1 * span) {
+            /* still past the target after its shortening: the sub-step jumped over it (a
+               break in the path between here and the target). Not committed: the step
+               lands from here, as a machine holds its platen at the target through the
+               break; from past the target the landing must undo the break's run-on */
+            info->path_jumps++;
+            *gave_up_on_jump = true;
+            upfem__fail(&sub, UPFEM_ERR_NOT_CONVERGED,
+                        "path sub-step %d jumped over the target: the tie %.3g past it for a control strain of %.3g", n + 1,
+                        over, fabs(used));
+            break;
+        }
         if (!st && jump_limit > 0 && jump > jump_limit && moved > 0.1 * span) {
             info->path_jumps++;
             *gave_up_on_jump = true;
@@ -3026,6 +3045,7 @@ UPFEM_API upfem_status upfem_model_step(upfem_model *m, double dt, upfem_error *
     double path_f = 2, path_t_left = 0; /* after a path that gave up: where, and the time left */
     bool path_jumped = false;           /* ... and whether it gave up at a jump it was denied */
     int path_heading = 0;               /* the path's tie's last heading (upfem__path_travel) */
+    int cut_base = 0;                   /* cuts spent before the last landing's own */
     st = UPFEM_OK;
     upfem_error sub_err;
     while (f0 < 1) {
@@ -3039,7 +3059,8 @@ UPFEM_API upfem_status upfem_model_step(upfem_model *m, double dt, upfem_error *
         memset(&sub_err, 0, sizeof sub_err);
         int limit = path ? upfem__path_try_iterations(&m->par) : m->par.max_iterations;
         double dt_sub = f0 >= path_f ? path_t_left * (f1 - f0) / (1 - path_f) : dt * (f1 - f0);
-        st = upfem__substep(m, frac, dt_sub, !path && info.cuts >= m->par.max_cuts, limit, path, &info, &sub_err);
+        st = upfem__substep(m, frac, dt_sub, !path && info.cuts - cut_base >= m->par.max_cuts, limit, path, &info,
+                            &sub_err);
         if (st == UPFEM_OK) st = upfem__commit(m, f1, &sub_err);
         if (st == UPFEM_OK) {
             /* after a path that gave up, the tie's way on to the target is its landing */
@@ -3071,21 +3092,30 @@ UPFEM_API upfem_status upfem_model_step(upfem_model *m, double dt, upfem_error *
             width = 1 - f0;
             continue;
         }
-        if (info.cuts >= m->par.max_cuts) {
-            if (path_jumped) {
-                /* the path gave up at a jump and displacement control failed after it: the
-                   jump was the way on (a break in the path, not a branch beside it), so the
-                   path goes on from here once more and keeps its jumps */
-                path_jumped = false;
-                info.path_unguarded = 1;
-                upfem__log(m, "step %d: the path again, its jumps kept (%s)", m->step_count + 1, sub_err.message);
-                double used = 0;
-                bool unused;
-                st = upfem__path(m, path_t_left * (1 - f0) / (1 - path_f), 0.0, &used, &info, &path_heading, &unused,
-                                 &sub_err);
-                if (st == UPFEM_OK) f0 = 1;
+        if (info.cuts - cut_base >= m->par.max_cuts) {
+            if (!path_jumped) break;
+            /* the path gave up at a jump and displacement control failed after it: the
+               jump was the way on (a break in the path, not a branch beside it), so the
+               path goes on from here once more and keeps its jumps */
+            path_jumped = false;
+            info.path_unguarded = 1;
+            upfem__log(m, "step %d: the path again, its jumps kept (%s)", m->step_count + 1, sub_err.message);
+            double used = 0, t_left = path_t_left * (1 - f0) / (1 - path_f);
+            bool unused;
+            st = upfem__path(m, t_left, -1.0, &used, &info, &path_heading, &unused, &sub_err);
+            if (st == UPFEM_OK) {
+                f0 = 1;
+                break;
             }
-            break;
+            if (st != UPFEM_ERR_NOT_CONVERGED && st != UPFEM_ERR_MATERIAL) break;
+            /* given up again (past the target, a jump kept): the rest of the step from
+               there under displacement control, with cuts of its own */
+            upfem__log(m, "step %d: %s", m->step_count + 1, sub_err.message);
+            path_f = f0;
+            path_t_left = t_left - used;
+            width = 1 - f0;
+            cut_base = info.cuts;
+            continue;
         }
         info.cuts++;
         width = (f1 - f0) / 2;

@@ -924,6 +924,37 @@ static int test_upfem_path_past_target(void)
     return 0;
 }
 
+/* The same break without the jitter. The sub-step across it jumps over the target, which
+   a displacement-controlled machine never does: the jump is not committed
+   (step_info.path_jumps) and the step first tries to land from the last sub-step before it.
+   On this column no state before the break balances the target, so that landing fails, the
+   path goes on once more with its jumps kept (path_unguarded) and the step lands from past
+   the target, with cuts of its own, on the state that unloads from the break as above. */
+static int test_upfem_path_over_target(void)
+{
+    const softening_case sc = { .path_after = 6, .relax = UPFEM_RELAX_NONE, .jump_at = 4.2e-3, .jump_ds = 2.5e5 };
+    int failed;
+    double d[16], s[16], k[16];
+    upfem_step_info info[16];
+    CHECK(softening_run(&sc, &failed, d, s, k, info) == 0);
+    CHECK(failed == 0);
+    const int j = 12;
+    NOTE("step %d: %d path sub-steps, %d cut as jumps, %d cuts, %d iterations, the path's tie travelled %.4g mm; kappa "
+         "%.5g, s %.6g Pa at d %.6g mm",
+         j, info[j].path_substeps, info[j].path_jumps, info[j].cuts, info[j].iterations, 1e3 * info[j].path_travel, k[j],
+         s[j], 1e3 * d[j]);
+    softening sm = { 1e9, 0.95e-3, 1e9, 3e5, 2e7, 0, 0, 0, NULL, NULL, NULL, NULL, 0, 0, 0, sc.jump_at, sc.jump_ds };
+    double slope, s_k = softening_strength(&sm, k[j], &slope);
+    double want_s = d[j] / (0.8 / sm.E + 0.2 * k[j] / s_k);
+    CHECK(info[j].converged && info[j].path_jumps == 1 && info[j].path_unguarded == 1);
+    CHECK(info[j].path_travel > 1.5e-4); /* past the target in the end */
+    CHECK(k[j] >= sc.jump_at && k[j] <= sc.jump_at * 1.01);
+    CHECK(fabs(d[j] - 1.2e-3) <= 1e-12);
+    CHECK(fabs(s[j] - want_s) <= 1e-6 * want_s);
+    for (int i = 1; i <= 15; i++) CHECK(i == j || (info[i].converged && info[i].path_jumps == 0));
+    return 0;
+}
+
 /* A column that stiffens, sigma = E (1 + b eps^2) eps (uniaxial, Poisson 0, eps the axial
    strain), handed to Newton with a fixed tangent twice too stiff: plain corrections then
    converge linearly (by |1 - slope / 2E| per iteration); Anderson's must reach the same
@@ -2178,6 +2209,7 @@ static const test_case upfem_tests[] = {
     { "upfem_path_stall", test_upfem_path_stall },
     { "upfem_path_arc_rule", test_upfem_path_arc_rule },
     { "upfem_path_past_target", test_upfem_path_past_target },
+    { "upfem_path_over_target", test_upfem_path_over_target },
     { "upfem_path_residual_scale", test_upfem_path_residual_scale },
     { "upfem_anderson", test_upfem_anderson },
     { "upfem_line_search", test_upfem_line_search },
