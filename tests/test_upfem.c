@@ -896,62 +896,46 @@ static int test_upfem_path_stall(void)
 /* A break past the target: the softening row's strength steps up by 2.5e5 Pa at kappa =
    4.2e-3, so the top jumps from 1.12e-3 to 1.32e-3 m at a constant control strain and no
    state balances step 12's 1.2e-3 m on the loading branch. The path's sub-step across the
-   break carries the tie past the target; the jittering row (1.5e-4, as above) makes the
-   landing from there fail. Going on would take the tie further away, so the path gives up at
-   once and the step lands by cut displacement control from the break: the row unloads at
-   the kappa it broke at, d = s (0.8 / E + 0.2 kappa / s(kappa)). */
-static int test_upfem_path_past_target(void)
+   break jumps over the target, which a displacement-controlled machine never does: it is
+   not committed (step_info.path_jumps) and the step first lands from the sub-step before
+   it. On this column no state before the break balances the target, so that landing fails,
+   the path goes on once more with its jumps kept (path_unguarded) past the target, and the
+   step lands from there, on the row unloading at the kappa it broke at, d = s (0.8 / E +
+   0.2 kappa / s(kappa)); no other step meets a jump. Run with and without the jittering
+   row (1.5e-4, as above): with it the landing from past the target fails too, the path
+   gives up at once (going on would take the tie further away) and the step lands by
+   displacement control from there with cuts of its own; without it that landing succeeds. */
+static int path_break_lands(double jitter_above)
 {
-    const softening_case sc = { .path_after = 6, .relax = UPFEM_RELAX_NONE, .jitter_above = 1.5e-4, .jump_at = 4.2e-3,
-                                .jump_ds = 2.5e5 };
+    const softening_case sc = { .path_after = 6, .relax = UPFEM_RELAX_NONE, .jitter_above = jitter_above,
+                                .jump_at = 4.2e-3, .jump_ds = 2.5e5 };
     int failed;
     double d[16], s[16], k[16];
     upfem_step_info info[16];
     CHECK(softening_run(&sc, &failed, d, s, k, info) == 0);
     CHECK(failed == 0);
     const int j = 12;
-    NOTE("step %d: %d path sub-steps, %d cuts, %d iterations, the path's tie travelled %.4g mm; kappa %.5g, s %.6g Pa "
-         "at d %.6g mm",
-         j, info[j].path_substeps, info[j].cuts, info[j].iterations, 1e3 * info[j].path_travel, k[j], s[j], 1e3 * d[j]);
-    softening sm = { 1e9, 0.95e-3, 1e9, 3e5, 2e7, 0, 0, 0, NULL, NULL, NULL, NULL, 0, 0, 0, sc.jump_at, sc.jump_ds };
-    double slope, s_k = softening_strength(&sm, k[j], &slope);
-    double want_s = d[j] / (0.8 / sm.E + 0.2 * k[j] / s_k);
-    CHECK(info[j].path_substeps >= 1 && info[j].path_travel > 1.5e-4); /* the path went past the target */
-    CHECK(k[j] >= sc.jump_at && k[j] <= sc.jump_at * 1.01);            /* landed from the break */
-    CHECK(fabs(d[j] - 1.2e-3) <= 1e-12);
-    CHECK(fabs(s[j] - want_s) <= 1e-6 * want_s);
-    CHECK(info[j].path_substeps < 50);
-    return 0;
-}
-
-/* The same break without the jitter. The sub-step across it jumps over the target, which
-   a displacement-controlled machine never does: the jump is not committed
-   (step_info.path_jumps) and the step first tries to land from the last sub-step before it.
-   On this column no state before the break balances the target, so that landing fails, the
-   path goes on once more with its jumps kept (path_unguarded) and the step lands from past
-   the target, with cuts of its own, on the state that unloads from the break as above. */
-static int test_upfem_path_over_target(void)
-{
-    const softening_case sc = { .path_after = 6, .relax = UPFEM_RELAX_NONE, .jump_at = 4.2e-3, .jump_ds = 2.5e5 };
-    int failed;
-    double d[16], s[16], k[16];
-    upfem_step_info info[16];
-    CHECK(softening_run(&sc, &failed, d, s, k, info) == 0);
-    CHECK(failed == 0);
-    const int j = 12;
-    NOTE("step %d: %d path sub-steps, %d cut as jumps, %d cuts, %d iterations, the path's tie travelled %.4g mm; kappa "
-         "%.5g, s %.6g Pa at d %.6g mm",
-         j, info[j].path_substeps, info[j].path_jumps, info[j].cuts, info[j].iterations, 1e3 * info[j].path_travel, k[j],
-         s[j], 1e3 * d[j]);
+    NOTE("jitter %g, step %d: %d path sub-steps, %d refused as jumps, %d cuts, %d iterations, the path's tie travelled "
+         "%.4g mm; kappa %.5g, s %.6g Pa at d %.6g mm",
+         jitter_above, j, info[j].path_substeps, info[j].path_jumps, info[j].cuts, info[j].iterations,
+         1e3 * info[j].path_travel, k[j], s[j], 1e3 * d[j]);
     softening sm = { 1e9, 0.95e-3, 1e9, 3e5, 2e7, 0, 0, 0, NULL, NULL, NULL, NULL, 0, 0, 0, sc.jump_at, sc.jump_ds };
     double slope, s_k = softening_strength(&sm, k[j], &slope);
     double want_s = d[j] / (0.8 / sm.E + 0.2 * k[j] / s_k);
     CHECK(info[j].converged && info[j].path_jumps == 1 && info[j].path_unguarded == 1);
+    CHECK(info[j].path_substeps >= 1 && info[j].path_substeps < 50);
     CHECK(info[j].path_travel > 1.5e-4); /* past the target in the end */
-    CHECK(k[j] >= sc.jump_at && k[j] <= sc.jump_at * 1.01);
+    CHECK(k[j] >= sc.jump_at && k[j] <= sc.jump_at * 1.01); /* landed from the break */
     CHECK(fabs(d[j] - 1.2e-3) <= 1e-12);
     CHECK(fabs(s[j] - want_s) <= 1e-6 * want_s);
     for (int i = 1; i <= 15; i++) CHECK(i == j || (info[i].converged && info[i].path_jumps == 0));
+    return 0;
+}
+
+static int test_upfem_path_past_target(void)
+{
+    CHECK(path_break_lands(1.5e-4) == 0);
+    CHECK(path_break_lands(0) == 0);
     return 0;
 }
 
@@ -2209,7 +2193,6 @@ static const test_case upfem_tests[] = {
     { "upfem_path_stall", test_upfem_path_stall },
     { "upfem_path_arc_rule", test_upfem_path_arc_rule },
     { "upfem_path_past_target", test_upfem_path_past_target },
-    { "upfem_path_over_target", test_upfem_path_over_target },
     { "upfem_path_residual_scale", test_upfem_path_residual_scale },
     { "upfem_anderson", test_upfem_anderson },
     { "upfem_line_search", test_upfem_line_search },
