@@ -2865,9 +2865,10 @@ static void upfem__path_travel(upfem_step_info *info, int *heading, double delta
 /* Follow the path from the committed state until the prescribed tie par.path_tie lands on
    its target, committing each sub-step; a converged sub-step that moves the tie more than
    jump_limit (> 0) times its tangent's share is cut, and one that jumps over the target
-   (jump_limit >= 0) gives the path up; jump_limit < 0 keeps every jump. UPFEM_ERR_NOT_CONVERGED: given up, the
-   model at the last committed sub-step and the tie prescribed again; *gave_up_on_jump says
-   whether the last sub-step tried was cut as a jump. */
+   (jump_limit >= 0) gives the path up; jump_limit < 0 keeps every jump.
+   UPFEM_ERR_NOT_CONVERGED: given up, the model at the last committed sub-step and the tie
+   prescribed again; *gave_up_on_jump says whether the last sub-step tried was cut or
+   refused as a jump. */
 static upfem_status upfem__path_run(upfem_model *m, double dt, double jump_limit, double *dt_used,
                                     upfem_step_info *info, int *heading, bool *gave_up_on_jump, upfem_error *err)
 {
@@ -3108,8 +3109,8 @@ UPFEM_API upfem_status upfem_model_step(upfem_model *m, double dt, upfem_error *
                 break;
             }
             if (st != UPFEM_ERR_NOT_CONVERGED && st != UPFEM_ERR_MATERIAL) break;
-            /* given up again (past the target, a jump kept): the rest of the step from
-               there under displacement control, with cuts of its own */
+            /* given up again (as a rule past the target, a jump kept): the rest of the
+               step from there under displacement control, with cuts of its own */
             upfem__log(m, "step %d: %s", m->step_count + 1, sub_err.message);
             path_f = f0;
             path_t_left = t_left - used;
