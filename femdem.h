@@ -1425,11 +1425,10 @@ static rve_status femdem__qs_run(femdem_cells *fc, int g, const double inc[4], r
     count[0] += fc->trial[g]->s.steps - at;
     if (st) return st;
     rve_settle rule = femdem__qs_rule(fc, fc->qs_tol_now, fc->opt.settle_max);
-    int settle_steps = 0;
+    int settle_steps = 0; /* the steps run, also when one blew up */
     bool settled = false;
-    at = fc->trial[g]->s.steps;
     st = rve_cell_settle(fc->trial[g], &rule, &settle_steps, &settled, re);
-    count[1] += fc->trial[g]->s.steps - at;
+    count[1] += settle_steps;
     count[2]++;
     fc->qs_moving[g] = !settled;
     fc->qs_tol[g] = fc->qs_tol_now;

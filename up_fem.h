@@ -2947,10 +2947,10 @@ static upfem_status upfem__path_run(upfem_model *m, double dt, double jump_limit
             st = upfem__arc_substep(m, par->path_tie, &used, target - d, dt_sub, info, &sub);
         }
         /* the tie's move against its tangent's share: a jump to another branch is cut */
-        double moved = fabs(upfem__dof_value(m->u_trial, tie->members[0]) - d), share = fabs(used) * m->path_tie_per_arc;
-        double jump = share > 0 ? moved / share : 0;
+        const double reached = upfem__dof_value(m->u_trial, tie->members[0]);
+        double moved = fabs(reached - d), share = fabs(used) * m->path_tie_per_arc;
+        double jump = share > 0 ? moved / share : 0, over = dir * (reached - target);
         *gave_up_on_jump = false;
-        double over = dir * (upfem__dof_value(m->u_trial, tie->members[0]) - target);
         if (!st && jump_limit >= 0 && dir * (target - d) > 0 && over > 0.1 * span) {
             /* still past the target after its shortening: the sub-step jumped over it (a
                break in the path between here and the target). Not committed: the step

@@ -457,13 +457,6 @@ typedef struct picky {
     double refuse_wait; /* s spent in each refused trial (the step's time_material counts it) */
 } picky;
 
-static double picky_now(void)
-{
-    struct timespec ts;
-    clock_gettime(CLOCK_MONOTONIC, &ts);
-    return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
-}
-
 static upfem_status picky_trial(void *user, int n, const double *grad_du, double dt, double *stress, double *tangent,
                                 double *porosity, upfem_error *err)
 {
@@ -473,7 +466,8 @@ static upfem_status picky_trial(void *user, int n, const double *grad_du, double
         for (int k = 0; k < 4; k++)
             if (fabs(grad_du[4 * g + k]) > pk->limit) {
                 pk->refused++;
-                for (double t0 = pk->refuse_wait > 0 ? picky_now() : 0; pk->refuse_wait > 0 && picky_now() - t0 < pk->refuse_wait;)
+                /* the solver's own clock, which time_material is read off */
+                for (double t0 = upfem__now(); upfem__now() - t0 < pk->refuse_wait;)
                     continue;
                 if (err) { err->code = UPFEM_ERR_MATERIAL; snprintf(err->message, sizeof err->message, "point %d: increment too large", g); }
                 return UPFEM_ERR_MATERIAL;
