@@ -94,8 +94,10 @@
      no time, one expected to carry it further gets that share of dt (expected from the
      previous sub-step's advance), and the landing gets what is left. Edge pressures and
      other ties' forces are held at the step's end values along the path. A path that has
-     not landed after params.path_max_substeps sub-steps is left where it is and the
-     step ends as without path following (cuts, accept_unconverged). With
+     not landed after params.path_max_substeps sub-steps (or whose sub-step failed max_cuts
+     + 3 times in a row) is left where it is and the step ends as without path following,
+     with max_cuts halvings of its own (the path's arc cuts are counted in step_info.cuts
+     but do not use them up), then accept_unconverged. With
      params.path_jump = K > 0, a converged sub-step whose tie moved more than K times what
      the committed tangent gives for its arc (and more than a tenth of the step's own
      increment) is a jump to another branch, not a piece of the path, and is cut like a
@@ -281,7 +283,8 @@ typedef struct upfem_params {
                                the largest increment of the sub-step so far; after the
                                predictor that is the predictor itself), 0 = not checked;
                                default 0 */
-    int max_cuts;           /* step halvings before giving up, >= 0; default 6 */
+    int max_cuts;           /* step halvings before giving up, >= 0; default 6. After a
+                               path that gave up, displacement control has as many again */
     upfem_relaxation relaxation; /* UPFEM_RELAX_NONE (default), UPFEM_RELAX_AITKEN: scale each
                                Newton correction by Aitken's dynamic factor, computed from
                                the last two corrections; accelerates an iteration whose
@@ -3091,6 +3094,7 @@ UPFEM_API upfem_status upfem_model_step(upfem_model *m, double dt, upfem_error *
             path_f = f0;
             path_t_left = dt * (1 - f0) - used;
             width = 1 - f0;
+            cut_base = info.cuts; /* the path's arc cuts are not the step's halvings */
             continue;
         }
         if (info.cuts - cut_base >= m->par.max_cuts) {

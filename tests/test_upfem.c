@@ -933,6 +933,44 @@ static int test_upfem_path_past_target(void)
     return 0;
 }
 
+/* A path that gives up leaves displacement control its own max_cuts halvings: the picky
+   column of test_upfem_step_cutting (increments up to 1.1e-3, a step of 4e-3 that needs
+   two) with the path on. Its first try is refused at once, so no probe has marked control
+   points and every path sub-step fails (max_cuts + 3 cuts of the path's own); displacement
+   control from there must still halve twice, 4 sub-steps to the closed form (uniaxial
+   stress in plane strain, sigma = E eps / (1 - nu^2)). The path's cuts once used up the
+   step's budget and the step failed. */
+static int test_upfem_path_then_cuts(void)
+{
+    upfem_mesh mesh = { 0 };
+    upfem_params par;
+    upfem_params_default(&par);
+    par.dry = 1;
+    par.max_cuts = 2;
+    par.path_after = 4;
+    par.accept_unconverged = false;
+    picky pk = { { 0 }, 1.1e-3, 0, 0, 0, 0 };
+    CHECK(upfem_elastic_init(&pk.el, 16, 1e9, 0.2, 0.3, NULL, NULL) == UPFEM_OK);
+    upfem_material mat = { .trial = picky_trial, .commit = picky_commit, .user = &pk };
+    upfem_model m = { 0 };
+    int tie;
+    CHECK(column_with_top_tie(&m, &mesh, 2, 2, &par, mat, &tie) == 0);
+    CHECK(upfem_model_set_tie_displacement(&m, tie, -4e-3, NULL) == UPFEM_OK);
+    upfem_error err;
+    upfem_status st = upfem_model_step(&m, 1.0, &err);
+    NOTE("%s: %d cuts, %d sub-steps, %d path sub-steps, tie at %.6g, reaction %.6g N", upfem_status_name(st), m.last.cuts,
+         m.last.substeps, m.last.path_substeps, upfem_model_tie_value(&m, tie), upfem_model_tie_reaction(&m, tie));
+    CHECK(st == UPFEM_OK);
+    CHECK(m.last.converged && m.last.path_substeps == 0);
+    CHECK(m.last.cuts == par.max_cuts + 3 + 2 && m.last.substeps == 4);
+    CHECK_NEAR(upfem_model_tie_value(&m, tie), -4e-3, 1e-15);
+    CHECK_REL(upfem_model_tie_reaction(&m, tie), -1e9 / (1 - 0.2 * 0.2) * 4e-3, 1e-9); /* plane strain */
+    upfem_model_free(&m);
+    upfem_elastic_free(&pk.el);
+    upfem_mesh_free(&mesh);
+    return 0;
+}
+
 /* A column that stiffens, sigma = E (1 + b eps^2) eps (uniaxial, Poisson 0, eps the axial
    strain), handed to Newton with a fixed tangent twice too stiff: plain corrections then
    converge linearly (by |1 - slope / 2E| per iteration); Anderson's must reach the same
@@ -2187,6 +2225,7 @@ static const test_case upfem_tests[] = {
     { "upfem_path_stall", test_upfem_path_stall },
     { "upfem_path_arc_rule", test_upfem_path_arc_rule },
     { "upfem_path_past_target", test_upfem_path_past_target },
+    { "upfem_path_then_cuts", test_upfem_path_then_cuts },
     { "upfem_path_residual_scale", test_upfem_path_residual_scale },
     { "upfem_anderson", test_upfem_anderson },
     { "upfem_line_search", test_upfem_line_search },
