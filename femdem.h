@@ -426,8 +426,11 @@ typedef struct femdem_scene {
                                  60 iterations before it converges, and cutting it there
                                  makes the path give up (README, "120 iterations per try").
                                  10 in the reference rule (femdem_scene_reference_rule) */
-    int max_cuts;             /* step halvings; default 0: halving does not help where
-                                 single bond breaks make the response discontinuous */
+    int max_cuts;             /* step halvings under displacement control, which with the
+                                 path on come only after a path that gave up; default 1:
+                                 the drained 30 MPa scene's step 37 needs one (README), and
+                                 each costs up to max_iterations again in a step that does
+                                 not converge. 0 in the reference rule, which never cuts */
     upfem_relaxation relaxation; /* Newton corrections: UPFEM_RELAX_NONE, _AITKEN or _ANDERSON
                                  (default Anderson: the band's cells hand over a relaxed tangent
                                  blind to their breaking bonds, and the mixing learns the slope
@@ -576,7 +579,7 @@ typedef struct femdem_point_measures {
 
 FEMDEM_API void femdem_scene_default(femdem_scene *sc);
 /* The reference implementation's rule on a scene: femdem_rve_options_reference, 10
-   Newton iterations, Aitken relaxation. */
+   Newton iterations, Aitken relaxation, no path, no cuts, any residual accepted. */
 FEMDEM_API void femdem_scene_reference_rule(femdem_scene *sc);
 /* FEMDEM_ERR_BAD_ARG with a message naming the first bad field; the solver's knobs get
    upfem_params_check's bounds. */
@@ -2018,7 +2021,7 @@ FEMDEM_API void femdem_scene_default(femdem_scene *sc)
     sc->tol_force = 1e-3;
     sc->tol_flow = 1e-5;
     sc->max_iterations = 120;
-    sc->max_cuts = 0;
+    sc->max_cuts = 1;
     sc->accept_unconverged = true;
     sc->accept_within = 10;
     sc->relaxation = UPFEM_RELAX_ANDERSON;
@@ -2046,6 +2049,7 @@ FEMDEM_API void femdem_scene_reference_rule(femdem_scene *sc)
 {
     femdem_rve_options_reference(&sc->rve);
     sc->max_iterations = 10;
+    sc->max_cuts = 0;
     sc->relaxation = UPFEM_RELAX_AITKEN;
     sc->path_after = 0;
     sc->accept_within = 0;

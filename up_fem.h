@@ -284,7 +284,8 @@ typedef struct upfem_params {
                                predictor that is the predictor itself), 0 = not checked;
                                default 0 */
     int max_cuts;           /* step halvings before giving up, >= 0; default 6. After a
-                               path that gave up, displacement control has as many again */
+                               path that gave up they are counted afresh (its arc cuts
+                               are its own) */
     upfem_relaxation relaxation; /* UPFEM_RELAX_NONE (default), UPFEM_RELAX_AITKEN: scale each
                                Newton correction by Aitken's dynamic factor, computed from
                                the last two corrections; accelerates an iteration whose

@@ -791,6 +791,23 @@ static int test_femdem_decompose(void)
 }
 
 
+/* The reference rule is the reference implementation's solver whatever today's defaults
+   are: 10 iterations, Aitken, no path, no halving, any residual committed. The defaults
+   halve once after a path that gave up (README, "The drained run's step 37"). */
+static int test_femdem_reference_rule_solver(void)
+{
+    femdem_scene sc;
+    femdem_scene_default(&sc);
+    CHECK(sc.max_cuts == 1 && sc.path_after > 0 && sc.accept_within > 0);
+    femdem_scene_reference_rule(&sc);
+    CHECK(sc.max_iterations == 10 && sc.relaxation == UPFEM_RELAX_AITKEN);
+    CHECK(sc.path_after == 0 && sc.max_cuts == 0);
+    CHECK(sc.accept_unconverged && sc.accept_within == 0);
+    femdem_error err;
+    CHECK(femdem_scene_check(&sc, &err) == FEMDEM_OK);
+    return 0;
+}
+
 /* A cell driven far too fast (30 % strain in two DEM steps) blows up: the run stops with
    the load step and the Gauss point named, never a NaN in the results. */
 static int test_femdem_blowup_reported(void)
@@ -1715,6 +1732,7 @@ static const test_case femdem_tests[] = {
     { "femdem_prefix_run", test_femdem_prefix_run },
     { "femdem_resume", test_femdem_resume },
     { "femdem_resume_at_step0", test_femdem_resume_at_step0 },
+    { "femdem_reference_rule_solver", test_femdem_reference_rule_solver },
     { "femdem_blowup_reported", test_femdem_blowup_reported },
     { "femdem_bad_input", test_femdem_bad_input },
     { "femdem_nonfinite_inputs", test_femdem_nonfinite_inputs },
