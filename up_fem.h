@@ -3079,50 +3079,37 @@ UPFEM_API upfem_status upfem_model_step(upfem_model *m, double dt, upfem_error *
             continue;
         }
         if (st != UPFEM_ERR_NOT_CONVERGED && st != UPFEM_ERR_MATERIAL) break;
-        if (path) {
-            /* the path from here to the target, once; if it gives up, the rest of the step
-               from where it stopped as without it */
+        /* the path from here to the target, once; or, where the path gave up at a jump and
+           displacement control failed after it, once more with its jumps kept: the jump was
+           the way on (a break in the path, not a branch beside it) */
+        const bool again = !path && path_jumped && info.cuts - cut_base >= m->par.max_cuts;
+        if (path || again) {
+            double used = 0, t_run = path ? dt * (1 - f0) : path_t_left * (1 - f0) / (1 - path_f);
+            bool jumped = false;
+            if (again) {
+                info.path_unguarded = 1;
+                upfem__log(m, "step %d: the path again, its jumps kept (%s)", m->step_count + 1, sub_err.message);
+            } else
+                upfem__log(m, "step %d: following the path (%s)", m->step_count + 1, sub_err.message);
+            st = upfem__path(m, t_run, again ? -1.0 : m->par.path_jump, &used, &info, &path_heading, &jumped, &sub_err);
+            path_jumped = path && jumped;
             path = false;
-            upfem__log(m, "step %d: following the path (%s)", m->step_count + 1, sub_err.message);
-            double used = 0;
-            st = upfem__path(m, dt * (1 - f0), m->par.path_jump, &used, &info, &path_heading, &path_jumped, &sub_err);
             if (st == UPFEM_OK) {
                 f0 = 1;
                 break;
             }
             if (st != UPFEM_ERR_NOT_CONVERGED && st != UPFEM_ERR_MATERIAL) break;
+            /* given up (after the jumps kept, as a rule past the target): the rest of the
+               step from where it stopped under displacement control, with cuts of its own
+               (the path's arc cuts are not the step's halvings) */
             upfem__log(m, "step %d: %s", m->step_count + 1, sub_err.message);
             path_f = f0;
-            path_t_left = dt * (1 - f0) - used;
-            width = 1 - f0;
-            cut_base = info.cuts; /* the path's arc cuts are not the step's halvings */
-            continue;
-        }
-        if (info.cuts - cut_base >= m->par.max_cuts) {
-            if (!path_jumped) break;
-            /* the path gave up at a jump and displacement control failed after it: the
-               jump was the way on (a break in the path, not a branch beside it), so the
-               path goes on from here once more and keeps its jumps */
-            path_jumped = false;
-            info.path_unguarded = 1;
-            upfem__log(m, "step %d: the path again, its jumps kept (%s)", m->step_count + 1, sub_err.message);
-            double used = 0, t_left = path_t_left * (1 - f0) / (1 - path_f);
-            bool unused;
-            st = upfem__path(m, t_left, -1.0, &used, &info, &path_heading, &unused, &sub_err);
-            if (st == UPFEM_OK) {
-                f0 = 1;
-                break;
-            }
-            if (st != UPFEM_ERR_NOT_CONVERGED && st != UPFEM_ERR_MATERIAL) break;
-            /* given up again (as a rule past the target, a jump kept): the rest of the
-               step from there under displacement control, with cuts of its own */
-            upfem__log(m, "step %d: %s", m->step_count + 1, sub_err.message);
-            path_f = f0;
-            path_t_left = t_left - used;
+            path_t_left = t_run - used;
             width = 1 - f0;
             cut_base = info.cuts;
             continue;
         }
+        if (info.cuts - cut_base >= m->par.max_cuts) break;
         info.cuts++;
         width = (f1 - f0) / 2;
         upfem__log(m, "step %d: cut to %.4g of the step (%s)", m->step_count + 1, width, sub_err.message);
