@@ -92,8 +92,9 @@
      path_after iterations, once from each sub-step's state) lands on it. Time runs with the tie's furthest advance, as on a test
      machine's displacement-rate clock: a sub-step that takes the tie back (the snap) takes
      no time, one expected to carry it further gets that share of dt (expected from the
-     previous sub-step's advance), and the landing gets what is left. Edge pressures and
-     other ties' forces are held at the step's end values along the path. A path that has
+     previous sub-step's advance) but at most half the time left, and the landing gets what
+     is left. Edge pressures and other ties' forces are held at the step's end values along
+     the path. A path that has
      not landed after params.path_max_substeps sub-steps (or whose sub-step failed max_cuts
      + 3 times in a row) is left where it is and the step ends as without path following,
      with max_cuts halvings of its own (the path's arc cuts are counted in step_info.cuts
@@ -2935,10 +2936,12 @@ static upfem_status upfem__path_run(upfem_model *m, double dt, double jump_limit
         double used = arc;
         int its = info->iterations;
         /* time runs with the tie's furthest advance (a displacement-rate clock): this
-           sub-step's share from the advance it is expected to make, the last one's */
+           sub-step's share from the advance it is expected to make, the last one's, and
+           at most half the time left: an expectation the sub-step does not meet would
+           otherwise leave the landing none (a drained specimen could not drain in it) */
         double expect = n == 0 ? par->path_arc * span : fmax(0.0, advance);
         double gain = fmax(0.0, dir * (d - furthest) + expect);
-        double dt_sub = span > 0 ? fmin(t_left, dt * gain / span) : 0.0;
+        double dt_sub = span > 0 ? fmin(0.5 * t_left, dt * gain / span) : 0.0;
         memcpy(m->u_start, m->u, sizeof(double) * 2 * nn);
         memcpy(m->p_start, m->p, sizeof(double) * nn);
         st = upfem__arc_substep(m, par->path_tie, &used, target - d, dt_sub, info, &sub);

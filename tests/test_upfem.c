@@ -561,7 +561,15 @@ typedef struct softening {
     int calls;
     double jump_at, jump_ds;         /* > 0: the strength steps up by jump_ds at kappa >= jump_at
                                         (a break: the path jumps at a constant control strain) */
+    double last_dt;                  /* the time of the last trial */
+    struct sub_times *times;         /* NULL, or where each commit's time is written */
 } softening;
+
+/* The time of each committed sub-step (the time of the trial it committed) and its load step. */
+typedef struct sub_times {
+    int n, step, of_step[512];
+    double dt[512];
+} sub_times;
 
 /* The strain after the increment grad_du H of a point whose committed strain is eps (4,
    the shear stored twice). */
@@ -585,8 +593,8 @@ static upfem_status softening_trial(void *user, int n, const double *grad_du, do
                                     double *tangent, double *porosity, upfem_error *err)
 {
     softening *sm = (softening *)user;
-    (void)dt;
     (void)err;
+    sm->last_dt = dt;
     for (int g = 0; g < n; g++) {
         double *e = sm->eps_trial + 4 * g;
         strain_after(sm->eps + 4 * g, grad_du + 4 * g, e);
@@ -626,6 +634,11 @@ static upfem_status softening_commit(void *user, int n, upfem_error *err)
     (void)err;
     memcpy(sm->eps, sm->eps_trial, sizeof(double) * 4 * (size_t)n);
     for (int g = sm->weak_lo; g < sm->weak_hi; g++) sm->kappa[g] = sm->kappa_trial[g];
+    sub_times *t = sm->times;
+    if (t && t->n < 512) {
+        t->of_step[t->n] = t->step;
+        t->dt[t->n++] = sm->last_dt;
+    }
     return UPFEM_OK;
 }
 
@@ -639,6 +652,7 @@ typedef struct softening_case {
     const upfem_params *arc_rule; /* NULL: the defaults' path arc rule, else its path_easy .. path_shrink */
     upfem_log_fn log;        /* the model's log (NULL: none) */
     void *log_user;
+    sub_times *times;        /* NULL, or where the committed sub-steps' times go */
 } softening_case;
 
 /* The softening column of 5 rows, loaded by its top tie in steps of 1e-4 m to 1.5e-3 m.
@@ -651,7 +665,7 @@ static int softening_run(const softening_case *sc, int *failed_at, double d_out[
     memset(eps, 0, sizeof eps);
     memset(kap, 0, sizeof kap);
     softening sm = { 1e9, 0.95e-3, 1e9, 3e5, 2e7, NP, 8, 12, eps, eps_t, kap, kap_t,
-                     sc->secant, sc->jitter_above, 0, sc->jump_at, sc->jump_ds };
+                     sc->secant, sc->jitter_above, 0, sc->jump_at, sc->jump_ds, 0, sc->times };
     upfem_mesh mesh = { 0 };
     upfem_params par;
     upfem_params_default(&par);
@@ -678,6 +692,7 @@ static int softening_run(const softening_case *sc, int *failed_at, double d_out[
     *failed_at = 0;
     for (int k = 1; k <= 15; k++) {
         CHECK(upfem_model_set_tie_displacement(&m, tie, -1e-4 * k, NULL) == UPFEM_OK);
+        if (sc->times) sc->times->step = k;
         upfem_error err;
         if (upfem_model_step(&m, 1.0, &err)) {
             NOTE("step %d: %s", k, err.message);
@@ -715,7 +730,7 @@ static int path_snap_back(const softening_case *sc, int *iterations, int *cuts)
     double worst_d = 0, worst_s = 0, retreat = 0;
     int path_steps = 0, its = 0, n_cuts = 0;
     for (int j = 1; j <= 15; j++) {
-        softening sm = { E, kappa0, Hs, s_res, 2e7, 0, 0, 0, NULL, NULL, NULL, NULL, 0, 0, 0, 0, 0 };
+        softening sm = { E, kappa0, Hs, s_res, 2e7, 0, 0, 0, NULL, NULL, NULL, NULL, 0, 0, 0, 0, 0, 0, NULL };
         double slope, want_s = j * 1e-4 <= L * kappa0 ? E * j * 1e-4 : softening_strength(&sm, k[j], &slope);
         double want_d = (L - h) * want_s / E + h * (j * 1e-4 <= L * kappa0 ? want_s / E : k[j]);
         worst_d = fmax(worst_d, fabs(d[j] - 1e-4 * j) / 1e-4);
@@ -763,6 +778,52 @@ static int test_upfem_path_snap_back(void)
     softening_case sc = { .path_after = 6, .relax = UPFEM_RELAX_NONE };
     int its;
     return path_snap_back(&sc, &its, NULL);
+}
+
+/* The path's clock: the snap-back column's sub-steps, as its material sees their times.
+   In every step the committed sub-steps' times add up to the step's dt, and in a step on
+   the path the landing that ends it runs with at least half the time that was left before
+   the sub-step preceding it: a sub-step expected to advance to the target that does not
+   must not take all the time left, or a drained specimen could not drain while the step
+   lands. Plain, with the softening row's secant and with the jittering row: with either of
+   the last two the rule before gave a landing no time. */
+static int test_upfem_path_clock(void)
+{
+    static const char *name[3] = { "plain", "secant", "jittering row" };
+    const softening_case base[3] = { { .path_after = 6, .relax = UPFEM_RELAX_NONE },
+                                     { .path_after = 6, .relax = UPFEM_RELAX_NONE, .secant = 1 },
+                                     { .path_after = 6, .relax = UPFEM_RELAX_NONE, .jitter_above = 1.5e-4 } };
+    for (int c = 0; c < 3; c++) {
+        sub_times t;
+        memset(&t, 0, sizeof t);
+        softening_case sc = base[c];
+        sc.times = &t;
+        int failed, path_steps = 0;
+        double d[16], s[16], k[16], least = 1;
+        upfem_step_info info[16];
+        CHECK(softening_run(&sc, &failed, d, s, k, info) == 0);
+        CHECK(failed == 0 && t.n < 512);
+        for (int j = 1; j <= 15; j++) {
+            double sum = 0, last = 0, left_before = 0; /* left before the sub-step before the last */
+            int subs = 0;
+            for (int i = 0; i < t.n; i++) {
+                if (t.of_step[i] != j) continue;
+                if (subs > 0) left_before = 1 - (sum - last);
+                sum += t.dt[i];
+                last = t.dt[i];
+                subs++;
+            }
+            CHECK(subs == info[j].substeps);
+            CHECK(fabs(sum - 1.0) <= 1e-12);
+            if (info[j].path_substeps == 0) continue;
+            path_steps++;
+            CHECK(last > 0 && last >= 0.5 * left_before * (1 - 1e-12));
+            least = fmin(least, last);
+        }
+        NOTE("%s: %d steps on the path, the shortest landing %.4g of its step", name[c], path_steps, least);
+        CHECK(path_steps >= 1);
+    }
+    return 0;
 }
 
 /* The path's committed sub-steps as the model's log gives them: the control strain of each
@@ -913,7 +974,7 @@ static int path_break_lands(double jitter_above)
          "%.4g mm; kappa %.5g, s %.6g Pa at d %.6g mm",
          jitter_above, j, info[j].path_substeps, info[j].path_jumps, info[j].cuts, info[j].iterations,
          1e3 * info[j].path_travel, k[j], s[j], 1e3 * d[j]);
-    softening sm = { 1e9, 0.95e-3, 1e9, 3e5, 2e7, 0, 0, 0, NULL, NULL, NULL, NULL, 0, 0, 0, sc.jump_at, sc.jump_ds };
+    softening sm = { 1e9, 0.95e-3, 1e9, 3e5, 2e7, 0, 0, 0, NULL, NULL, NULL, NULL, 0, 0, 0, sc.jump_at, sc.jump_ds, 0, NULL };
     double slope, s_k = softening_strength(&sm, k[j], &slope);
     double want_s = d[j] / (0.8 / sm.E + 0.2 * k[j] / s_k);
     CHECK(info[j].converged && info[j].path_jumps == 1 && info[j].path_unguarded == 1);
@@ -2221,6 +2282,7 @@ static const test_case upfem_tests[] = {
     { "upfem_singular_material", test_upfem_singular_material },
     { "upfem_singular_after_restore", test_upfem_singular_after_restore },
     { "upfem_path_snap_back", test_upfem_path_snap_back },
+    { "upfem_path_clock", test_upfem_path_clock },
     { "upfem_path_snap_back_anderson", test_upfem_path_snap_back_anderson },
     { "upfem_path_stall", test_upfem_path_stall },
     { "upfem_path_arc_rule", test_upfem_path_arc_rule },
