@@ -428,9 +428,10 @@ typedef struct femdem_scene {
                                  10 in the reference rule (femdem_scene_reference_rule) */
     int max_cuts;             /* step halvings under displacement control, which with the
                                  path on come only after a path that gave up; default 1:
-                                 the drained 30 MPa scene's step 37 needs one (README), and
-                                 each costs up to max_iterations again in a step that does
-                                 not converge. 0 in the reference rule, which never cuts */
+                                 one carried the drained 30 MPa scene's step 37 before the
+                                 path's landing always had time (README), and each costs up
+                                 to max_iterations again in a step that does not converge.
+                                 0 in the reference rule, which never cuts */
     upfem_relaxation relaxation; /* Newton corrections: UPFEM_RELAX_NONE, _AITKEN or _ANDERSON
                                  (default Anderson: the band's cells hand over a relaxed tangent
                                  blind to their breaking bonds, and the mixing learns the slope

@@ -2460,8 +2460,11 @@ static upfem_status upfem__evaluate(upfem_model *m, double dt_sub, int it, int *
 }
 
 /* The final try's best iterate as the sub-step's answer, evaluated again so that the
-   material holds it; counted as unconverged. */
-static upfem_status upfem__accept_best(upfem_model *m, double dt_sub, upfem_step_info *info, upfem_error *err)
+   material holds it; counted as unconverged. seen: its force and flow residuals when the
+   try reached it (a material with a history, such as cells that start from their last
+   trial, may answer it differently the second time). */
+static upfem_status upfem__accept_best(upfem_model *m, double dt_sub, const double seen[2], upfem_step_info *info,
+                                       upfem_error *err)
 {
     size_t nn = (size_t)m->n_nodes;
     memcpy(m->u_trial, m->u_best, sizeof(double) * 2 * nn);
@@ -2481,9 +2484,10 @@ static upfem_status upfem__accept_best(upfem_model *m, double dt_sub, upfem_step
         bool force = !(info->res_force <= par->accept_within * par->tol_force);
         if (force || !(info->res_flow <= par->accept_within * par->tol_flow))
             return upfem__fail(err, UPFEM_ERR_NOT_CONVERGED,
-                               "the best iterate's %s residual %.3g is more than accept_within = %g times its tolerance %.3g",
-                               force ? "force" : "flow", force ? info->res_force : info->res_flow, par->accept_within,
-                               force ? par->tol_force : par->tol_flow);
+                               "the best iterate's %s residual %.3g (%.3g when the try reached it) is more than "
+                               "accept_within = %g times its tolerance %.3g",
+                               force ? "force" : "flow", force ? info->res_force : info->res_flow,
+                               seen[force ? 0 : 1], par->accept_within, force ? par->tol_force : par->tol_flow);
     }
     info->unconverged++;
     return UPFEM_OK;
@@ -2569,7 +2573,7 @@ static upfem_status upfem__line_search(upfem_model *m, upfem_tie *tie, double dt
 static upfem_status upfem__substep(upfem_model *m, double f1, double dt_sub, int final_try, int it_limit, int probe,
                                    upfem_step_info *info, upfem_error *err)
 {
-    double best = INFINITY;
+    double best = INFINITY, best_seen[2] = { INFINITY, INFINITY }; /* its score; its residuals */
     char note[64];
     const upfem_params *par = &m->par;
     size_t nn = (size_t)m->n_nodes;
@@ -2600,7 +2604,7 @@ static upfem_status upfem__substep(upfem_model *m, double f1, double dt_sub, int
                the try ends at its best iterate, as when it runs out of iterations */
             char why[sizeof err->message];
             snprintf(why, sizeof why, "%s", err ? err->message : "material failed");
-            st = upfem__accept_best(m, dt_sub, info, err);
+            st = upfem__accept_best(m, dt_sub, best_seen, info, err);
             if (!st) upfem__log(m, "step %d: iteration %d: %s; the best iterate is kept", m->step_count + 1, it, why);
             return st;
         }
@@ -2611,11 +2615,14 @@ static upfem_status upfem__substep(upfem_model *m, double f1, double dt_sub, int
         double score = fmax(rf / par->tol_force, rp / par->tol_flow);
         if (final_try && par->accept_unconverged && score < best) {
             best = score;
+            best_seen[0] = rf;
+            best_seen[1] = rp;
             memcpy(m->u_best, m->u_trial, sizeof(double) * 2 * nn);
             memcpy(m->p_best, m->p_trial, sizeof(double) * nn);
         }
         if (it >= it_limit) {
-            if (final_try && par->accept_unconverged && isfinite(best)) return upfem__accept_best(m, dt_sub, info, err);
+            if (final_try && par->accept_unconverged && isfinite(best))
+                return upfem__accept_best(m, dt_sub, best_seen, info, err);
             return upfem__fail(err, UPFEM_ERR_NOT_CONVERGED,
                                "%d iterations: force residual %.3g (tol %.3g), flow residual %.3g (tol %.3g)%s",
                                it, rf, par->tol_force, rp, par->tol_flow, upfem__settling_note(info->unsettled, note));

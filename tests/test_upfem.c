@@ -1672,6 +1672,12 @@ static int test_upfem_accept_within(void)
             CHECK(m.step_count == 0);
             CHECK(strstr(err.message, "accept_within") != NULL);
             CHECK(m.time < 1.0); /* the sub-steps before the refused one stay, the step is not done */
+            /* the residual the try saw beside the one evaluated again: the same for this
+               material without a history, and that of the best iterate, not the last */
+            double again, seen;
+            const char *r = strstr(err.message, "force residual ");
+            CHECK(r && sscanf(r, "force residual %lf (%lf when the try reached it)", &again, &seen) == 2);
+            CHECK(fabs(again - best) <= 5e-3 * best && fabs(seen - best) <= 5e-3 * best); /* 3 digits */
         }
         upfem_model_free(&m);
         upfem_elastic_free(&j.el);
