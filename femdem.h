@@ -325,9 +325,11 @@ typedef struct femdem_cells {
     long long n_refused;        /* trials refused before any cell ran: a point's increment
                                    past what its cell takes */
     long long n_relaxed;      /* relaxed tangents computed after the packing's */
-    /* the solver's line search (material.mark and restore), quasi-static cells only */
+    /* the solver's line search and its path's kept jump (material.mark and restore),
+       quasi-static cells only */
     rve_cell *marked;         /* n_points cells: the trial cells at the mark, each allocated
-                                 at its first mark (nothing without a line search) */
+                                 at its first mark (nothing without a line search or a jump
+                                 over a path's target) */
     double *mark_d;           /* per point at the mark: qs_D (16), qs_H (4), qs_s (5), qs_tol */
     int *mark_i;              /* per point at the mark: qs_state, qs_moving, qs_tangent_at, ran */
     int *qs_dirty;            /* per point: its trial cell changed since the last mark or restore */
@@ -1612,7 +1614,7 @@ static upfem_status femdem__cells_mark(void *user, upfem_error *err)
     if (failed >= 0) {
         if (err) {
             err->code = UPFEM_ERR_MATERIAL;
-            snprintf(err->message, sizeof err->message, "Gauss point %d: no memory to keep its cell for the line search",
+            snprintf(err->message, sizeof err->message, "Gauss point %d: no memory to keep its cell at the solver's mark",
                      failed);
         }
         return UPFEM_ERR_MATERIAL;

@@ -111,7 +111,11 @@
      than a tenth of the step's increment even after its shortening jumped over it: with
      or without path_jump it is not committed (a path_jumps count) and the path gives up
      as at a jump, so the step first lands from the sub-step before it, as a machine holds
-     its platen at the target through the break, then goes on with its jumps kept. A
+     its platen at the target through the break, then goes on with its jumps kept, from
+     the refused sub-step itself where the material has mark and restore (and the line
+     search, which needs the mark, is off) and nothing was committed since: its state is
+     put back and evaluated again, since a material with a history (warm-started DEM
+     cells) may not find the same jump twice. A
      landing that fails while the tie is past the target (a kept jump) ends the path at
      once: going on would take the tie further off, so the step lands from there under
      displacement control with its full iterations and cuts of its own. step_info reports
@@ -243,11 +247,13 @@ typedef struct upfem_material {
        (-1 before a try's first trial, and before the best iterate's evaluation again); a
        material whose answers are approximations may answer less exactly while it is large
        (inexact Newton), and must then count those answers in unsettled. mark and restore,
-       for params.line_search: mark, after a trial, keeps the state that trial left as the
-       one to come back to; restore puts it back, so that the next trial goes on from the
-       marked one as if the trials since had not been made (a material whose trials leave
-       state behind, such as a warm-started DEM cell whose bonds a trial broke). Without
-       them the line search still shortens the correction, from wherever the material is. */
+       for params.line_search and the path's kept jump: mark, after a trial, keeps the state
+       that trial left as the one to come back to; restore puts it back, so that the next
+       trial goes on from the marked one as if the trials since had not been made (a
+       material whose trials leave state behind, such as a warm-started DEM cell whose bonds
+       a trial broke); no commit comes between the two. Without them the line search still
+       shortens the correction, from wherever the material is, and the path finds a jump
+       again. */
     void (*begin)(void *user);
     int (*unsettled)(void *user);
     void (*residual)(void *user, double res_force);
@@ -426,10 +432,15 @@ typedef struct upfem_model {
     /* scratch, sized at init or at renumbering */
     double *u_trial, *p_trial, *u_start, *p_start;
     double *stress_trial, *tangent_trial, *porosity_trial, *grad_du, *presc, *u_best, *p_best, *prev_corr;
-    double *u_mark, *p_mark;/* params.line_search: the iterate to come back to */
+    double *u_mark, *p_mark;/* params.line_search: the iterate to come back to; without the
+                               line search, a jump over the target the path refused */
     double force_mark, res_mark; /* its path tie force and force residual (every iteration
                                marks its iterate before its solve, so from a try's second
                                iteration on there is one) */
+    bool jump_kept;         /* the mark holds a converged sub-step the path refused as a jump
+                               over its target, the material marked with it, and nothing was
+                               committed since: the path with its jumps kept starts from it */
+    double jump_dt, jump_arc; /* that sub-step's time and control strain */
     double col_scale[2];    /* column scales of the last solve (u, p) */
     double row_scale[2];    /* row scales of the last solve (force, flow) */
     double *path_b;         /* n3: the response to a unit tie force (equations) */
@@ -2659,6 +2670,7 @@ static upfem_status upfem__commit(upfem_model *m, double f1, upfem_error *err)
 {
     upfem_status st = m->mat.commit(m->mat.user, m->n_points, err);
     if (st) return st;
+    m->jump_kept = false; /* a kept jump starts from the state before this commit */
     size_t nn = (size_t)m->n_nodes, np = (size_t)m->n_points;
     for (size_t k = 0; k < 4 * np; k++) m->grad_u[k] += m->grad_du[k];
     memcpy(m->u, m->u_trial, sizeof(double) * 2 * nn);
@@ -2864,6 +2876,43 @@ static upfem_status upfem__arc_substep(upfem_model *m, int tie_id, double *arc, 
     }
 }
 
+/* A converged path sub-step refused as a jump over the target: kept in the mark with the
+   material's state (material.mark), for the path with its jumps kept, unless the line
+   search needs the mark or the material cannot put a state back. */
+static void upfem__keep_jump(upfem_model *m, const upfem_tie *tie, double dt_sub, double arc)
+{
+    size_t nn = (size_t)m->n_nodes;
+    m->jump_kept = false;
+    if (m->par.line_search > 0 || !m->mat.mark || !m->mat.restore) return;
+    memcpy(m->u_mark, m->u_trial, sizeof(double) * 2 * nn);
+    memcpy(m->p_mark, m->p_trial, sizeof(double) * nn);
+    m->force_mark = tie->force;
+    m->jump_dt = dt_sub;
+    m->jump_arc = arc;
+    m->jump_kept = m->mat.mark(m->mat.user, NULL) == UPFEM_OK;
+}
+
+/* The kept jump as the path's sub-step: its trial state and the material's put back and
+   evaluated again, so that the material answers it (UPFEM_OK only if that converges). */
+static upfem_status upfem__kept_jump(upfem_model *m, upfem_tie *tie, double dt_sub, upfem_step_info *info,
+                                     upfem_error *err)
+{
+    size_t nn = (size_t)m->n_nodes;
+    m->jump_kept = false;
+    tie->force = m->force_mark;
+    upfem__substep_begin(m, 1.0);
+    memcpy(m->u_trial, m->u_mark, sizeof(double) * 2 * nn);
+    memcpy(m->p_trial, m->p_mark, sizeof(double) * nn);
+    m->mat.restore(m->mat.user);
+    int done = 0;
+    upfem_status st = upfem__evaluate(m, dt_sub, 1, &done, info, err);
+    info->iterations++;
+    if (!st && !done)
+        st = upfem__fail(err, UPFEM_ERR_NOT_CONVERGED, "evaluated again, force residual %.3g (tol %.3g)", info->res_force,
+                         m->par.tol_force);
+    return st;
+}
+
 /* The path's tie moved by delta: its travel, and a turn where it moved against its last
    heading (+1 or -1; 0 before it first moved). */
 static void upfem__path_travel(upfem_step_info *info, int *heading, double delta)
@@ -2951,10 +3000,21 @@ static upfem_status upfem__path_run(upfem_model *m, double dt, double jump_limit
         double dt_sub = span > 0 ? fmin(0.5 * t_left, dt * gain / span) : 0.0;
         memcpy(m->u_start, m->u, sizeof(double) * 2 * nn);
         memcpy(m->p_start, m->p, sizeof(double) * nn);
-        st = upfem__arc_substep(m, par->path_tie, &used, target - d, dt_sub, info, &sub);
+        /* with its jumps kept, the path starts from the jump it refused, where it still
+           holds: found again from here, a material with a history may answer otherwise */
+        bool from_jump = false;
+        if (n == 0 && jump_limit < 0 && m->jump_kept) {
+            used = m->jump_arc;
+            dt_sub = fmin(t_left, m->jump_dt);
+            from_jump = upfem__kept_jump(m, tie, dt_sub, info, &sub) == UPFEM_OK;
+            upfem__log(m, "step %d: the path's jump over the target kept: %s", m->step_count + 1,
+                       from_jump ? "converged again" : sub.message);
+            if (!from_jump) used = arc;
+        }
+        st = from_jump ? UPFEM_OK : upfem__arc_substep(m, par->path_tie, &used, target - d, dt_sub, info, &sub);
         /* a sub-step that would carry the tie past the target is shortened (its control
            strain scaled to the target, twice at most), so the landing starts close by */
-        for (int shorten = 0; !st && shorten < 2; shorten++) {
+        for (int shorten = 0; !st && !from_jump && shorten < 2; shorten++) {
             double step_adv = dir * (upfem__dof_value(m->u_trial, tie->members[0]) - d), left = dir * (target - d);
             if (!(step_adv > 0 && left > 0 && step_adv > 1.02 * left)) break;
             used *= 0.99 * left / step_adv;
@@ -2972,6 +3032,7 @@ static upfem_status upfem__path_run(upfem_model *m, double dt, double jump_limit
                break; from past the target the landing must undo the break's run-on */
             info->path_jumps++;
             *gave_up_on_jump = true;
+            upfem__keep_jump(m, tie, dt_sub, used);
             upfem__fail(&sub, UPFEM_ERR_NOT_CONVERGED,
                         "path sub-step %d jumped over the target: the tie %.3g past it for a control strain of %.3g", n + 1,
                         over, fabs(used));
@@ -3048,6 +3109,7 @@ UPFEM_API upfem_status upfem_model_step(upfem_model *m, double dt, upfem_error *
     upfem_step_info info;
     memset(&info, 0, sizeof info);
     size_t nn = (size_t)m->n_nodes;
+    m->jump_kept = false;
     /* loads at the start of the step, so sub-steps interpolate from them */
     for (int l = 0; l < m->n_loads; l++) m->loads[l].start = m->loads[l].committed;
     for (int t = 0; t < m->n_ties; t++) m->ties[t].force_start = m->ties[t].force_committed;

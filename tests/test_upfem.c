@@ -563,7 +563,15 @@ typedef struct softening {
                                         (a break: the path jumps at a constant control strain) */
     double last_dt;                  /* the time of the last trial */
     struct sub_times *times;         /* NULL, or where each commit's time is written */
+    struct softening_mark *mark;     /* NULL, or the material's mark and restore (below) */
 } softening;
+
+/* The softening column's mark and restore (material.mark, restore): the trial state kept and
+   put back, and how often each was asked for. */
+typedef struct softening_mark {
+    double eps[80], kappa[20];
+    int marks, restores;
+} softening_mark;
 
 /* The time of each committed sub-step (the time of the trial it committed) and its load step. */
 typedef struct sub_times {
@@ -642,6 +650,24 @@ static upfem_status softening_commit(void *user, int n, upfem_error *err)
     return UPFEM_OK;
 }
 
+static upfem_status softening_mark_trial(void *user, upfem_error *err)
+{
+    softening *sm = (softening *)user;
+    (void)err;
+    memcpy(sm->mark->eps, sm->eps_trial, sizeof(double) * 4 * (size_t)sm->n);
+    memcpy(sm->mark->kappa, sm->kappa_trial, sizeof(double) * (size_t)sm->n);
+    sm->mark->marks++;
+    return UPFEM_OK;
+}
+
+static void softening_restore(void *user)
+{
+    softening *sm = (softening *)user;
+    memcpy(sm->eps_trial, sm->mark->eps, sizeof(double) * 4 * (size_t)sm->n);
+    memcpy(sm->kappa_trial, sm->mark->kappa, sizeof(double) * (size_t)sm->n);
+    sm->mark->restores++;
+}
+
 /* What a run of the softening column varies. */
 typedef struct softening_case {
     int path_after;
@@ -653,6 +679,7 @@ typedef struct softening_case {
     upfem_log_fn log;        /* the model's log (NULL: none) */
     void *log_user;
     sub_times *times;        /* NULL, or where the committed sub-steps' times go */
+    softening_mark *mark;    /* NULL: the material has no mark and restore */
 } softening_case;
 
 /* The softening column of 5 rows, loaded by its top tie in steps of 1e-4 m to 1.5e-3 m.
@@ -665,7 +692,7 @@ static int softening_run(const softening_case *sc, int *failed_at, double d_out[
     memset(eps, 0, sizeof eps);
     memset(kap, 0, sizeof kap);
     softening sm = { 1e9, 0.95e-3, 1e9, 3e5, 2e7, NP, 8, 12, eps, eps_t, kap, kap_t,
-                     sc->secant, sc->jitter_above, 0, sc->jump_at, sc->jump_ds, 0, sc->times };
+                     sc->secant, sc->jitter_above, 0, sc->jump_at, sc->jump_ds, 0, sc->times, sc->mark };
     upfem_mesh mesh = { 0 };
     upfem_params par;
     upfem_params_default(&par);
@@ -686,6 +713,10 @@ static int softening_run(const softening_case *sc, int *failed_at, double d_out[
     par.log = sc->log;
     par.log_user = sc->log_user;
     upfem_material mat = { .trial = softening_trial, .commit = softening_commit, .user = &sm };
+    if (sc->mark) {
+        mat.mark = softening_mark_trial;
+        mat.restore = softening_restore;
+    }
     upfem_model m = { 0 };
     int tie;
     CHECK(column_with_top_tie(&m, &mesh, 1, ROWS, &par, mat, &tie) == 0);
@@ -730,7 +761,7 @@ static int path_snap_back(const softening_case *sc, int *iterations, int *cuts)
     double worst_d = 0, worst_s = 0, retreat = 0;
     int path_steps = 0, its = 0, n_cuts = 0;
     for (int j = 1; j <= 15; j++) {
-        softening sm = { E, kappa0, Hs, s_res, 2e7, 0, 0, 0, NULL, NULL, NULL, NULL, 0, 0, 0, 0, 0, 0, NULL };
+        softening sm = { E, kappa0, Hs, s_res, 2e7, 0, 0, 0, NULL, NULL, NULL, NULL, 0, 0, 0, 0, 0, 0, NULL, NULL };
         double slope, want_s = j * 1e-4 <= L * kappa0 ? E * j * 1e-4 : softening_strength(&sm, k[j], &slope);
         double want_d = (L - h) * want_s / E + h * (j * 1e-4 <= L * kappa0 ? want_s / E : k[j]);
         worst_d = fmax(worst_d, fabs(d[j] - 1e-4 * j) / 1e-4);
@@ -960,10 +991,26 @@ static int test_upfem_path_stall(void)
    row (1.5e-4, as above): with it the landing from past the target fails too, the path
    gives up at once (going on would take the tie further away) and the step lands by
    displacement control from there with cuts of its own; without it that landing succeeds. */
-static int path_break_lands(double jitter_above)
+/* Counts the log's lines that contain a string. */
+typedef struct log_count {
+    const char *what;
+    int n;
+} log_count;
+
+static void log_count_line(void *user, const char *message)
 {
+    log_count *c = (log_count *)user;
+    if (strstr(message, c->what)) c->n++;
+}
+
+/* mark: NULL, or the material's mark and restore; *its: step 12's iterations; *kept: the
+   path's log lines saying the jump it kept converged again. */
+static int path_break_lands(double jitter_above, softening_mark *mark, int *its, int *kept)
+{
+    log_count again = { "the path's jump over the target kept: converged again", 0 };
     const softening_case sc = { .path_after = 6, .relax = UPFEM_RELAX_NONE, .jitter_above = jitter_above,
-                                .jump_at = 4.2e-3, .jump_ds = 2.5e5 };
+                                .jump_at = 4.2e-3, .jump_ds = 2.5e5, .mark = mark, .log = log_count_line,
+                                .log_user = &again };
     int failed;
     double d[16], s[16], k[16];
     upfem_step_info info[16];
@@ -974,7 +1021,8 @@ static int path_break_lands(double jitter_above)
          "%.4g mm; kappa %.5g, s %.6g Pa at d %.6g mm",
          jitter_above, j, info[j].path_substeps, info[j].path_jumps, info[j].cuts, info[j].iterations,
          1e3 * info[j].path_travel, k[j], s[j], 1e3 * d[j]);
-    softening sm = { 1e9, 0.95e-3, 1e9, 3e5, 2e7, 0, 0, 0, NULL, NULL, NULL, NULL, 0, 0, 0, sc.jump_at, sc.jump_ds, 0, NULL };
+    softening sm = { 1e9, 0.95e-3, 1e9, 3e5, 2e7, 0, 0, 0, NULL, NULL, NULL, NULL, 0, 0, 0, sc.jump_at, sc.jump_ds, 0, NULL,
+                     NULL };
     double slope, s_k = softening_strength(&sm, k[j], &slope);
     double want_s = d[j] / (0.8 / sm.E + 0.2 * k[j] / s_k);
     CHECK(info[j].converged && info[j].path_jumps == 1 && info[j].path_unguarded == 1);
@@ -984,13 +1032,39 @@ static int path_break_lands(double jitter_above)
     CHECK(fabs(d[j] - 1.2e-3) <= 1e-12);
     CHECK(fabs(s[j] - want_s) <= 1e-6 * want_s);
     for (int i = 1; i <= 15; i++) CHECK(i == j || (info[i].converged && info[i].path_jumps == 0));
+    if (its) *its = info[j].iterations;
+    if (kept) *kept = again.n;
     return 0;
 }
 
 static int test_upfem_path_past_target(void)
 {
-    CHECK(path_break_lands(1.5e-4) == 0);
-    CHECK(path_break_lands(0) == 0);
+    int kept;
+    CHECK(path_break_lands(1.5e-4, NULL, NULL, &kept) == 0 && kept == 0);
+    CHECK(path_break_lands(0, NULL, NULL, &kept) == 0 && kept == 0);
+    return 0;
+}
+
+/* With the material's mark and restore, the path with its jumps kept starts from the jump it
+   refused instead of finding it again (a material with a history, such as warm-started DEM
+   cells, may not): on the break column above, with and without the jittering row, the jump
+   is marked once, put back once and converges again, and the step lands on the same closed
+   form (path_break_lands) in fewer iterations than without the hooks. */
+static int test_upfem_path_kept_jump(void)
+{
+    for (int k = 0; k < 2; k++) {
+        const double jitter = k ? 0 : 1.5e-4;
+        softening_mark mark;
+        memset(&mark, 0, sizeof mark);
+        int its_kept, its_found, kept, kept_none;
+        CHECK(path_break_lands(jitter, &mark, &its_kept, &kept) == 0);
+        CHECK(path_break_lands(jitter, NULL, &its_found, &kept_none) == 0);
+        NOTE("jitter %g: step 12 in %d iterations from the kept jump, %d finding it again; %d marks, %d restores", jitter,
+             its_kept, its_found, mark.marks, mark.restores);
+        CHECK(kept == 1 && kept_none == 0);
+        CHECK(mark.marks == 1 && mark.restores == 1);
+        CHECK(its_kept < its_found);
+    }
     return 0;
 }
 
@@ -2293,6 +2367,7 @@ static const test_case upfem_tests[] = {
     { "upfem_path_stall", test_upfem_path_stall },
     { "upfem_path_arc_rule", test_upfem_path_arc_rule },
     { "upfem_path_past_target", test_upfem_path_past_target },
+    { "upfem_path_kept_jump", test_upfem_path_kept_jump },
     { "upfem_path_then_cuts", test_upfem_path_then_cuts },
     { "upfem_path_residual_scale", test_upfem_path_residual_scale },
     { "upfem_anderson", test_upfem_anderson },
