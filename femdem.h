@@ -325,11 +325,11 @@ typedef struct femdem_cells {
     long long n_refused;        /* trials refused before any cell ran: a point's increment
                                    past what its cell takes */
     long long n_relaxed;      /* relaxed tangents computed after the packing's */
-    /* the solver's line search and its path's kept jump (material.mark and restore),
-       quasi-static cells only */
+    /* the solver's mark (material.mark and restore: its line search, its path's kept jump
+       and a final try's best iterate), quasi-static cells only */
     rve_cell *marked;         /* n_points cells: the trial cells at the mark, each allocated
-                                 at its first mark (nothing without a line search or a jump
-                                 over a path's target) */
+                                 at its first mark (nothing in a run whose steps converge
+                                 without a line search, a kept jump or a final try) */
     double *mark_d;           /* per point at the mark: qs_D (16), qs_H (4), qs_s (5), qs_tol */
     int *mark_i;              /* per point at the mark: qs_state, qs_moving, qs_tangent_at, ran */
     int *qs_dirty;            /* per point: its trial cell changed since the last mark or restore */

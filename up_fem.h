@@ -113,7 +113,8 @@
      as at a jump, so the step first lands from the sub-step before it, as a machine holds
      its platen at the target through the break, then goes on with its jumps kept, from
      the refused sub-step itself where the material has mark and restore (and the line
-     search, which needs the mark, is off) and nothing was committed since: its state is
+     search, which needs the mark, is off) and nothing was committed since (a final try
+     then leaves the mark to it, see accept_unconverged): its state is
      put back and evaluated again, since a material with a history (warm-started DEM
      cells) may not find the same jump twice. A
      landing that fails while the tie is past the target (a kept jump) ends the path at
@@ -247,7 +248,8 @@ typedef struct upfem_material {
        (-1 before a try's first trial, and before the best iterate's evaluation again); a
        material whose answers are approximations may answer less exactly while it is large
        (inexact Newton), and must then count those answers in unsettled. mark and restore,
-       for params.line_search and the path's kept jump: mark, after a trial, keeps the state
+       for params.line_search, the path's kept jump and a final try's best iterate
+       (accept_unconverged): mark, after a trial, keeps the state
        that trial left as the one to come back to; restore puts it back, so that the next
        trial goes on from the marked one as if the trials since had not been made (a
        material whose trials leave state behind, such as a warm-started DEM cell whose bonds
@@ -306,7 +308,11 @@ typedef struct upfem_params {
                                counted in step_info.unconverged, instead of an error, and
                                so is one whose trial the material refuses (UPFEM_ERR_MATERIAL)
                                after a first answer; for materials whose response is not
-                               smooth (a DEM cell whose bonds break). Default false */
+                               smooth (a DEM cell whose bonds break). A material with mark
+                               and restore is marked at each new best iterate of the final
+                               try and put back there before the best iterate is evaluated
+                               again (not with line_search, nor while the mark holds a jump
+                               the path kept, see PATH FOLLOWING). Default false */
     double accept_within;   /* with accept_unconverged, a best iterate is committed only if
                                its force and flow residuals are within this factor of their
                                tolerances; beyond, the step fails (UPFEM_ERR_NOT_CONVERGED)
@@ -2472,14 +2478,16 @@ static upfem_status upfem__evaluate(upfem_model *m, double dt_sub, int it, int *
 
 /* The final try's best iterate as the sub-step's answer, evaluated again so that the
    material holds it; counted as unconverged. seen: its force and flow residuals when the
-   try reached it (a material with a history, such as cells that start from their last
-   trial, may answer it differently the second time). */
-static upfem_status upfem__accept_best(upfem_model *m, double dt_sub, const double seen[2], upfem_step_info *info,
-                                       upfem_error *err)
+   try reached it; marked: the material was marked there (material.mark), and is put back
+   first, since a material with a history, such as cells that start from their last trial,
+   answers the iterate otherwise from where the try's later trials left it. */
+static upfem_status upfem__accept_best(upfem_model *m, double dt_sub, const double seen[2], bool marked,
+                                       upfem_step_info *info, upfem_error *err)
 {
     size_t nn = (size_t)m->n_nodes;
     memcpy(m->u_trial, m->u_best, sizeof(double) * 2 * nn);
     memcpy(m->p_trial, m->p_best, sizeof(double) * nn);
+    if (marked) m->mat.restore(m->mat.user);
     upfem__grad_du(m);
     if (m->mat.residual) m->mat.residual(m->mat.user, -1.0);
     double t0 = upfem__now();
@@ -2585,6 +2593,7 @@ static upfem_status upfem__substep(upfem_model *m, double f1, double dt_sub, int
                                    upfem_step_info *info, upfem_error *err)
 {
     double best = INFINITY, best_seen[2] = { INFINITY, INFINITY }; /* its score; its residuals */
+    bool best_marked = false; /* the material marked at the best iterate (no line search) */
     char note[64];
     const upfem_params *par = &m->par;
     size_t nn = (size_t)m->n_nodes;
@@ -2615,7 +2624,7 @@ static upfem_status upfem__substep(upfem_model *m, double f1, double dt_sub, int
                the try ends at its best iterate, as when it runs out of iterations */
             char why[sizeof err->message];
             snprintf(why, sizeof why, "%s", err ? err->message : "material failed");
-            st = upfem__accept_best(m, dt_sub, best_seen, info, err);
+            st = upfem__accept_best(m, dt_sub, best_seen, best_marked, info, err);
             if (!st) upfem__log(m, "step %d: iteration %d: %s; the best iterate is kept", m->step_count + 1, it, why);
             return st;
         }
@@ -2630,10 +2639,14 @@ static upfem_status upfem__substep(upfem_model *m, double f1, double dt_sub, int
             best_seen[1] = rp;
             memcpy(m->u_best, m->u_trial, sizeof(double) * 2 * nn);
             memcpy(m->p_best, m->p_trial, sizeof(double) * nn);
+            /* the mark holds a kept jump first: the path with its jumps kept, where this
+               try's best iterate is refused, starts from it */
+            if (par->line_search == 0 && m->mat.mark && m->mat.restore && !m->jump_kept)
+                best_marked = m->mat.mark(m->mat.user, NULL) == UPFEM_OK;
         }
         if (it >= it_limit) {
             if (final_try && par->accept_unconverged && isfinite(best))
-                return upfem__accept_best(m, dt_sub, best_seen, info, err);
+                return upfem__accept_best(m, dt_sub, best_seen, best_marked, info, err);
             return upfem__fail(err, UPFEM_ERR_NOT_CONVERGED,
                                "%d iterations: force residual %.3g (tol %.3g), flow residual %.3g (tol %.3g)%s",
                                it, rf, par->tol_force, rp, par->tol_flow, upfem__settling_note(info->unsettled, note));

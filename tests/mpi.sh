@@ -153,10 +153,11 @@ rc=$?
 n=$(printf '%s\n' "$out" | grep -c "5 MPI ranks for 4 Gauss points")
 [ $rc -ne 0 ] && [ $rc -ne 124 ] && [ "$n" -eq 1 ] && ok "-np 5 for 4 Gauss points: refused once, no hang" ||
     bad "-np 5 for 4 Gauss points: refused once, no hang" "exit $rc: $out"
-# a cell that blows up (far too few DEM steps for its 0.5 % increment, and no halving of the
-# step, which carries it) on one rank of 3: every rank ends, with the plain build's message
-# once, naming the rank besides the point and step (the timeout only catches a hang)
-BLOW="--mesh 2x4 --cell $T/cell/cell.rve --sigma3 40e6 --strain 0.01 --dt 500 --strain-per-step 0.05 --min-steps 1 --settle-max 50 --max-cuts 0 --no-plots --quiet"
+# a cell that blows up (far too few DEM steps for its 0.5 % increment; no halving of the step
+# and no best iterate committed in its place, either of which carries it) on one rank of 3:
+# every rank ends, with the plain build's message once, naming the rank besides the point and
+# step (the timeout only catches a hang)
+BLOW="--mesh 2x4 --cell $T/cell/cell.rve --sigma3 40e6 --strain 0.01 --dt 500 --strain-per-step 0.05 --min-steps 1 --settle-max 50 --max-cuts 0 --accept-unconverged 0 --no-plots --quiet"
 plain=$(nice "$B/biaxial" $BLOW --out "$T/e3" 2>&1 | grep "load step .*Gauss point")
 out=$(timeout 600 nice "${MPIRUN[@]}" -np 3 "$B/mpi/biaxial" $BLOW --out "$T/e4" 2>&1)
 rc=$?

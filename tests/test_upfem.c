@@ -1769,6 +1769,93 @@ static int test_upfem_accept_within(void)
     return 0;
 }
 
+/* The jumpy material with a history: every trial at an increment other than its last one's
+   moves its answer on by drift (Pa, on sigma_22), as a cell that settles on from its last
+   trial would; asked for the same increment again it answers as before. With keep, it has
+   mark and restore. */
+typedef struct drifting {
+    jumpy j; /* first: the jumpy trial and commit take a drifting as their jumpy */
+    double drift, last[16], last_mark[16];
+    int count, count_mark, marks, restores;
+} drifting;
+
+static upfem_status drifting_trial(void *user, int n, const double *grad_du, double dt, double *stress,
+                                   double *tangent, double *porosity, upfem_error *err)
+{
+    drifting *d = (drifting *)user;
+    upfem_status st = jumpy_trial(&d->j, n, grad_du, dt, stress, tangent, porosity, err);
+    if (memcmp(d->last, grad_du, sizeof(double) * 4 * (size_t)n)) {
+        d->count++;
+        memcpy(d->last, grad_du, sizeof(double) * 4 * (size_t)n);
+    }
+    for (int g = 0; g < n && !st; g++) stress[4 * g + 3] -= d->drift * d->count;
+    return st;
+}
+
+static upfem_status drifting_commit(void *user, int n, upfem_error *err)
+{
+    drifting *d = (drifting *)user;
+    d->count = 0;
+    memset(d->last, 0, sizeof d->last);
+    return jumpy_commit(&d->j, n, err);
+}
+
+static upfem_status drifting_mark(void *user, upfem_error *err)
+{
+    drifting *d = (drifting *)user;
+    (void)err;
+    d->count_mark = d->count;
+    memcpy(d->last_mark, d->last, sizeof d->last);
+    d->marks++;
+    return UPFEM_OK;
+}
+
+static void drifting_restore(void *user)
+{
+    drifting *d = (drifting *)user;
+    d->count = d->count_mark;
+    memcpy(d->last, d->last_mark, sizeof d->last);
+    d->restores++;
+}
+
+/* The best iterate committed is the one the try reached: with mark and restore the material
+   is put back there before the iterate is evaluated again, and answers it as before; without
+   them a material with a history answers it from where the later trials left it. Seen in
+   accept_within's message (1: any unconverged best iterate is refused), which gives both. */
+static int test_upfem_accept_best_restored(void)
+{
+    double gap[2];
+    for (int keep = 0; keep < 2; keep++) {
+        upfem_mesh mesh = { 0 };
+        upfem_params par;
+        drifting d;
+        memset(&d, 0, sizeof d);
+        d.j.threshold = 1e-3;
+        d.drift = 1e4;
+        upfem_model m = { 0 };
+        upfem_material mat = { .trial = drifting_trial, .commit = drifting_commit, .user = &d };
+        if (keep) {
+            mat.mark = drifting_mark;
+            mat.restore = drifting_restore;
+        }
+        CHECK(jumpy_square(&m, &mesh, &par, 0, 1, 1.0, &d.j, mat) == 0);
+        upfem_error err;
+        CHECK(upfem_model_step(&m, 1.0, &err) == UPFEM_ERR_NOT_CONVERGED);
+        double again, seen;
+        const char *r = strstr(err.message, "force residual ");
+        CHECK(r && sscanf(r, "force residual %lf (%lf when the try reached it)", &again, &seen) == 2);
+        gap[keep] = fabs(again - seen) / seen;
+        NOTE("%s: the best iterate's force residual %.4g evaluated again, %.4g when the try reached it; %d marks, %d "
+             "restores", keep ? "mark and restore" : "without them", again, seen, d.marks, d.restores);
+        CHECK(keep ? d.marks >= 1 && d.restores == 1 : d.marks == 0 && d.restores == 0);
+        upfem_model_free(&m);
+        upfem_elastic_free(&d.j.el);
+        upfem_mesh_free(&mesh);
+    }
+    CHECK(gap[0] > 1e-2 && gap[1] <= 5e-3); /* 3 digits in the message */
+    return 0;
+}
+
 /* The jumpy material that also refuses the fail_at-th trial of every try and the
    UPFEM__BACKTRACKS after it (a wild correction it cannot take, as a DEM cell driven past
    its overlap limit, and every halving of it). With acceptance the final try ends at its
@@ -2357,6 +2444,7 @@ static const test_case upfem_tests[] = {
     { "upfem_step_cutting", test_upfem_step_cutting },
     { "upfem_accept_unconverged", test_upfem_accept_unconverged },
     { "upfem_accept_within", test_upfem_accept_within },
+    { "upfem_accept_best_restored", test_upfem_accept_best_restored },
     { "upfem_accept_material_failure", test_upfem_accept_material_failure },
     { "upfem_backtrack_refused_trial", test_upfem_backtrack_refused_trial },
     { "upfem_singular_material", test_upfem_singular_material },
