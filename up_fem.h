@@ -114,10 +114,10 @@
      its platen at the target through the break, then goes on with its jumps kept, from
      the refused sub-step itself where the material has mark and restore (and the line
      search, which needs the mark, is off) and nothing was committed since (a final try
-     then leaves the mark to it, see accept_unconverged): its state is
-     put back and evaluated again, since a material with a history (warm-started DEM
-     cells) may not find the same jump twice. A
-     landing that fails while the tie is past the target (a kept jump) ends the path at
+     then leaves the mark to it, see accept_unconverged): its state is put back and
+     evaluated again, since a material with a history (warm-started DEM cells) may not
+     find the same jump twice. A landing that fails while the tie is past the target (a
+     kept jump) ends the path at
      once: going on would take the tie further off, so the step lands from there under
      displacement control with its full iterations and cuts of its own. step_info reports
      path_substeps, path_retreat (the furthest the tie went back), path_travel (how far
@@ -249,8 +249,8 @@ typedef struct upfem_material {
        material whose answers are approximations may answer less exactly while it is large
        (inexact Newton), and must then count those answers in unsettled. mark and restore,
        for params.line_search, the path's kept jump and a final try's best iterate
-       (accept_unconverged): mark, after a trial, keeps the state
-       that trial left as the one to come back to; restore puts it back, so that the next
+       (accept_unconverged): mark, after a trial, keeps the state that trial left as the
+       one to come back to; restore puts it back, so that the next
        trial goes on from the marked one as if the trials since had not been made (a
        material whose trials leave state behind, such as a warm-started DEM cell whose bonds
        a trial broke); no commit comes between the two. Without them the line search still
