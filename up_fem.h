@@ -2889,20 +2889,16 @@ static upfem_status upfem__arc_substep(upfem_model *m, int tie_id, double *arc, 
     }
 }
 
-/* A converged path sub-step refused as a jump over the target: kept in the mark with the
-   material's state (material.mark), for the path with its jumps kept, unless the line
-   search needs the mark or the material cannot put a state back. */
-static void upfem__keep_jump(upfem_model *m, const upfem_tie *tie, double dt_sub, double arc)
+/* A converged path sub-step refused as a jump over the target (force residual res): kept
+   in the mark with the material's state (upfem__mark), for the path with its jumps kept,
+   unless the line search needs the mark or the material cannot put a state back. */
+static void upfem__keep_jump(upfem_model *m, const upfem_tie *tie, double dt_sub, double arc, double res)
 {
-    size_t nn = (size_t)m->n_nodes;
     m->jump_kept = false;
     if (m->par.line_search > 0 || !m->mat.mark || !m->mat.restore) return;
-    memcpy(m->u_mark, m->u_trial, sizeof(double) * 2 * nn);
-    memcpy(m->p_mark, m->p_trial, sizeof(double) * nn);
-    m->force_mark = tie->force;
     m->jump_dt = dt_sub;
     m->jump_arc = arc;
-    m->jump_kept = m->mat.mark(m->mat.user, NULL) == UPFEM_OK;
+    m->jump_kept = upfem__mark(m, tie, res, NULL) == UPFEM_OK;
 }
 
 /* The kept jump as the path's sub-step: its trial state and the material's put back and
@@ -3045,7 +3041,7 @@ static upfem_status upfem__path_run(upfem_model *m, double dt, double jump_limit
                break; from past the target the landing must undo the break's run-on */
             info->path_jumps++;
             *gave_up_on_jump = true;
-            upfem__keep_jump(m, tie, dt_sub, used);
+            upfem__keep_jump(m, tie, dt_sub, used, info->res_force);
             upfem__fail(&sub, UPFEM_ERR_NOT_CONVERGED,
                         "path sub-step %d jumped over the target: the tie %.3g past it for a control strain of %.3g", n + 1,
                         over, fabs(used));
